@@ -1,0 +1,27 @@
+# The two commands a newcomer needs: `make demo` and `make test`. Each sets up .venv first.
+VENV := .venv
+STAMP := $(VENV)/.installed
+PYTHON := $(VENV)/bin/python
+
+.PHONY: demo test lint venv bags clean
+
+$(STAMP): requirements.txt setup.py scripts/bootstrap.sh
+	@bash scripts/bootstrap.sh
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	@$(VENV)/bin/cog-ros demo --out out/demo
+
+lint: $(STAMP)
+	@$(VENV)/bin/ruff check cog_ros msg_adapters test scripts setup.py
+
+test: lint
+	@$(PYTHON) -m pytest
+
+# Regenerate the small procedural demo bag shipped in bags/ (deterministic).
+bags: $(STAMP)
+	@$(VENV)/bin/cog-ros synth stereo-demo -o bags/demo_stereo.mcap
+
+clean:
+	rm -rf $(VENV) out .pytest_cache .ruff_cache

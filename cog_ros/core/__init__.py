@@ -1,0 +1,1 @@
+"""ROS-free algorithm library: numpy, scipy and OpenCV only (no rclpy, no message types)."""

@@ -1,0 +1,9 @@
+"""Which params dataclass is the schema of which ``config/<node>.yaml``."""
+
+from __future__ import annotations
+
+from cog_ros.core.scene_flow.node_params import SceneFlowNodeParams
+
+NODE_PARAMS: dict[str, type] = {
+    'scene_flow_node': SceneFlowNodeParams,
+}

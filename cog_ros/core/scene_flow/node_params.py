@@ -1,0 +1,18 @@
+"""Parameters of ``scene_flow_node`` (the schema of config/scene_flow_node.yaml)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from cog_ros.core.config import SyncParams, param
+from cog_ros.core.scene_flow.params import BaselineSceneFlowParams
+
+
+@dataclass(frozen=True, slots=True)
+class SceneFlowNodeParams:
+    sync: SyncParams = SyncParams()
+    algorithm: BaselineSceneFlowParams = BaselineSceneFlowParams()
+    max_frame_gap_s: float = param(
+        0.5, 'flow is computed only between consecutive stereo frames closer than this', (0.0, 3600.0)
+    )
+    publish_color: bool = param(True, 'also publish rgb8 views: disparity_color and flow_color')

@@ -1,0 +1,184 @@
+"""A small node framework: params from a dataclass, QoS, counted inputs and outputs, sync.
+
+Every input callback is wrapped so that a bad message is logged with its reason, counted, and
+the node carries on with the next one. Counters (``handled``, ``published``, ``rejected``) are
+per instance and let the in-process replay know when a message has been fully processed.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+import traceback
+from collections import Counter
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import (
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+
+from cog_ros.core.config import SyncParams
+from cog_ros.core.errors import CogError
+from cog_ros.nodes.bagio import msgtype_of
+from cog_ros.nodes.params import declare_params
+from msg_adapters.header import header_stamp_ns
+from msg_adapters.sync import ApproximateTimeSynchronizer, TimeSynchronizer
+
+P = TypeVar('P')
+
+OUTPUT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
+)
+
+
+class CountingPublisher:
+    """A publisher that counts what it sent (the replay waits for the recorder to match it)."""
+
+    def __init__(self, publisher: Publisher, counts: Counter[str]) -> None:
+        self._publisher = publisher
+        self._counts = counts
+
+    @property
+    def topic_name(self) -> str:
+        return self._publisher.topic_name
+
+    def publish(self, msg: Any) -> None:
+        self._publisher.publish(msg)
+        self._counts[self._publisher.topic_name] += 1
+
+    def get_subscription_count(self) -> int:
+        return self._publisher.get_subscription_count()
+
+
+class CogNode(Node):
+    """Base class of the cog_ros nodes; subclasses only wire topics and call the core."""
+
+    def __init__(self, node_name: str, params_cls: type[P], **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self.params: P = declare_params(self, params_cls)
+        self.handled: Counter[str] = Counter()
+        self.published: Counter[str] = Counter()
+        self.rejected: Counter[str] = Counter()
+        self.busy_s = 0.0  # time spent in input callbacks (benchmarks, seconds per frame)
+        self.input_topics: list[str] = []
+        self.output_types: dict[str, str] = {}
+        self.output_publishers: list[CountingPublisher] = []
+
+    # -- wiring ---------------------------------------------------------------------------------
+    def input_qos(self, sync: SyncParams) -> QoSProfile:
+        """Sensor-data QoS (REP 2003) unless ``reliable_inputs`` (bag replay) is set."""
+        if sync.reliable_inputs:
+            return QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=max(sync.queue_size, 10),
+                reliability=ReliabilityPolicy.RELIABLE,
+            )
+        return qos_profile_sensor_data
+
+    def subscribe(
+        self, msg_type: type, topic: str, callback: Callable[[Any], None], qos: QoSProfile
+    ) -> None:
+        resolved = self.resolve_topic_name(topic)
+        self.create_subscription(
+            msg_type, topic, lambda msg: self._guarded(resolved, callback, msg), qos
+        )
+        self.input_topics.append(resolved)
+
+    def advertise(self, msg_type: type, topic: str) -> CountingPublisher:
+        publisher = CountingPublisher(
+            self.create_publisher(msg_type, topic, OUTPUT_QOS), self.published
+        )
+        self.output_types[publisher.topic_name] = msgtype_of(msg_type)
+        self.output_publishers.append(publisher)
+        return publisher
+
+    def synchronizer(
+        self, sync: SyncParams, input_names: list[str], callback: Callable[..., None]
+    ) -> TimeSynchronizer | ApproximateTimeSynchronizer:
+        """A synchronizer whose unmatched, evicted messages are logged and counted."""
+
+        def on_drop(index: int, stamp_ns: int, reason: str) -> None:
+            self.reject(
+                f'unsynchronized_{reason}',
+                f'{input_names[index]} @ {stamp_ns * 1e-9:.3f} s never matched the other inputs '
+                f'({reason}; missing camera_info or stamps further apart than slop_s?)',
+            )
+
+        n_inputs = len(input_names)
+        if sync.exact_sync:
+            return TimeSynchronizer(n_inputs, sync.queue_size, callback, on_drop=on_drop)
+        return ApproximateTimeSynchronizer(
+            n_inputs, sync.queue_size, sync.slop_s, callback, on_drop=on_drop
+        )
+
+    def sync_input(
+        self, synchronizer: TimeSynchronizer | ApproximateTimeSynchronizer, index: int
+    ) -> Callable[[Any], None]:
+        """A subscription callback feeding input ``index`` of ``synchronizer``."""
+
+        def add(msg: Any) -> None:
+            synchronizer.add(index, msg, header_stamp_ns(msg))
+
+        return add
+
+    # -- bookkeeping ----------------------------------------------------------------------------
+    def reject(self, reason: str, detail: str) -> None:
+        """Log and count a dropped input; the node continues."""
+        self.rejected[reason] += 1
+        self.get_logger().warning(
+            f'dropped input ({reason}, {self.rejected[reason]} so far): {detail}',
+            throttle_duration_sec=5.0,
+        )
+
+    def _guarded(self, topic: str, callback: Callable[[Any], None], msg: Any) -> None:
+        started = time.perf_counter()
+        try:
+            callback(msg)
+        except CogError as err:
+            self.reject(type(err).__name__, f'on {topic}: {err}')
+        except Exception:
+            self.rejected['internal_error'] += 1
+            self.get_logger().error(f'internal error on {topic}:\n{traceback.format_exc()}')
+        finally:
+            self.handled[topic] += 1
+            self.busy_s += time.perf_counter() - started
+
+
+def default_params_file(node_name: str) -> Path | None:
+    """``config/<node>.yaml`` from the work tree or the installed share/cog_ros/config."""
+    for candidate in (
+        Path(__file__).resolve().parents[2] / 'config' / f'{node_name}.yaml',
+        Path(sys.prefix) / 'share' / 'cog_ros' / 'config' / f'{node_name}.yaml',
+    ):
+        if candidate.is_file():
+            return candidate
+    return None
+
+
+def run_node(node_factory: Callable[..., Node], node_name: str, args: list[str] | None) -> None:
+    """Console-script main: spin one node with the package's default params file applied first."""
+    argv = list(sys.argv if args is None else args)
+    params_file = default_params_file(node_name)
+    if params_file is not None:
+        # The packaged YAML goes first so that a user's --params-file / -p override it.
+        argv = [argv[0], '--ros-args', '--params-file', str(params_file), *argv[1:]]
+    rclpy.init(args=argv)
+    node = None
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()

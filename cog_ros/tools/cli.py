@@ -1,0 +1,118 @@
+"""The ``cog-ros`` command line: convert, replay, eval, render, synth, demo."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from cog_ros.core.errors import CogError
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _frames(text: str | None) -> list[str] | None:
+    return [f.strip() for f in text.split(',') if f.strip()] if text else None
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog='cog-ros', description=__doc__)
+    sub = parser.add_subparsers(dest='command', required=True)
+
+    convert = sub.add_parser('convert', help='dataset files -> MCAP bag')
+    convert.add_argument('dataset', choices=['sunrgbd', 'kitti'])
+    convert.add_argument('root', type=Path)
+    convert.add_argument('-o', '--out', type=Path, required=True, help='output .mcap')
+    convert.add_argument('--frames', help='comma-separated frame ids (default: all)')
+    convert.add_argument('--calib', type=Path, help='KITTI: calib_cam_to_cam file for frames '
+                         'without one')
+
+    replay = sub.add_parser('replay', help='bag -> real rclpy nodes -> results bag')
+    replay.add_argument('bag', type=Path)
+    replay.add_argument('-o', '--out', type=Path, required=True, help='results .mcap')
+    replay.add_argument('--nodes', required=True, help='comma-separated node names')
+    replay.add_argument('--params', type=Path, help='extra ROS parameter YAML for the nodes')
+    replay.add_argument('--timeout', type=float, default=120.0, help='seconds per message')
+
+    evaluate = sub.add_parser('eval', help='KITTI 2015 scene-flow metrics')
+    evaluate.add_argument('task', choices=['sceneflow'])
+    _add_eval_inputs(evaluate)
+    evaluate.add_argument('--json', type=Path, help='write the metrics here')
+
+    render = sub.add_parser('render', help='PNG pictures of results with error maps')
+    _add_eval_inputs(render)
+    render.add_argument('-o', '--out', type=Path, required=True, help='output folder')
+
+    synth = sub.add_parser('synth', help='procedural data with exact ground truth')
+    synth.add_argument('kind', choices=['stereo-demo'])
+    synth.add_argument('-o', '--out', type=Path, required=True)
+    synth.add_argument('--frames', type=int, default=3)
+    synth.add_argument('--seed', type=int, default=20181205)
+
+    demo = sub.add_parser('demo', help='the end-to-end demo run by `make demo`')
+    demo.add_argument('--out', type=Path, default=Path('out/demo'))
+    demo.add_argument('--data', type=Path, default=REPO.parent / 'shared' / 'data',
+                      help='folder with kitti_scene_flow_2015/ (used when present)')
+    return parser
+
+
+def _add_eval_inputs(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument('--data', type=Path, help='KITTI 2015 root (ground truth files)')
+    parser.add_argument('--frames', help='comma-separated frame ids (default: all)')
+    parser.add_argument('--calib', type=Path, help='calib_cam_to_cam for frames without one')
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument('--results', type=Path, help='results bag from `cog-ros replay`')
+    source.add_argument('--method', choices=['baseline'], help='compute in process')
+
+
+def _safe_environment(out_dir: Path) -> None:
+    from cog_ros.nodes.dds_env import apply_safe_dds_environment
+
+    # Replay's nodes all live in this process: discovery stays inside it.
+    apply_safe_dds_environment(out_dir / 'ros_log', in_process_only=True)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == 'convert':
+            from cog_ros.tools.convert import convert_kitti, convert_sunrgbd
+
+            if args.dataset == 'kitti':
+                written = convert_kitti(args.root, args.out, frames=_frames(args.frames),
+                                        calib=args.calib)
+            else:
+                written = convert_sunrgbd(args.root, args.out, frames=_frames(args.frames))
+            print(f'wrote {len(written)} frame(s) to {args.out}')
+        elif args.command == 'replay':
+            _safe_environment(args.out.parent if args.out.parent != Path() else Path('.'))
+            from cog_ros.tools.run import replay_command
+
+            replay_command(args.bag, args.out, _frames(args.nodes) or [], args.params,
+                           args.timeout)
+        elif args.command in ('eval', 'render'):
+            from cog_ros.tools.run import eval_command, render_command
+
+            if args.command == 'eval':
+                eval_command(args)
+            else:
+                render_command(args)
+        elif args.command == 'synth':
+            from cog_ros.tools.synth import write_stereo_demo_bag
+
+            write_stereo_demo_bag(args.out, n_frames=args.frames, seed=args.seed)
+            print(f'wrote {args.frames} procedural stereo frame(s) to {args.out}')
+        elif args.command == 'demo':
+            _safe_environment(args.out)
+            from cog_ros.tools.demo import run_demo
+
+            run_demo(args.out, args.data)
+    except CogError as err:
+        print(f'cog-ros: error: {err}', file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,173 @@
+"""``cog-ros convert``: SUN RGB-D and KITTI 2015 dataset files -> rosbag2 MCAP bags.
+
+Stamps are synthetic and deterministic: frame i (in the order selected) is stamped
+``(i + 1) * 1 s`` (KITTI's second frame ``_11`` 0.1 s later), so consecutive dataset frames are
+1 s apart and a node never pairs frames from different scenes (see ``max_frame_gap_s``). A
+``/dataset/frame`` std_msgs/String names the dataset frame at its stamp.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from rosbags.typesys import Stores, get_typestore
+from scipy.spatial.transform import Rotation
+from tqdm import tqdm
+
+from cog_ros.core.datasets.kitti import KittiFrame, find_kitti_frames, read_kitti_frame
+from cog_ros.core.datasets.sunrgbd import SunRgbdFrame, find_sunrgbd_frames, read_sunrgbd_frame
+from cog_ros.core.errors import InputError
+from cog_ros.core.synthetic.stereo_scenes import SyntheticStereoScene
+from cog_ros.nodes.bagio import McapWriter
+from msg_adapters.camera_info import pinhole_to_camera_info
+from msg_adapters.flow import flow_to_image
+from msg_adapters.header import make_header
+from msg_adapters.image import array_to_image
+from msg_adapters.imu import gravity_imu
+from msg_adapters.markers import cuboids_to_marker_array, room_to_marker_array
+from msg_adapters.strings import string_msg
+
+SECOND_NS = 1_000_000_000
+KITTI_DT_NS = 100_000_000
+LEFT_FRAME = 'stereo_left_optical_frame'
+RIGHT_FRAME = 'stereo_right_optical_frame'
+COLOR_FRAME = 'camera_color_optical_frame'
+UPRIGHT_FRAME = 'camera_upright'
+
+# KITTI ground truth -> topic (the estimate topics of scene_flow_node carry the same quantities).
+KITTI_GT_TOPICS = {
+    'disp_occ_0': '/ground_truth/disparity',
+    'disp_noc_0': '/ground_truth/disparity_noc',
+    'disp_occ_1': '/ground_truth/disparity_next',
+    'disp_noc_1': '/ground_truth/disparity_next_noc',
+    'flow_occ': '/ground_truth/flow',
+    'flow_noc': '/ground_truth/flow_noc',
+    'obj_map': '/ground_truth/obj_map',
+}
+
+
+def frame_stamp_ns(index: int) -> int:
+    return (index + 1) * SECOND_NS
+
+
+def select_frames(available: Sequence[str], wanted: Sequence[str] | None) -> list[str]:
+    """The requested frames in the given order (all when ``wanted`` is None)."""
+    if not wanted:
+        return list(available)
+    missing = [w for w in wanted if w not in available]
+    if missing:
+        raise InputError(f'frames {missing} not found; available: {list(available)}')
+    return list(wanted)
+
+
+def write_stereo_frame(
+    writer: McapWriter, frame: KittiFrame | SyntheticStereoScene, name: str, stamp_ns: int
+) -> None:
+    """One scene-flow frame (two stereo pairs + ground truth) in the KITTI bag layout."""
+    writer.write('/dataset/frame', string_msg(name), stamp_ns)
+    pairs = [(stamp_ns, frame.left_0, frame.right_0)]
+    if frame.left_1 is not None and frame.right_1 is not None:
+        pairs.append((stamp_ns + KITTI_DT_NS, frame.left_1, frame.right_1))
+    for t, left, right in pairs:
+        for side, image, camera, frame_id in (
+            ('left', left, frame.stereo.left, LEFT_FRAME),
+            ('right', right, frame.stereo.right, RIGHT_FRAME),
+        ):
+            header = make_header(t, frame_id)
+            writer.write(f'/stereo/{side}/image_rect', array_to_image(image, 'rgb8', header=header), t)
+            writer.write(
+                f'/stereo/{side}/camera_info', pinhole_to_camera_info(camera, header=header), t
+            )
+    header = make_header(stamp_ns, LEFT_FRAME)
+    for key, topic in KITTI_GT_TOPICS.items():
+        value = frame.ground_truth.get(key)
+        if value is None:
+            continue
+        if key.startswith('flow'):
+            msg = flow_to_image(value.astype(np.float32), header=header)
+        elif key == 'obj_map':
+            msg = array_to_image(value.astype(np.uint8), 'mono8', header=header)
+        else:
+            msg = array_to_image(value.astype(np.float32), '32FC1', header=header)
+        writer.write(topic, msg, stamp_ns)
+
+
+def convert_kitti(
+    root: Path, out: Path, *, frames: Sequence[str] | None = None, calib: Path | None = None,
+    progress: bool = True,
+) -> list[str]:
+    """Write KITTI 2015 scene-flow frames to ``out`` (.mcap); returns the frame ids written."""
+    selected = select_frames(find_kitti_frames(root), frames)
+    if not selected:
+        raise InputError(f'no KITTI frames (image_2/*_10.png + image_3) found under {root}')
+    with McapWriter(out) as writer:
+        for index, frame_id in enumerate(tqdm(selected, desc='kitti', disable=not progress)):
+            frame = read_kitti_frame(root, frame_id, calib_fallback=calib)
+            write_stereo_frame(writer, frame, frame_id, frame_stamp_ns(index))
+    return selected
+
+
+def _tf_static_raw(r_tilt: np.ndarray, stamp_ns: int) -> bytes:
+    """A tf2_msgs/TFMessage camera_upright -> camera_color_optical_frame (rosbags types:
+    tf2_msgs has no rclpy wheel, but bags and RViz understand it)."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = store.types
+    rotation = r_tilt @ UPRIGHT_FROM_OPTICAL
+    x, y, z, w = Rotation.from_matrix(rotation).as_quat()
+    stamp = types['builtin_interfaces/msg/Time'](sec=stamp_ns // SECOND_NS,
+                                                   nanosec=stamp_ns % SECOND_NS)
+    transform = types['geometry_msgs/msg/TransformStamped'](
+        header=types['std_msgs/msg/Header'](stamp=stamp, frame_id=UPRIGHT_FRAME),
+        child_frame_id=COLOR_FRAME,
+        transform=types['geometry_msgs/msg/Transform'](
+            translation=types['geometry_msgs/msg/Vector3'](x=0.0, y=0.0, z=0.0),
+            rotation=types['geometry_msgs/msg/Quaternion'](x=x, y=y, z=z, w=w),
+        ),
+    )
+    message = types['tf2_msgs/msg/TFMessage'](transforms=[transform])
+    return bytes(store.serialize_cdr(message, 'tf2_msgs/msg/TFMessage'))
+
+
+# Optical (x right, y down, z forward) -> SUN RGB-D upright before tilt: (x, z, -y).
+UPRIGHT_FROM_OPTICAL = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
+
+
+def _write_sunrgbd_frame(writer: McapWriter, frame: SunRgbdFrame, stamp_ns: int) -> None:
+    header = make_header(stamp_ns, COLOR_FRAME)
+    writer.write('/dataset/frame', string_msg(frame.name), stamp_ns)
+    writer.write('/camera/color/image_raw', array_to_image(frame.rgb, 'rgb8', header=header),
+                 stamp_ns)
+    writer.write('/camera/depth/image_raw',
+                 array_to_image(frame.depth_mm, '16UC1', header=header), stamp_ns)
+    info = pinhole_to_camera_info(frame.camera, header=header)
+    writer.write('/camera/color/camera_info', info, stamp_ns)
+    writer.write('/camera/depth/camera_info', info, stamp_ns)
+    writer.write('/camera/imu', gravity_imu(frame.r_tilt @ UPRIGHT_FROM_OPTICAL, header=header),
+                 stamp_ns)
+    writer.write_raw('/tf_static', 'tf2_msgs/msg/TFMessage', stamp_ns,
+                     _tf_static_raw(frame.r_tilt, stamp_ns))
+    upright = make_header(stamp_ns, UPRIGHT_FRAME)
+    writer.write('/ground_truth/cuboids', cuboids_to_marker_array(frame.objects, header=upright),
+                 stamp_ns)
+    if frame.layout is not None:
+        writer.write('/ground_truth/layout', room_to_marker_array(frame.layout, header=upright),
+                     stamp_ns)
+
+
+def convert_sunrgbd(
+    root: Path, out: Path, *, frames: Sequence[str] | None = None, progress: bool = True,
+) -> list[str]:
+    """Write SUN RGB-D raw frames found under ``root`` to ``out`` (.mcap)."""
+    folders = {folder.relative_to(root).as_posix() or folder.name: folder
+               for folder in find_sunrgbd_frames(root)}
+    by_name = {name.split('/')[-1]: name for name in folders}
+    wanted = None if not frames else [by_name.get(f, f) for f in frames]
+    selected = select_frames(list(folders), wanted)
+    if not selected:
+        raise InputError(f'no SUN RGB-D frame folders (image/, depth/, intrinsics.txt) under {root}')
+    with McapWriter(out) as writer:
+        for index, name in enumerate(tqdm(selected, desc='sunrgbd', disable=not progress)):
+            _write_sunrgbd_frame(writer, read_sunrgbd_frame(folders[name]), frame_stamp_ns(index))
+    return selected

@@ -1,0 +1,125 @@
+"""Scene-flow evaluation inputs: ground truth from KITTI files or a bag, estimates from a results
+bag (what the nodes published) or computed in process with the baseline core."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
+from cog_ros.core.errors import InputError
+from cog_ros.core.metrics.kitti import SceneFlowEstimate, SceneFlowGroundTruth
+from cog_ros.core.scene_flow.baseline import compute_disparity, estimate_baseline_scene_flow
+from cog_ros.core.scene_flow.params import BaselineSceneFlowParams
+from cog_ros.nodes.bagio import read_raw_messages
+from cog_ros.tools.convert import KITTI_GT_TOPICS, select_frames
+from msg_adapters.disparity import disparity_msg_to_array
+from msg_adapters.flow import image_to_flow
+from msg_adapters.header import header_stamp_ns
+from msg_adapters.image import image_to_array
+from msg_adapters.rgb import image_to_rgb
+
+STATS_TOPIC = '/replay/stats'
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class EvalFrame:
+    name: str
+    ground_truth: SceneFlowGroundTruth
+    estimate: SceneFlowEstimate
+    left_image: np.ndarray | None = None
+
+
+def ground_truth_from_maps(maps: dict[str, np.ndarray]) -> SceneFlowGroundTruth:
+    if 'disp_occ_0' not in maps:
+        raise InputError(f'ground truth needs disp_occ_0, have {sorted(maps)}')
+    return SceneFlowGroundTruth(**maps)
+
+
+def _frame_names(bag: Path) -> dict[int, str]:
+    return {m.log_time_ns: m.decode().data for m in read_raw_messages(bag, ['/dataset/frame'])}
+
+
+def ground_truth_from_bag(bag: Path) -> dict[str, SceneFlowGroundTruth]:
+    """GT maps of every ``/dataset/frame`` of a converted (or results) bag."""
+    names = _frame_names(bag)
+    topic_key = {topic: key for key, topic in KITTI_GT_TOPICS.items()}
+    maps: dict[str, dict[str, np.ndarray]] = {name: {} for name in names.values()}
+    for message in read_raw_messages(bag, list(topic_key)):
+        msg = message.decode()
+        name = names.get(header_stamp_ns(msg))
+        if name is None:
+            continue
+        key = topic_key[message.topic]
+        maps[name][key] = image_to_flow(msg) if key.startswith('flow') else image_to_array(msg)
+    return {name: ground_truth_from_maps(m) for name, m in maps.items() if m}
+
+
+def estimates_from_results_bag(
+    bag: Path, *, namespace: str = '/stereo'
+) -> tuple[dict[str, SceneFlowEstimate], float | None]:
+    """What scene_flow_node published, per dataset frame, and its seconds per frame if known."""
+    names = _frame_names(bag)
+    if not names:
+        raise InputError(f'{bag}: no /dataset/frame messages; was it made by cog-ros convert/replay?')
+    fields: dict[str, dict[str, np.ndarray]] = {name: {} for name in names.values()}
+    topics = {f'{namespace}/disparity': 'disparity_0', f'{namespace}/disparity_next': 'disparity_1',
+              f'{namespace}/flow': 'flow'}
+    seconds = None
+    for message in read_raw_messages(bag, [*topics, STATS_TOPIC]):
+        msg = message.decode()
+        if message.topic == STATS_TOPIC:
+            stats = json.loads(msg.data)
+            seconds = stats.get('seconds_per_frame')
+            continue
+        name = names.get(header_stamp_ns(msg))
+        if name is None:
+            continue
+        key = topics[message.topic]
+        fields[name][key] = (image_to_flow(msg) if key == 'flow'
+                             else disparity_msg_to_array(msg).disparity_px)
+    estimates = {n: SceneFlowEstimate(**f) for n, f in fields.items() if 'disparity_0' in f}
+    return estimates, seconds
+
+
+def left_images_from_bag(bag: Path, *, namespace: str = '/stereo') -> dict[str, np.ndarray]:
+    """The reference left image of every dataset frame in a bag."""
+    names = _frame_names(bag)
+    images = {}
+    for message in read_raw_messages(bag, [f'{namespace}/left/image_rect']):
+        msg = message.decode()
+        name = names.get(header_stamp_ns(msg))
+        if name is not None:
+            images[name] = image_to_rgb(msg)
+    return images
+
+
+def baseline_frames(
+    root: Path, frames: Sequence[str] | None, *, params: BaselineSceneFlowParams,
+    calib: Path | None = None,
+) -> Iterator[tuple[EvalFrame, float]]:
+    """Run the baseline in process on KITTI frames; yields each frame and its compute seconds."""
+    for frame_id in select_frames(find_kitti_frames(root), frames):
+        frame = read_kitti_frame(root, frame_id, calib_fallback=calib)
+        started = time.perf_counter()
+        if frame.left_1 is None or frame.right_1 is None:
+            from_core = estimate_stereo_only(frame.left_0, frame.right_0, params)
+        else:
+            result = estimate_baseline_scene_flow(
+                frame.left_0, frame.right_0, frame.left_1, frame.right_1, params=params
+            )
+            from_core = SceneFlowEstimate(result.disparity_0, result.disparity_1_ref, result.flow)
+        seconds = time.perf_counter() - started
+        yield EvalFrame(frame_id, ground_truth_from_maps(frame.ground_truth), from_core,
+                        frame.left_0), seconds
+
+
+def estimate_stereo_only(
+    left: np.ndarray, right: np.ndarray, params: BaselineSceneFlowParams
+) -> SceneFlowEstimate:
+    return SceneFlowEstimate(compute_disparity(left, right, params=params.stereo))

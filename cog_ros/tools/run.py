@@ -1,0 +1,97 @@
+"""The replay, eval and render commands (shared by the CLI and the demo)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from statistics import median
+
+import numpy as np
+
+from cog_ros.core.datasets.kitti import read_kitti_frame
+from cog_ros.core.errors import InputError
+from cog_ros.core.metrics.kitti import evaluate_scene_flow, format_table
+from cog_ros.core.render import result_panel, save_png
+from cog_ros.core.scene_flow.params import BaselineSceneFlowParams
+from cog_ros.nodes.replay import replay_bag
+from cog_ros.tools.evaluate import (
+    EvalFrame,
+    baseline_frames,
+    estimates_from_results_bag,
+    ground_truth_from_bag,
+    ground_truth_from_maps,
+    left_images_from_bag,
+)
+
+
+def replay_command(bag: Path, out: Path, nodes: list[str], params: Path | None,
+                   timeout_s: float) -> None:
+    report = replay_bag(bag, out, nodes, params_file=params, timeout_s=timeout_s)
+    print(f'replayed {report.messages_in} messages in {report.seconds:.1f} s '
+          f'({report.passthrough} copied through); outputs: {dict(report.messages_out)}')
+    for node, rejected in report.rejected.items():
+        if rejected:
+            print(f'  {node} dropped inputs: {dict(rejected)}')
+    print(f'results: {out}')
+
+
+def collect_frames(args: argparse.Namespace) -> tuple[list[EvalFrame], float | None]:
+    """Ground truth + estimates for the eval/render commands."""
+    frames = [f.strip() for f in args.frames.split(',')] if args.frames else None
+    if args.method == 'baseline':
+        if args.data is None:
+            raise InputError('--method baseline needs --data KITTI_ROOT')
+        pairs = list(baseline_frames(args.data, frames, params=BaselineSceneFlowParams(),
+                                     calib=args.calib))
+        return [f for f, _ in pairs], median(s for _, s in pairs) if pairs else None
+    estimates, seconds = estimates_from_results_bag(args.results)
+    if args.data is not None:
+        names = frames or sorted(estimates)
+        result = []
+        for name in names:
+            frame = read_kitti_frame(args.data, name, calib_fallback=args.calib)
+            if name not in estimates:
+                raise InputError(f'{args.results}: no estimate for frame {name}')
+            result.append(EvalFrame(name, ground_truth_from_maps(frame.ground_truth),
+                                    estimates[name], frame.left_0))
+        return result, seconds
+    truths = ground_truth_from_bag(args.results)
+    images = left_images_from_bag(args.results)
+    names = frames or sorted(estimates)
+    missing = [n for n in names if n not in truths or n not in estimates]
+    if missing:
+        raise InputError(f'{args.results}: no ground truth or estimate for frames {missing}')
+    return [EvalFrame(n, truths[n], estimates[n], images.get(n)) for n in names], seconds
+
+
+def eval_command(args: argparse.Namespace) -> dict:
+    frames, seconds = collect_frames(args)
+    report = evaluate_scene_flow([(f.name, f.ground_truth, f.estimate) for f in frames])
+    print(format_table(report))
+    if seconds is not None:
+        print(f'seconds per frame (median): {seconds:.3f}')
+    result = report.to_json_dict(seconds if seconds is not None else float('nan'))
+    if args.json is not None:
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(result, indent=2))
+        print(f'metrics: {args.json}')
+    return result
+
+
+def render_command(args: argparse.Namespace) -> list[Path]:
+    frames, _ = collect_frames(args)
+    args.out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for frame in frames:
+        gt, est = frame.ground_truth, frame.estimate
+        image = frame.left_image
+        if image is None:
+            image = np.zeros((*gt.disp_occ_0.shape, 3), dtype=np.uint8)
+        panel = result_panel(image, disparity_px=est.disparity_0, disparity_gt_px=gt.disp_occ_0,
+                             flow_px=est.flow, flow_gt_px=gt.flow_occ)
+        path = args.out / f'{frame.name}.png'
+        save_png(path, panel)
+        written.append(path)
+    print(f'pictures: {", ".join(str(p) for p in written)}')
+    return written
