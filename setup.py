@@ -9,7 +9,7 @@ PACKAGE = 'cog_ros'
 setup(
     name=PACKAGE,
     version='0.1.0',
-    description='3D scene understanding (COG cuboids, Manhattan layout, cascaded scene flow) for ROS 2',
+    description='3D scene understanding (COG cuboids, room layout, scene flow) for ROS 2',
     packages=find_packages(include=['cog_ros', 'cog_ros.*', 'msg_adapters', 'msg_adapters.*']),
     package_data={'cog_ros': ['py.typed'], 'msg_adapters': ['py.typed']},
     data_files=[

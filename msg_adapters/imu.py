@@ -16,7 +16,10 @@ STANDARD_GRAVITY_MPS2 = 9.80665
 
 
 def gravity_imu(
-    r_world_camera: np.ndarray, *, header: Any | None = None, frame_id: str = '',
+    r_world_camera: np.ndarray,
+    *,
+    header: Any | None = None,
+    frame_id: str = '',
     stamp_ns: int = 0,
 ) -> Imu:
     """An Imu message at rest for a camera whose orientation in a z-up world is ``r_world_camera``.

@@ -3,7 +3,7 @@
 Conventions follow sensor_msgs/CameraInfo: ``k`` is the 3x3 intrinsic matrix of the raw image,
 ``p`` the 3x4 projection of the rectified image, ``r`` the rectification rotation, ``d`` the
 distortion coefficients. Frames are optical: x right, y down, z forward, metres. For a horizontal
-stereo pair the right camera has ``p[0, 3] = -fx * baseline_m`` and the left camera ``p[0, 3] = 0``.
+stereo pair the right camera has ``p[0, 3] = -fx * baseline_m``, the left one ``p[0, 3] = 0``.
 """
 
 from __future__ import annotations
@@ -47,9 +47,7 @@ class PinholeCamera:
 
     def __post_init__(self) -> None:
         if self.width_px <= 0 or self.height_px <= 0:
-            raise InputError(
-                f'camera size must be positive, got {self.width_px}x{self.height_px}'
-            )
+            raise InputError(f'camera size must be positive, got {self.width_px}x{self.height_px}')
         object.__setattr__(self, 'k', _as_matrix('k', self.k, (3, 3)))
         object.__setattr__(self, 'p', _as_matrix('p', self.p, (3, 4)))
         object.__setattr__(self, 'r', _as_matrix('r', self.r, (3, 3)))
@@ -117,7 +115,10 @@ class StereoCamera:
     right: PinholeCamera
 
     def __post_init__(self) -> None:
-        if (self.left.width_px, self.left.height_px) != (self.right.width_px, self.right.height_px):
+        if (self.left.width_px, self.left.height_px) != (
+            self.right.width_px,
+            self.right.height_px,
+        ):
             raise InputError(
                 'stereo cameras must have the same size, got '
                 f'{self.left.width_px}x{self.left.height_px} and '
@@ -146,7 +147,12 @@ class StereoCamera:
 
     @classmethod
     def from_focal_baseline(
-        cls, focal_px: float, baseline_m: float, cx: float, cy: float, width_px: int,
+        cls,
+        focal_px: float,
+        baseline_m: float,
+        cx: float,
+        cy: float,
+        width_px: int,
         height_px: int,
     ) -> StereoCamera:
         """An ideal rectified pair with square pixels."""

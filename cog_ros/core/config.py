@@ -99,7 +99,9 @@ def _coerce(value: Any, annotation: Any, where: str) -> Any:
     if leaf is str and isinstance(value, str):
         return value
     hint = ' (write floats with a decimal point, e.g. 1.0)' if leaf is float else ''
-    raise ConfigError(f'{where}: expected {leaf.__name__}, got {type(value).__name__} {value!r}{hint}')
+    raise ConfigError(
+        f'{where}: expected {leaf.__name__}, got {type(value).__name__} {value!r}{hint}'
+    )
 
 
 def from_mapping(cls: type[P], mapping: Mapping[str, Any], *, where: str = '') -> P:
@@ -159,7 +161,9 @@ def read_ros_params_yaml(path: Path, node_name: str) -> dict[str, Any]:
     except (OSError, yaml.YAMLError) as err:
         raise ConfigError(f'{path}: cannot read parameter YAML: {err}') from None
     if not isinstance(document, dict):
-        raise ConfigError(f'{path}: expected a mapping of node names, got {type(document).__name__}')
+        raise ConfigError(
+            f'{path}: expected a mapping of node names, got {type(document).__name__}'
+        )
     merged: dict[str, Any] = {}
     found = False
     for key in ('/**', node_name, '/' + node_name):

@@ -29,9 +29,7 @@ class ConfigError(InputError):
 
 def check_shape(name: str, array: np.ndarray, dims: Sequence[int | None]) -> None:
     """Raise ShapeError unless ``array.shape`` matches ``dims`` (None = any size)."""
-    if array.ndim != len(dims) or any(
-        d is not None and d != s for d, s in zip(dims, array.shape)
-    ):
+    if array.ndim != len(dims) or any(d is not None and d != s for d, s in zip(dims, array.shape)):
         expected = tuple('*' if d is None else d for d in dims)
         raise ShapeError(f'{name}: expected shape {expected}, got {tuple(array.shape)}')
 

@@ -62,24 +62,28 @@ def flow_to_color(flow: np.ndarray, *, max_flow_px: float | None = None) -> np.n
         max_flow_px = robust_max_flow_px(flow)
     elif not max_flow_px > 0:
         raise InputError(f'max_flow_px must be positive, got {max_flow_px}')
-    u = flow[..., 0].astype(np.float64)
-    v = flow[..., 1].astype(np.float64)
+    u = flow[..., 0].astype(np.float32)
+    v = flow[..., 1].astype(np.float32)
     known = np.isfinite(u) & np.isfinite(v)
-    u, v = np.where(known, u, 0.0), np.where(known, v, 0.0)
-    radius = np.hypot(u, v) / max_flow_px
+    u[~known] = 0
+    v[~known] = 0
+    radius = (np.hypot(u, v) / np.float32(max_flow_px))[..., None]
 
-    wheel = color_wheel()
+    wheel = color_wheel().astype(np.float32)
     n = len(wheel)
-    # Position on the wheel: 0 (red) for flow pointing right, increasing clockwise on screen.
-    position = (np.arctan2(-v, -u) / np.pi + 1) / 2 * n % n
-    lower = np.floor(position).astype(np.intp) % n
-    frac = (position - np.floor(position))[..., None]
-    hue = (1 - frac) * wheel[lower] + frac * wheel[(lower + 1) % n]
+    # Position on the wheel in [0, n]: 0 (red) for flow pointing right, increasing clockwise on
+    # screen (v points down).
+    position = np.arctan2(-v, -u) * np.float32(n / (2 * np.pi)) + np.float32(n / 2)
+    lower = position.astype(np.intp)
+    frac = (position - lower)[..., None]
+    lower %= n
+    low_colour = wheel[lower]
+    hue = low_colour + frac * (wheel[(lower + 1) % n] - low_colour)
 
-    r = radius[..., None]
-    colour = np.where(r <= 1, 1 - r * (1 - hue), hue * _OVERFLOW_DIM)
-    colour = np.where(known[..., None], colour, 0.0)
-    return np.rint(colour * 255).astype(np.uint8)
+    colour = np.where(radius <= 1, 1 - radius * (1 - hue), hue * np.float32(_OVERFLOW_DIM))
+    colour *= known[..., None]
+    np.clip(colour, 0, 1, out=colour)
+    return (colour * 255 + 0.5).astype(np.uint8)
 
 
 def flow_color_legend(size_px: int = 151) -> np.ndarray:

@@ -84,7 +84,11 @@ class Cuboid:
 
     @classmethod
     def from_floor_polygon(
-        cls, category: str, corners_xy: np.ndarray, z_min_m: float, z_max_m: float,
+        cls,
+        category: str,
+        corners_xy: np.ndarray,
+        z_min_m: float,
+        z_max_m: float,
         score: float = 1.0,
     ) -> Cuboid:
         """Build from four floor-plane corners in order (SUN RGB-D annotation polygons)."""

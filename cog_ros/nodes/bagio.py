@@ -79,7 +79,9 @@ class McapWriter:
         self.write_raw(topic, msgtype_of(msg), stamp_ns, serialize_message(msg))
 
     def __exit__(
-        self, exc_type: type[BaseException] | None, exc: BaseException | None,
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
         tb: TracebackType | None,
     ) -> None:
         assert self._writer is not None and self._tmpdir is not None

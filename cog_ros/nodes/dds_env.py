@@ -23,7 +23,7 @@ PROFILE_NAME = 'fastdds_localhost.xml'
 
 
 def fastdds_profile_path() -> Path:
-    """The FastDDS loopback profile: the work tree's config/ or the installed share/cog_ros/config."""
+    """The FastDDS loopback profile, from the work tree's or the installed config folder."""
     candidates = [
         Path(__file__).resolve().parents[2] / 'config' / PROFILE_NAME,
         Path(sys.prefix) / 'share' / 'cog_ros' / 'config' / PROFILE_NAME,
@@ -34,7 +34,9 @@ def fastdds_profile_path() -> Path:
     raise FileNotFoundError(f'{PROFILE_NAME} not found in {[str(c) for c in candidates]}')
 
 
-def safe_dds_variables(log_dir: Path, domain_id: int, *, in_process_only: bool = False) -> dict[str, str]:
+def safe_dds_variables(
+    log_dir: Path, domain_id: int, *, in_process_only: bool = False
+) -> dict[str, str]:
     """The variables to set (the leaky ones must additionally be unset).
 
     ``in_process_only`` (used by replay, whose nodes all live in one process) turns automatic
@@ -54,7 +56,10 @@ def safe_dds_variables(log_dir: Path, domain_id: int, *, in_process_only: bool =
 
 
 def apply_safe_dds_environment(
-    log_dir: Path, *, domain_id: int | None = None, in_process_only: bool = False,
+    log_dir: Path,
+    *,
+    domain_id: int | None = None,
+    in_process_only: bool = False,
     environ: MutableMapping[str, str] = os.environ,
 ) -> None:
     """Make ``environ`` (the process environment by default) DDS-safe, in place.
@@ -71,8 +76,11 @@ def apply_safe_dds_environment(
 
 def unsafe_dds_settings(environ: Mapping[str, str] = os.environ) -> list[str]:
     """Human-readable reasons why ``environ`` is not DDS-safe (empty when it is)."""
-    problems = [f'{key} is set (it makes FastDDS send off-host)' for key in LEAKY_VARIABLES
-                if key in environ]
+    problems = [
+        f'{key} is set (it makes FastDDS send off-host)'
+        for key in LEAKY_VARIABLES
+        if key in environ
+    ]
     discovery = environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
     if discovery == 'OFF':
         if 'ROS_LOCALHOST_ONLY' in environ:

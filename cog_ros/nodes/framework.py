@@ -78,7 +78,8 @@ class CogNode(Node):
         """Sensor-data QoS (REP 2003) unless ``reliable_inputs`` (bag replay) is set."""
         if sync.reliable_inputs:
             return QoSProfile(
-                history=HistoryPolicy.KEEP_LAST, depth=max(sync.queue_size, 10),
+                history=HistoryPolicy.KEEP_LAST,
+                depth=max(sync.queue_size, 10),
                 reliability=ReliabilityPolicy.RELIABLE,
             )
         return qos_profile_sensor_data

@@ -47,9 +47,7 @@ class ReplayReport:
     seconds: float = 0.0
 
 
-def _make_nodes(
-    names: Sequence[str], context: Context, params_file: Path | None
-) -> list[CogNode]:
+def _make_nodes(names: Sequence[str], context: Context, params_file: Path | None) -> list[CogNode]:
     nodes = []
     for name in names:
         entry = NODES.get(name)
@@ -57,10 +55,14 @@ def _make_nodes(
             raise ReplayError(f'unknown node {name!r}; available: {sorted(NODES)}')
         files = [f for f in (default_params_file(name), params_file) if f is not None]
         cli_args = ['--ros-args'] + [a for f in files for a in ('--params-file', str(f))]
-        nodes.append(entry.factory(
-            context=context, namespace=entry.replay_namespace, cli_args=cli_args,
-            parameter_overrides=[Parameter('sync.reliable_inputs', value=True)],
-        ))
+        nodes.append(
+            entry.factory(
+                context=context,
+                namespace=entry.replay_namespace,
+                cli_args=cli_args,
+                parameter_overrides=[Parameter('sync.reliable_inputs', value=True)],
+            )
+        )
     return nodes
 
 
@@ -75,8 +77,13 @@ def _spin_until(
 
 
 def replay_bag(
-    in_bag: Path, out_bag: Path, node_names: Sequence[str], *, params_file: Path | None = None,
-    timeout_s: float = 60.0, progress: bool = True,
+    in_bag: Path,
+    out_bag: Path,
+    node_names: Sequence[str],
+    *,
+    params_file: Path | None = None,
+    timeout_s: float = 60.0,
+    progress: bool = True,
 ) -> ReplayReport:
     """Run ``node_names`` over ``in_bag`` and record their outputs into ``out_bag`` (.mcap)."""
     report = ReplayReport()
@@ -93,7 +100,8 @@ def replay_bag(
         consumers = {t: [n for n in nodes if t in n.input_topics] for t in topics}
         publishers = {
             t: io.create_publisher(message_class(msgtype), t, _QOS)
-            for t, (msgtype, _) in topics.items() if consumers[t]
+            for t, (msgtype, _) in topics.items()
+            if consumers[t]
         }
         received: Counter[str] = Counter()
         with McapWriter(out_bag) as writer:
@@ -103,6 +111,7 @@ def replay_bag(
                 def record(raw: bytes) -> None:
                     writer.write_raw(topic, msgtype, current_time[0], raw)
                     received[topic] += 1
+
                 return record
 
             for node in nodes:
@@ -112,15 +121,26 @@ def replay_bag(
                     )
             _spin_until(
                 executor,
-                lambda: all(p.get_subscription_count() >= len(consumers[t])
-                            for t, p in publishers.items())
-                and all(p.get_subscription_count() >= 1
-                        for n in nodes for p in n.output_publishers),
-                timeout_s, 'publishers and subscribers to match',
+                lambda: (
+                    all(
+                        p.get_subscription_count() >= len(consumers[t])
+                        for t, p in publishers.items()
+                    )
+                    and all(
+                        p.get_subscription_count() >= 1 for n in nodes for p in n.output_publishers
+                    )
+                ),
+                timeout_s,
+                'publishers and subscribers to match',
             )
             total = sum(count for _, count in topics.values())
-            for message in tqdm(read_raw_messages(in_bag), total=total, desc='replay',
-                                unit='msg', disable=not progress):
+            for message in tqdm(
+                read_raw_messages(in_bag),
+                total=total,
+                desc='replay',
+                unit='msg',
+                disable=not progress,
+            ):
                 report.messages_in += 1
                 current_time[0] = message.log_time_ns
                 writer.write_raw(message.topic, message.msgtype, message.log_time_ns, message.raw)
@@ -135,18 +155,27 @@ def replay_bag(
                     lambda topic=topic, expected=expected: all(
                         n.handled[topic] >= count for n, count in expected
                     ),
-                    timeout_s, f'the nodes to handle {topic} @ {message.log_time_ns}',
+                    timeout_s,
+                    f'the nodes to handle {topic} @ {message.log_time_ns}',
                 )
                 _spin_until(
                     executor,
-                    lambda: all(received[t] >= n.published[t] for n in nodes
-                                for t in n.output_types),
-                    timeout_s, 'node outputs to reach the recorder',
+                    lambda: all(
+                        received[t] >= n.published[t] for n in nodes for t in n.output_types
+                    ),
+                    timeout_s,
+                    'node outputs to reach the recorder',
                 )
             frames = topics.get('/dataset/frame', ('', 0))[1]
             stats = {
-                'nodes': {n.get_name(): {'busy_s': n.busy_s, 'handled': dict(n.handled),
-                                         'rejected': dict(n.rejected)} for n in nodes},
+                'nodes': {
+                    n.get_name(): {
+                        'busy_s': n.busy_s,
+                        'handled': dict(n.handled),
+                        'rejected': dict(n.rejected),
+                    }
+                    for n in nodes
+                },
                 'dataset_frames': frames,
                 'seconds_per_frame': (sum(n.busy_s for n in nodes) / frames) if frames else None,
             }

@@ -61,8 +61,12 @@ class SceneFlowNode(CogNode):
         if params.publish_color:
             self._pub_disparity_color = self.advertise(Image, 'disparity_color')
             self._pub_flow_color = self.advertise(Image, 'flow_color')
-        inputs = [(Image, 'left/image_rect'), (Image, 'right/image_rect'),
-                  (CameraInfo, 'left/camera_info'), (CameraInfo, 'right/camera_info')]
+        inputs = [
+            (Image, 'left/image_rect'),
+            (Image, 'right/image_rect'),
+            (CameraInfo, 'left/camera_info'),
+            (CameraInfo, 'right/camera_info'),
+        ]
         self._sync = self.synchronizer(params.sync, [t for _, t in inputs], self._on_stereo)
         qos = self.input_qos(params.sync)
         for index, (msg_type, topic) in enumerate(inputs):
@@ -84,9 +88,9 @@ class SceneFlowNode(CogNode):
         disparity = compute_disparity(left, right, params=params.algorithm.stereo)
         self._publish_disparity(self._pub_disparity, disparity, stereo, left_msg.header)
         if params.publish_color:
-            self._pub_disparity_color.publish(array_to_image(
-                disparity_to_color(disparity), 'rgb8', header=left_msg.header
-            ))
+            self._pub_disparity_color.publish(
+                array_to_image(disparity_to_color(disparity), 'rgb8', header=left_msg.header)
+            )
         current = _StereoFrame(left_msg.header, left, right, disparity, stereo)
         previous, self._previous = self._previous, current
         if previous is None:
@@ -95,14 +99,20 @@ class SceneFlowNode(CogNode):
         if not 0.0 < gap_s <= params.max_frame_gap_s:
             self.get_logger().info(
                 f'no flow between frames {gap_s:.3f} s apart (max_frame_gap_s='
-                f'{params.max_frame_gap_s}); starting a new sequence', throttle_duration_sec=5.0,
+                f'{params.max_frame_gap_s}); starting a new sequence',
+                throttle_duration_sec=5.0,
             )
             return
         if previous.left.shape != left.shape:
             raise InputError(f'image size changed from {previous.left.shape} to {left.shape}')
         result = estimate_baseline_scene_flow(
-            previous.left, previous.right, left, right, params=params.algorithm,
-            disparity_0=previous.disparity, disparity_1=disparity,
+            previous.left,
+            previous.right,
+            left,
+            right,
+            params=params.algorithm,
+            disparity_0=previous.disparity,
+            disparity_1=disparity,
         )
         self._pub_flow.publish(flow_to_image(result.flow, header=previous.header))
         if params.publish_color:
@@ -115,11 +125,15 @@ class SceneFlowNode(CogNode):
         self, publisher: Any, disparity: np.ndarray, stereo: StereoCamera, header: Any
     ) -> None:
         stereo_params = self.params.algorithm.stereo
-        publisher.publish(disparity_to_msg(
-            disparity, stereo, header=header,
-            min_disparity_px=float(stereo_params.min_disparity_px),
-            max_disparity_px=float(stereo_params.max_disparity_px),
-        ))
+        publisher.publish(
+            disparity_to_msg(
+                disparity,
+                stereo,
+                header=header,
+                min_disparity_px=float(stereo_params.min_disparity_px),
+                max_disparity_px=float(stereo_params.max_disparity_px),
+            )
+        )
 
 
 def main(args: list[str] | None = None) -> None:

@@ -25,8 +25,9 @@ def _parser() -> argparse.ArgumentParser:
     convert.add_argument('root', type=Path)
     convert.add_argument('-o', '--out', type=Path, required=True, help='output .mcap')
     convert.add_argument('--frames', help='comma-separated frame ids (default: all)')
-    convert.add_argument('--calib', type=Path, help='KITTI: calib_cam_to_cam file for frames '
-                         'without one')
+    convert.add_argument(
+        '--calib', type=Path, help='KITTI: calib_cam_to_cam file for frames without one'
+    )
 
     replay = sub.add_parser('replay', help='bag -> real rclpy nodes -> results bag')
     replay.add_argument('bag', type=Path)
@@ -52,8 +53,12 @@ def _parser() -> argparse.ArgumentParser:
 
     demo = sub.add_parser('demo', help='the end-to-end demo run by `make demo`')
     demo.add_argument('--out', type=Path, default=Path('out/demo'))
-    demo.add_argument('--data', type=Path, default=REPO.parent / 'shared' / 'data',
-                      help='folder with kitti_scene_flow_2015/ (used when present)')
+    demo.add_argument(
+        '--data',
+        type=Path,
+        default=REPO.parent / 'shared' / 'data',
+        help='folder with kitti_scene_flow_2015/ (used when present)',
+    )
     return parser
 
 
@@ -80,8 +85,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             from cog_ros.tools.convert import convert_kitti, convert_sunrgbd
 
             if args.dataset == 'kitti':
-                written = convert_kitti(args.root, args.out, frames=_frames(args.frames),
-                                        calib=args.calib)
+                written = convert_kitti(
+                    args.root, args.out, frames=_frames(args.frames), calib=args.calib
+                )
             else:
                 written = convert_sunrgbd(args.root, args.out, frames=_frames(args.frames))
             print(f'wrote {len(written)} frame(s) to {args.out}')
@@ -89,8 +95,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             _safe_environment(args.out.parent if args.out.parent != Path() else Path('.'))
             from cog_ros.tools.run import replay_command
 
-            replay_command(args.bag, args.out, _frames(args.nodes) or [], args.params,
-                           args.timeout)
+            replay_command(
+                args.bag, args.out, _frames(args.nodes) or [], args.params, args.timeout
+            )
         elif args.command in ('eval', 'render'):
             from cog_ros.tools.run import eval_command, render_command
 

@@ -76,7 +76,9 @@ def write_stereo_frame(
             ('right', right, frame.stereo.right, RIGHT_FRAME),
         ):
             header = make_header(t, frame_id)
-            writer.write(f'/stereo/{side}/image_rect', array_to_image(image, 'rgb8', header=header), t)
+            writer.write(
+                f'/stereo/{side}/image_rect', array_to_image(image, 'rgb8', header=header), t
+            )
             writer.write(
                 f'/stereo/{side}/camera_info', pinhole_to_camera_info(camera, header=header), t
             )
@@ -95,7 +97,11 @@ def write_stereo_frame(
 
 
 def convert_kitti(
-    root: Path, out: Path, *, frames: Sequence[str] | None = None, calib: Path | None = None,
+    root: Path,
+    out: Path,
+    *,
+    frames: Sequence[str] | None = None,
+    calib: Path | None = None,
     progress: bool = True,
 ) -> list[str]:
     """Write KITTI 2015 scene-flow frames to ``out`` (.mcap); returns the frame ids written."""
@@ -116,8 +122,9 @@ def _tf_static_raw(r_tilt: np.ndarray, stamp_ns: int) -> bytes:
     types = store.types
     rotation = r_tilt @ UPRIGHT_FROM_OPTICAL
     x, y, z, w = Rotation.from_matrix(rotation).as_quat()
-    stamp = types['builtin_interfaces/msg/Time'](sec=stamp_ns // SECOND_NS,
-                                                   nanosec=stamp_ns % SECOND_NS)
+    stamp = types['builtin_interfaces/msg/Time'](
+        sec=stamp_ns // SECOND_NS, nanosec=stamp_ns % SECOND_NS
+    )
     transform = types['geometry_msgs/msg/TransformStamped'](
         header=types['std_msgs/msg/Header'](stamp=stamp, frame_id=UPRIGHT_FRAME),
         child_frame_id=COLOR_FRAME,
@@ -137,36 +144,50 @@ UPRIGHT_FROM_OPTICAL = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
 def _write_sunrgbd_frame(writer: McapWriter, frame: SunRgbdFrame, stamp_ns: int) -> None:
     header = make_header(stamp_ns, COLOR_FRAME)
     writer.write('/dataset/frame', string_msg(frame.name), stamp_ns)
-    writer.write('/camera/color/image_raw', array_to_image(frame.rgb, 'rgb8', header=header),
-                 stamp_ns)
-    writer.write('/camera/depth/image_raw',
-                 array_to_image(frame.depth_mm, '16UC1', header=header), stamp_ns)
+    writer.write(
+        '/camera/color/image_raw', array_to_image(frame.rgb, 'rgb8', header=header), stamp_ns
+    )
+    writer.write(
+        '/camera/depth/image_raw', array_to_image(frame.depth_mm, '16UC1', header=header), stamp_ns
+    )
     info = pinhole_to_camera_info(frame.camera, header=header)
     writer.write('/camera/color/camera_info', info, stamp_ns)
     writer.write('/camera/depth/camera_info', info, stamp_ns)
-    writer.write('/camera/imu', gravity_imu(frame.r_tilt @ UPRIGHT_FROM_OPTICAL, header=header),
-                 stamp_ns)
-    writer.write_raw('/tf_static', 'tf2_msgs/msg/TFMessage', stamp_ns,
-                     _tf_static_raw(frame.r_tilt, stamp_ns))
+    writer.write(
+        '/camera/imu', gravity_imu(frame.r_tilt @ UPRIGHT_FROM_OPTICAL, header=header), stamp_ns
+    )
+    writer.write_raw(
+        '/tf_static', 'tf2_msgs/msg/TFMessage', stamp_ns, _tf_static_raw(frame.r_tilt, stamp_ns)
+    )
     upright = make_header(stamp_ns, UPRIGHT_FRAME)
-    writer.write('/ground_truth/cuboids', cuboids_to_marker_array(frame.objects, header=upright),
-                 stamp_ns)
+    writer.write(
+        '/ground_truth/cuboids', cuboids_to_marker_array(frame.objects, header=upright), stamp_ns
+    )
     if frame.layout is not None:
-        writer.write('/ground_truth/layout', room_to_marker_array(frame.layout, header=upright),
-                     stamp_ns)
+        writer.write(
+            '/ground_truth/layout', room_to_marker_array(frame.layout, header=upright), stamp_ns
+        )
 
 
 def convert_sunrgbd(
-    root: Path, out: Path, *, frames: Sequence[str] | None = None, progress: bool = True,
+    root: Path,
+    out: Path,
+    *,
+    frames: Sequence[str] | None = None,
+    progress: bool = True,
 ) -> list[str]:
     """Write SUN RGB-D raw frames found under ``root`` to ``out`` (.mcap)."""
-    folders = {folder.relative_to(root).as_posix() or folder.name: folder
-               for folder in find_sunrgbd_frames(root)}
+    folders = {
+        folder.relative_to(root).as_posix() or folder.name: folder
+        for folder in find_sunrgbd_frames(root)
+    }
     by_name = {name.split('/')[-1]: name for name in folders}
     wanted = None if not frames else [by_name.get(f, f) for f in frames]
     selected = select_frames(list(folders), wanted)
     if not selected:
-        raise InputError(f'no SUN RGB-D frame folders (image/, depth/, intrinsics.txt) under {root}')
+        raise InputError(
+            f'no SUN RGB-D frame folders (image/, depth/, intrinsics.txt) under {root}'
+        )
     with McapWriter(out) as writer:
         for index, name in enumerate(tqdm(selected, desc='sunrgbd', disable=not progress)):
             _write_sunrgbd_frame(writer, read_sunrgbd_frame(folders[name]), frame_stamp_ns(index))

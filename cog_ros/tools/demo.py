@@ -19,8 +19,15 @@ def _run_one(title: str, bag: Path, out: Path, data: Path | None) -> dict:
     print(f'\n=== {title} ===')
     results = out / f'{bag.stem}_results.mcap'
     replay_command(bag, results, ['scene_flow_node'], None, 120.0)
-    args = argparse.Namespace(results=results, method=None, data=data, frames=None, calib=None,
-                              json=out / f'{bag.stem}_metrics.json', out=out / f'{bag.stem}_png')
+    args = argparse.Namespace(
+        results=results,
+        method=None,
+        data=data,
+        frames=None,
+        calib=None,
+        json=out / f'{bag.stem}_metrics.json',
+        out=out / f'{bag.stem}_png',
+    )
     metrics = eval_command(args)
     render_command(args)
     return metrics
@@ -31,19 +38,26 @@ def run_demo(out: Path, data_root: Path) -> None:
     if problems:
         raise RuntimeError(f'refusing to start ROS with unsafe DDS settings: {problems}')
     out.mkdir(parents=True, exist_ok=True)
-    summary = {'procedural': _run_one(
-        'procedural stereo frames with exact ground truth (bags/demo_stereo.mcap)',
-        DEMO_BAG, out, None,
-    )['mean']}
+    summary = {
+        'procedural': _run_one(
+            'procedural stereo frames with exact ground truth (bags/demo_stereo.mcap)',
+            DEMO_BAG,
+            out,
+            None,
+        )['mean']
+    }
     kitti = data_root / 'kitti_scene_flow_2015'
     if (kitti / 'training' / 'image_2').is_dir():
         bag = out / 'kitti_sample.mcap'
         print(f'\n=== converting real KITTI 2015 frames from {kitti} ===')
         convert_kitti(kitti, bag)
-        summary['kitti'] = _run_one('KITTI 2015 training samples (non-commercial data)', bag,
-                                    out, kitti)['mean']
+        summary['kitti'] = _run_one(
+            'KITTI 2015 training samples (non-commercial data)', bag, out, kitti
+        )['mean']
     else:
         print(f'\n(no KITTI samples at {kitti}: only the procedural bag was run)')
     (out / 'summary.json').write_text(json.dumps(summary, indent=2))
-    print(f'\nAll outputs are in {out.resolve()}: results bags (*.mcap), metrics (*.json), '
-          'pictures (*_png/*.png).')
+    print(
+        f'\nAll outputs are in {out.resolve()}: results bags (*.mcap), metrics (*.json), '
+        'pictures (*_png/*.png).'
+    )

@@ -66,10 +66,15 @@ def estimates_from_results_bag(
     """What scene_flow_node published, per dataset frame, and its seconds per frame if known."""
     names = _frame_names(bag)
     if not names:
-        raise InputError(f'{bag}: no /dataset/frame messages; was it made by cog-ros convert/replay?')
+        raise InputError(
+            f'{bag}: no /dataset/frame messages; was it made by cog-ros convert/replay?'
+        )
     fields: dict[str, dict[str, np.ndarray]] = {name: {} for name in names.values()}
-    topics = {f'{namespace}/disparity': 'disparity_0', f'{namespace}/disparity_next': 'disparity_1',
-              f'{namespace}/flow': 'flow'}
+    topics = {
+        f'{namespace}/disparity': 'disparity_0',
+        f'{namespace}/disparity_next': 'disparity_1',
+        f'{namespace}/flow': 'flow',
+    }
     seconds = None
     for message in read_raw_messages(bag, [*topics, STATS_TOPIC]):
         msg = message.decode()
@@ -81,8 +86,9 @@ def estimates_from_results_bag(
         if name is None:
             continue
         key = topics[message.topic]
-        fields[name][key] = (image_to_flow(msg) if key == 'flow'
-                             else disparity_msg_to_array(msg).disparity_px)
+        fields[name][key] = (
+            image_to_flow(msg) if key == 'flow' else disparity_msg_to_array(msg).disparity_px
+        )
     estimates = {n: SceneFlowEstimate(**f) for n, f in fields.items() if 'disparity_0' in f}
     return estimates, seconds
 
@@ -100,7 +106,10 @@ def left_images_from_bag(bag: Path, *, namespace: str = '/stereo') -> dict[str, 
 
 
 def baseline_frames(
-    root: Path, frames: Sequence[str] | None, *, params: BaselineSceneFlowParams,
+    root: Path,
+    frames: Sequence[str] | None,
+    *,
+    params: BaselineSceneFlowParams,
     calib: Path | None = None,
 ) -> Iterator[tuple[EvalFrame, float]]:
     """Run the baseline in process on KITTI frames; yields each frame and its compute seconds."""
@@ -115,8 +124,12 @@ def baseline_frames(
             )
             from_core = SceneFlowEstimate(result.disparity_0, result.disparity_1_ref, result.flow)
         seconds = time.perf_counter() - started
-        yield EvalFrame(frame_id, ground_truth_from_maps(frame.ground_truth), from_core,
-                        frame.left_0), seconds
+        yield (
+            EvalFrame(
+                frame_id, ground_truth_from_maps(frame.ground_truth), from_core, frame.left_0
+            ),
+            seconds,
+        )
 
 
 def estimate_stereo_only(

@@ -25,11 +25,14 @@ from cog_ros.tools.evaluate import (
 )
 
 
-def replay_command(bag: Path, out: Path, nodes: list[str], params: Path | None,
-                   timeout_s: float) -> None:
+def replay_command(
+    bag: Path, out: Path, nodes: list[str], params: Path | None, timeout_s: float
+) -> None:
     report = replay_bag(bag, out, nodes, params_file=params, timeout_s=timeout_s)
-    print(f'replayed {report.messages_in} messages in {report.seconds:.1f} s '
-          f'({report.passthrough} copied through); outputs: {dict(report.messages_out)}')
+    print(
+        f'replayed {report.messages_in} messages in {report.seconds:.1f} s '
+        f'({report.passthrough} copied through); outputs: {dict(report.messages_out)}'
+    )
     for node, rejected in report.rejected.items():
         if rejected:
             print(f'  {node} dropped inputs: {dict(rejected)}')
@@ -42,8 +45,9 @@ def collect_frames(args: argparse.Namespace) -> tuple[list[EvalFrame], float | N
     if args.method == 'baseline':
         if args.data is None:
             raise InputError('--method baseline needs --data KITTI_ROOT')
-        pairs = list(baseline_frames(args.data, frames, params=BaselineSceneFlowParams(),
-                                     calib=args.calib))
+        pairs = list(
+            baseline_frames(args.data, frames, params=BaselineSceneFlowParams(), calib=args.calib)
+        )
         return [f for f, _ in pairs], median(s for _, s in pairs) if pairs else None
     estimates, seconds = estimates_from_results_bag(args.results)
     if args.data is not None:
@@ -53,8 +57,11 @@ def collect_frames(args: argparse.Namespace) -> tuple[list[EvalFrame], float | N
             frame = read_kitti_frame(args.data, name, calib_fallback=args.calib)
             if name not in estimates:
                 raise InputError(f'{args.results}: no estimate for frame {name}')
-            result.append(EvalFrame(name, ground_truth_from_maps(frame.ground_truth),
-                                    estimates[name], frame.left_0))
+            result.append(
+                EvalFrame(
+                    name, ground_truth_from_maps(frame.ground_truth), estimates[name], frame.left_0
+                )
+            )
         return result, seconds
     truths = ground_truth_from_bag(args.results)
     images = left_images_from_bag(args.results)
@@ -88,8 +95,13 @@ def render_command(args: argparse.Namespace) -> list[Path]:
         image = frame.left_image
         if image is None:
             image = np.zeros((*gt.disp_occ_0.shape, 3), dtype=np.uint8)
-        panel = result_panel(image, disparity_px=est.disparity_0, disparity_gt_px=gt.disp_occ_0,
-                             flow_px=est.flow, flow_gt_px=gt.flow_occ)
+        panel = result_panel(
+            image,
+            disparity_px=est.disparity_0,
+            disparity_gt_px=gt.disp_occ_0,
+            flow_px=est.flow,
+            flow_gt_px=gt.flow_occ,
+        )
         path = args.out / f'{frame.name}.png'
         save_png(path, panel)
         written.append(path)

@@ -14,7 +14,9 @@ DEMO_SEED = 20181205
 DEMO_FRAMES = 3
 
 
-def write_stereo_demo_bag(out: Path, *, n_frames: int = DEMO_FRAMES, seed: int = DEMO_SEED) -> None:
+def write_stereo_demo_bag(
+    out: Path, *, n_frames: int = DEMO_FRAMES, seed: int = DEMO_SEED
+) -> None:
     """Procedural stereo frames with exact ground truth, in the same layout as KITTI bags."""
     rng = np.random.default_rng(seed)
     with McapWriter(out) as writer:

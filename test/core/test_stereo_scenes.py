@@ -38,17 +38,19 @@ def _sample(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 
 def _pixel_grid(shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
-    return np.meshgrid(np.arange(shape[1], dtype=np.float64), np.arange(shape[0], dtype=np.float64))
+    return np.meshgrid(np.arange(shape[1], dtype=float), np.arange(shape[0], dtype=float))
 
 
-def test_same_seed_gives_byte_identical_scene(scene: SyntheticStereoScene) -> None:
-    again = render_stereo_scene(StereoSceneParams(n_objects=3), rng=np.random.default_rng(7))
+def test_same_seed_gives_byte_identical_scene() -> None:
+    params = StereoSceneParams(**SMALL, n_objects=3)
+    first = render_stereo_scene(params, rng=np.random.default_rng(7))
+    again = render_stereo_scene(params, rng=np.random.default_rng(7))
     for name in ('left_0', 'right_0', 'left_1', 'right_1'):
-        assert getattr(again, name).tobytes() == getattr(scene, name).tobytes()
-    for key, value in scene.ground_truth.items():
+        assert getattr(again, name).tobytes() == getattr(first, name).tobytes()
+    for key, value in first.ground_truth.items():
         assert again.ground_truth[key].tobytes() == value.tobytes()
-    other = render_stereo_scene(StereoSceneParams(**SMALL), rng=np.random.default_rng(8))
-    assert not np.array_equal(other.left_0, scene.left_0[:64, :160])
+    other = render_stereo_scene(params, rng=np.random.default_rng(8))
+    assert not np.array_equal(other.left_0, first.left_0)
 
 
 def test_outputs_have_kitti_keys_shapes_and_dtypes(scene: SyntheticStereoScene) -> None:
@@ -82,7 +84,7 @@ def test_noc_maps_are_subsets_of_occ_maps_and_stay_in_the_image(
         valid_noc, valid_occ = np.isfinite(gt[noc]), np.isfinite(gt[occ])
         assert np.all(valid_occ[valid_noc])
         assert 0.7 < valid_noc.mean() < valid_occ.mean()
-    uu, vv = _pixel_grid(gt['obj_map'].shape)
+    uu, _ = _pixel_grid(gt['obj_map'].shape)
     end_u = uu + gt['flow_occ'][..., 0]
     inside = (end_u >= -0.5) & (end_u <= 383.5)
     # The camera yaws, so some points leave the image: occ keeps them, noc drops them.
@@ -223,6 +225,7 @@ def test_sgbm_recovers_most_non_occluded_disparities(scene: SyntheticStereoScene
 @pytest.mark.parametrize(('field', 'value', 'message'), [
     ('n_objects', 5, r'n_objects in \[0, 3\], got 5'),
     ('width_px', 8, r'width_px in \[16, 4096\], got 8'),
+    ('height_px', 100.5, r'height_px in \[16, 4096\], got 100.5'),
     ('focal_px', -1.0, r'focal_px > 0, got -1.0'),
     ('max_object_speed_mps', -2.0, r'max_object_speed_mps >= 0, got -2.0'),
     ('object_depth_range_m', (20.0, 10.0), r'6 <= near <= far, got \(20.0, 10.0\)'),
@@ -234,3 +237,9 @@ def test_sgbm_recovers_most_non_occluded_disparities(scene: SyntheticStereoScene
 def test_invalid_params_raise_input_error(field: str, value: object, message: str) -> None:
     with pytest.raises(InputError, match=message):
         StereoSceneParams(**{field: value})
+
+
+def test_crowded_object_placement_raises_input_error() -> None:
+    params = StereoSceneParams(**SMALL, n_objects=3, object_depth_range_m=(6.0, 6.0))
+    with pytest.raises(InputError, match=r'could not place 3 non-overlapping objects'):
+        render_stereo_scene(params, rng=np.random.default_rng(0))

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from ros_harness import Collector, ros_context, spin_until
 from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
 
@@ -18,14 +19,22 @@ from msg_adapters.disparity import disparity_msg_to_array
 from msg_adapters.flow import image_to_flow
 from msg_adapters.header import header_stamp_ns, make_header
 from msg_adapters.image import array_to_image
-from ros_harness import Collector, ros_context, spin_until
 
 pytestmark = pytest.mark.ros
 NS = '/stereo'
-INPUTS = {'left/image_rect': Image, 'right/image_rect': Image,
-          'left/camera_info': CameraInfo, 'right/camera_info': CameraInfo}
-OUTPUTS = {'disparity': DisparityImage, 'disparity_next': DisparityImage, 'flow': Image,
-           'flow_color': Image, 'disparity_color': Image}
+INPUTS = {
+    'left/image_rect': Image,
+    'right/image_rect': Image,
+    'left/camera_info': CameraInfo,
+    'right/camera_info': CameraInfo,
+}
+OUTPUTS = {
+    'disparity': DisparityImage,
+    'disparity_next': DisparityImage,
+    'flow': Image,
+    'flow_color': Image,
+    'disparity_color': Image,
+}
 # Small search range for the small procedural frames (the node reads it like any parameter).
 OVERRIDES = [Parameter('algorithm.stereo.num_disparities_px', value=64)]
 PARAMS = BaselineSceneFlowParams()
@@ -51,26 +60,32 @@ class Rig:
     """The node under test plus a tester node publishing inputs and collecting outputs."""
 
     def __init__(self, context, executor, overrides=()) -> None:
-        self.node = SceneFlowNode(context=context, namespace=NS,
-                                  parameter_overrides=[*OVERRIDES, *overrides])
+        self.node = SceneFlowNode(
+            context=context, namespace=NS, parameter_overrides=[*OVERRIDES, *overrides]
+        )
         self.tester = Node('tester', context=context)
-        self.pubs = {t: self.tester.create_publisher(m, f'{NS}/{t}', 10)
-                     for t, m in INPUTS.items()}
+        self.pubs = {
+            t: self.tester.create_publisher(m, f'{NS}/{t}', 10) for t, m in INPUTS.items()
+        }
         self.out = Collector(self.tester, {f'{NS}/{t}': m for t, m in OUTPUTS.items()})
         self.executor = executor
         executor.add_node(self.node)
         executor.add_node(self.tester)
-        assert spin_until(executor, lambda: all(p.get_subscription_count() >= 1
-                                                for p in self.pubs.values())
-                          and all(p.get_subscription_count() >= 1
-                                  for p in self.node.output_publishers)), 'no DDS matching'
+        assert spin_until(
+            executor,
+            lambda: (
+                all(p.get_subscription_count() >= 1 for p in self.pubs.values())
+                and all(p.get_subscription_count() >= 1 for p in self.node.output_publishers)
+            ),
+        ), 'no DDS matching'
 
     def send(self, messages: dict[str, object]) -> None:
         before = sum(self.node.handled.values())
         for topic, msg in messages.items():
             self.pubs[topic].publish(msg)
-        assert spin_until(self.executor,
-                          lambda: sum(self.node.handled.values()) >= before + len(messages))
+        assert spin_until(
+            self.executor, lambda: sum(self.node.handled.values()) >= before + len(messages)
+        )
 
     def received(self, topic: str) -> list:
         return self.out.messages[f'{NS}/{topic}']
@@ -100,8 +115,9 @@ def test_outputs_match_core_and_conventions() -> None:
         for topic in ('flow', 'disparity_next', 'flow_color'):
             rig.wait_for(topic, 1)
         params = _core_params()
-        core = estimate_baseline_scene_flow(scene.left_0, scene.right_0, scene.left_1,
-                                            scene.right_1, params=params)
+        core = estimate_baseline_scene_flow(
+            scene.left_0, scene.right_0, scene.left_1, scene.right_1, params=params
+        )
         first, second = rig.received('disparity')
         assert [header_stamp_ns(first), header_stamp_ns(second)] == [t0, t1]
         assert first.image.encoding == '32FC1'
@@ -115,8 +131,12 @@ def test_outputs_match_core_and_conventions() -> None:
         np.testing.assert_allclose(image_to_flow(flow_msg), core.flow, atol=1e-4)
         next_msg = rig.received('disparity_next')[0]
         assert header_stamp_ns(next_msg) == t0
-        np.testing.assert_allclose(disparity_msg_to_array(next_msg).disparity_px,
-                                   core.disparity_1_ref, atol=1e-3, equal_nan=True)
+        np.testing.assert_allclose(
+            disparity_msg_to_array(next_msg).disparity_px,
+            core.disparity_1_ref,
+            atol=1e-3,
+            equal_nan=True,
+        )
         assert rig.received('flow_color')[0].encoding == 'rgb8'
         # The baseline is a real estimator: most disparities are right on exact ground truth.
         gt = scene.ground_truth['disp_noc_0']
@@ -140,14 +160,15 @@ def test_bad_inputs_are_logged_counted_and_survived() -> None:
         messages = _stereo_messages(scene, 0, 2 * second)
         cropped = scene.left_0[:, :-8].copy()
         messages['left/image_rect'] = array_to_image(
-            cropped, 'rgb8', header=messages['left/image_rect'].header)
+            cropped, 'rgb8', header=messages['left/image_rect'].header
+        )
         rig.send(messages)
         # 3. images without camera_info, 4. left/right stamps far apart
-        rig.send({k: v for k, v in _stereo_messages(scene, 0, 3 * second).items()
-                  if 'image' in k})
+        rig.send({k: v for k, v in _stereo_messages(scene, 0, 3 * second).items() if 'image' in k})
         far = _stereo_messages(scene, 0, 4 * second)
         far['right/image_rect'] = _stereo_messages(scene, 0, 4 * second + second // 2)[
-            'right/image_rect']
+            'right/image_rect'
+        ]
         rig.send(far)
         # then a good frame is still processed
         rig.send(_stereo_messages(scene, 0, 5 * second))
@@ -160,8 +181,11 @@ def test_bad_inputs_are_logged_counted_and_survived() -> None:
         assert unsynchronized >= 3  # the stray images of frames 3 and 4
         assert rejected['internal_error'] == 0
         compute = compute_disparity(scene.left_0, scene.right_0, params=_core_params().stereo)
-        np.testing.assert_allclose(disparity_msg_to_array(rig.received('disparity')[0])
-                                   .disparity_px, compute, equal_nan=True)
+        np.testing.assert_allclose(
+            disparity_msg_to_array(rig.received('disparity')[0]).disparity_px,
+            compute,
+            equal_nan=True,
+        )
 
 
 def test_no_flow_across_a_gap() -> None:

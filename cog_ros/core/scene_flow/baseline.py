@@ -40,7 +40,9 @@ def _check_pair(name_a: str, a: np.ndarray, name_b: str, b: np.ndarray) -> None:
     _check_image(name_a, a)
     _check_image(name_b, b)
     if a.shape != b.shape:
-        raise InputError(f'{name_a} and {name_b} must have the same shape, got {a.shape} vs {b.shape}')
+        raise InputError(
+            f'{name_a} and {name_b} must have the same shape, got {a.shape} vs {b.shape}'
+        )
 
 
 def _grey(image: np.ndarray) -> np.ndarray:
@@ -80,7 +82,9 @@ def compute_disparity(left: np.ndarray, right: np.ndarray, *, params: StereoPara
     return disparity
 
 
-def compute_optical_flow(first: np.ndarray, second: np.ndarray, *, params: FlowParams) -> np.ndarray:
+def compute_optical_flow(
+    first: np.ndarray, second: np.ndarray, *, params: FlowParams
+) -> np.ndarray:
     """Dense flow from ``first`` to ``second``: (H, W, 2) float32 (u, v) pixels."""
     _check_pair('first', first, 'second', second)
     a, b = _grey(first), _grey(second)
@@ -92,8 +96,16 @@ def compute_optical_flow(first: np.ndarray, second: np.ndarray, *, params: FlowP
         flow = cv2.optflow.createOptFlow_DeepFlow().calc(a, b, None)
     else:
         flow = cv2.calcOpticalFlowFarneback(
-            a, b, None, pyr_scale=0.5, levels=5, winsize=15, iterations=3, poly_n=5,
-            poly_sigma=1.2, flags=0,
+            a,
+            b,
+            None,
+            pyr_scale=0.5,
+            levels=5,
+            winsize=15,
+            iterations=3,
+            poly_n=5,
+            poly_sigma=1.2,
+            flags=0,
         )
     return np.ascontiguousarray(flow, dtype=np.float32)
 
@@ -105,9 +117,7 @@ def warp_to_reference(values_next: np.ndarray, flow: np.ndarray) -> np.ndarray:
     neighbours is NaN (so invalid regions are never blurred into valid ones).
     """
     if flow.shape != (*values_next.shape[:2], 2):
-        raise InputError(
-            f'flow: expected shape {(*values_next.shape[:2], 2)}, got {flow.shape}'
-        )
+        raise InputError(f'flow: expected shape {(*values_next.shape[:2], 2)}, got {flow.shape}')
     h, w = values_next.shape[:2]
     grid_x, grid_y = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
     map_x = grid_x + flow[..., 0]
@@ -115,8 +125,12 @@ def warp_to_reference(values_next: np.ndarray, flow: np.ndarray) -> np.ndarray:
     map_x = np.where(np.isfinite(map_x), map_x, -1.0).astype(np.float32)
     map_y = np.where(np.isfinite(map_y), map_y, -1.0).astype(np.float32)
     warped = cv2.remap(
-        values_next.astype(np.float32), map_x, map_y, interpolation=cv2.INTER_LINEAR,
-        borderMode=cv2.BORDER_CONSTANT, borderValue=np.nan,
+        values_next.astype(np.float32),
+        map_x,
+        map_y,
+        interpolation=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_CONSTANT,
+        borderValue=np.nan,
     )
     outside = (map_x < 0) | (map_y < 0) | (map_x > w - 1) | (map_y > h - 1)
     warped[outside] = np.nan
@@ -142,9 +156,14 @@ class BaselineSceneFlow:
 
 
 def estimate_baseline_scene_flow(
-    left_0: np.ndarray, right_0: np.ndarray, left_1: np.ndarray, right_1: np.ndarray, *,
+    left_0: np.ndarray,
+    right_0: np.ndarray,
+    left_1: np.ndarray,
+    right_1: np.ndarray,
+    *,
     params: BaselineSceneFlowParams = BaselineSceneFlowParams(),
-    disparity_0: np.ndarray | None = None, disparity_1: np.ndarray | None = None,
+    disparity_0: np.ndarray | None = None,
+    disparity_1: np.ndarray | None = None,
 ) -> BaselineSceneFlow:
     """Scene flow of two consecutive rectified stereo pairs.
 

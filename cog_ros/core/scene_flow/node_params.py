@@ -13,6 +13,8 @@ class SceneFlowNodeParams:
     sync: SyncParams = SyncParams()
     algorithm: BaselineSceneFlowParams = BaselineSceneFlowParams()
     max_frame_gap_s: float = param(
-        0.5, 'flow is computed only between consecutive stereo frames closer than this', (0.0, 3600.0)
+        0.5,
+        'flow is computed only between consecutive stereo frames closer than this',
+        (0.0, 3600.0),
     )
     publish_color: bool = param(True, 'also publish rgb8 views: disparity_color and flow_color')

@@ -38,7 +38,8 @@ class StereoParams:
     def __post_init__(self) -> None:
         if self.num_disparities_px % 16 != 0 or self.num_disparities_px <= 0:
             raise InputError(
-                f'num_disparities_px must be a positive multiple of 16, got {self.num_disparities_px}'
+                'num_disparities_px must be a positive multiple of 16, '
+                f'got {self.num_disparities_px}'
             )
         if self.block_size_px % 2 == 0 or self.block_size_px < 1:
             raise InputError(f'block_size_px must be odd and >= 1, got {self.block_size_px}')

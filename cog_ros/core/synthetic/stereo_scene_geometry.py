@@ -105,7 +105,7 @@ class RayHits:
     """Nearest hits of N rays (``surface`` is -1 where nothing was hit; then ``depth`` is inf).
 
     Attributes:
-        depth: (N,) ray parameter; equals the depth in the casting camera for rays ``R @ [x, y, 1]``.
+        depth: (N,) ray parameter: the depth in the casting camera for rays ``R @ [x, y, 1]``.
         surface: (N,) surface id.
         point_t0: (N, 3) the hit material point where it was at t0, world frame.
         normal_t0: (N, 3) its surface normal at t0, world frame.
@@ -149,7 +149,7 @@ def _box_entry(
 def cast_rays(
     scene: SceneSurfaces, origin: np.ndarray, dirs: np.ndarray, time_s: float,
 ) -> RayHits:
-    """Intersect rays ``origin + t * dirs`` (origin (3,), dirs (N, 3)) with the scene at ``time_s``."""
+    """Intersect rays ``origin + t * dirs`` (origin (3,), dirs (N, 3)) with the scene at a time."""
     n = dirs.shape[0]
     best = np.full(n, np.inf)
     surface = np.full(n, -1, dtype=np.int32)

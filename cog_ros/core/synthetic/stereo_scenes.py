@@ -68,15 +68,18 @@ class StereoSceneParams:
             if not ok:
                 raise InputError(f'StereoSceneParams: expected {what}, got {value!r}')
 
-        require(16 <= self.width_px <= 4096, 'width_px in [16, 4096]', self.width_px)
-        require(16 <= self.height_px <= 4096, 'height_px in [16, 4096]', self.height_px)
+        def require_int(name: str, lo: int, hi: int) -> None:
+            value = getattr(self, name)
+            require(isinstance(value, int) and lo <= value <= hi, f'{name} in [{lo}, {hi}]', value)
+
+        require_int('width_px', 16, 4096)
+        require_int('height_px', 16, 4096)
+        require_int('n_objects', 0, MAX_OBJECTS)
+        require_int('n_static_planes', 0, 16)
+        require_int('supersampling', 1, 4)
         for name in ('focal_px', 'baseline_m', 'camera_height_m', 'dt_s', 'wall_depth_m'):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, f'{name} > 0', value)
-        require(0 <= self.n_objects <= MAX_OBJECTS, f'n_objects in [0, {MAX_OBJECTS}]',
-                self.n_objects)
-        require(0 <= self.n_static_planes <= 16, 'n_static_planes in [0, 16]',
-                self.n_static_planes)
         for name in ('ego_speed_mps', 'max_object_speed_mps', 'max_object_yaw_rate_rad_s',
                      'image_noise_std'):
             value = getattr(self, name)
@@ -95,7 +98,6 @@ class StereoSceneParams:
         require(far + 5.0 <= lo <= hi < self.wall_depth_m,
                 'static_plane_depth_range_m (lo, hi) with object far + 5 <= lo <= hi < '
                 f'wall_depth_m={self.wall_depth_m}', self.static_plane_depth_range_m)
-        require(1 <= self.supersampling <= 4, 'supersampling in [1, 4]', self.supersampling)
         require(0.05 <= self.texture_max_cycles_per_px <= 0.5,
                 'texture_max_cycles_per_px in [0.05, 0.5]', self.texture_max_cycles_per_px)
 
@@ -129,7 +131,7 @@ class SyntheticStereoScene:
 def render_stereo_scene(
     params: StereoSceneParams, *, rng: np.random.Generator,
 ) -> SyntheticStereoScene:
-    """Sample a random street scene and render it with exact ground truth (deterministic per rng)."""
+    """Sample a random street scene; render it with exact ground truth (same rng, same bytes)."""
     w, h = params.width_px, params.height_px
     stereo = StereoCamera.from_focal_baseline(
         params.focal_px, params.baseline_m, (w - 1) / 2, (h - 1) / 2, w, h,
@@ -190,14 +192,15 @@ def _visible(
     scene: SceneSurfaces, stereo: StereoCamera, view: tuple[np.ndarray, np.ndarray, float],
     u: np.ndarray, v: np.ndarray, depth: np.ndarray,
 ) -> np.ndarray:
-    """Whether points at ``depth`` along the view's rays through (u, v) are inside and unoccluded."""
+    """Whether points at ``depth`` on the rays through (u, v) are in the image and unoccluded."""
     rotation, origin, time_s = view
     cam = stereo.left
     # The image spans the pixel areas [-0.5, W - 0.5] x [-0.5, H - 0.5].
     inside = (u >= -0.5) & (u <= cam.width_px - 0.5) & (v >= -0.5) & (v <= cam.height_px - 0.5)
     out = np.zeros(u.shape, dtype=bool)
     if np.any(inside):
-        hits = cast_rays(scene, origin, _pixel_rays(stereo, rotation, u[inside], v[inside]), time_s)
+        rays = _pixel_rays(stereo, rotation, u[inside], v[inside])
+        hits = cast_rays(scene, origin, rays, time_s)
         out[inside] = hits.depth >= depth[inside] * (1 - _VISIBLE_REL_TOL)
     return out
 
@@ -242,7 +245,7 @@ def _ground_truth(
 
     def image(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
         masked = np.where(valid.reshape(valid.shape + (1,) * (values.ndim - 1)), values, np.nan)
-        return masked.astype(np.float32).reshape((h, w) + values.shape[1:])
+        return masked.astype(np.float32).reshape((h, w, *values.shape[1:]))
 
     return {
         'disp_occ_0': image(disp_0, hit),
@@ -320,7 +323,9 @@ def _sample_boxes(params: StereoSceneParams, rng: np.random.Generator) -> tuple[
     return tuple(boxes)
 
 
-def _box_fits(box: MovingBox, others: list[MovingBox], dt_s: float, near_face_min_m: float) -> bool:
+def _box_fits(
+    box: MovingBox, others: list[MovingBox], dt_s: float, near_face_min_m: float,
+) -> bool:
     radius = float(np.hypot(box.size_m[0], box.size_m[2])) / 2
     for time_s in (0.0, dt_s):
         center = box.pose_at(time_s)[1]
