@@ -21,7 +21,13 @@ from msg_adapters.errors import (
     UnsupportedEncodingError,
 )
 from msg_adapters.flow import flow_color_image, flow_to_color, flow_to_image, image_to_flow
-from msg_adapters.header import header_stamp_ns, make_header, ns_to_stamp, stamp_to_ns
+from msg_adapters.header import (
+    header_stamp_ns,
+    make_header,
+    ns_to_stamp,
+    resolve_header,
+    stamp_to_ns,
+)
 from msg_adapters.image import (
     DEPTH_ENCODINGS,
     ENCODINGS,
@@ -76,6 +82,7 @@ __all__ = [
     'metres_to_depth_image',
     'ns_to_stamp',
     'pinhole_to_camera_info',
+    'resolve_header',
     'room_to_marker_array',
     'stamp_to_ns',
 ]

@@ -17,7 +17,12 @@ from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
 from cog_ros.core.datasets.kitti import KittiFrame, find_kitti_frames, read_kitti_frame
-from cog_ros.core.datasets.sunrgbd import SunRgbdFrame, find_sunrgbd_frames, read_sunrgbd_frame
+from cog_ros.core.datasets.sunrgbd import (
+    SunRgbdFrame,
+    find_sunrgbd_frames,
+    read_sunrgbd_frame,
+    zero_based_camera,
+)
 from cog_ros.core.errors import InputError
 from cog_ros.core.synthetic.stereo_scenes import SyntheticStereoScene
 from cog_ros.nodes.bagio import McapWriter
@@ -150,7 +155,8 @@ def _write_sunrgbd_frame(writer: McapWriter, frame: SunRgbdFrame, stamp_ns: int)
     writer.write(
         '/camera/depth/image_raw', array_to_image(frame.depth_mm, '16UC1', header=header), stamp_ns
     )
-    info = pinhole_to_camera_info(frame.camera, header=header)
+    # CameraInfo puts the first pixel centre at 0, SUN RGB-D's K at 1.
+    info = pinhole_to_camera_info(zero_based_camera(frame.camera), header=header)
     writer.write('/camera/color/camera_info', info, stamp_ns)
     writer.write('/camera/depth/camera_info', info, stamp_ns)
     writer.write(

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -14,6 +16,15 @@ from cog_ros.tools.synth import write_stereo_demo_bag
 pytestmark = pytest.mark.ros
 REPO = Path(__file__).resolve().parents[2]
 KITTI = REPO.parent / 'shared' / 'data' / 'kitti_scene_flow_2015'
+
+
+@pytest.fixture(autouse=True)
+def _restore_environment() -> Iterator[None]:
+    """The CLI switches this process to in-process-only discovery for replay; undo it after."""
+    saved = dict(os.environ)
+    yield
+    os.environ.clear()
+    os.environ.update(saved)
 
 
 def test_eval_of_replayed_results_equals_in_process_baseline(tmp_path: Path) -> None:

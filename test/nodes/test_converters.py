@@ -99,7 +99,8 @@ def test_sunrgbd_bag_round_trip(tmp_path: Path) -> None:
     assert depth_msg.encoding == '16UC1'
     np.testing.assert_array_equal(image_to_array(depth_msg), frame.depth_mm)
     camera = camera_info_to_pinhole(topics['/camera/color/camera_info'][index])
-    np.testing.assert_allclose(camera.k, frame.camera.k)
+    np.testing.assert_allclose(camera.k[:, :2], frame.camera.k[:, :2])
+    np.testing.assert_allclose(camera.k[:2, 2], frame.camera.k[:2, 2] - 1.0)  # 0-based pixels
     r_world_camera = imu_to_r_world_camera(topics['/camera/imu'][index])
     optical_to_upright = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
     np.testing.assert_allclose(r_world_camera, frame.r_tilt @ optical_to_upright, atol=2e-5)

@@ -386,3 +386,18 @@ def write_sunrgbd_frame(
         }]}
         doc = _annotation_doc(frame.name, [room], extrinsics_name, image_name)
         _write_text(folder / 'annotation3Dlayout' / 'index.json', json.dumps(doc, indent=4))
+
+
+def zero_based_camera(camera: PinholeCamera) -> PinholeCamera:
+    """The camera with the principal point moved to 0-based pixel centres (ROS, OpenCV).
+
+    SUN RGB-D's K assumes MATLAB's first pixel centre at (1, 1); sensor_msgs/CameraInfo and every
+    ROS consumer put it at (0, 0), so cx and cy drop by one pixel.
+    """
+    shift = np.array([[1.0, 0.0, -1.0], [0.0, 1.0, -1.0], [0.0, 0.0, 1.0]])
+    k = shift @ camera.k
+    p = shift @ camera.p
+    return PinholeCamera(
+        width_px=camera.width_px, height_px=camera.height_px, k=k, p=p, r=camera.r,
+        d=camera.d, distortion_model=camera.distortion_model,
+    )
