@@ -23,6 +23,7 @@ setup(
     entry_points={
         'console_scripts': [
             'scene_flow_node = cog_ros.nodes.scene_flow_node:main',
+            'layout_node = cog_ros.nodes.layout_node:main',
             'cog-ros = cog_ros.tools.cli:main',
         ],
     },

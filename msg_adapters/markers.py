@@ -23,7 +23,7 @@ from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from cog_ros.core.errors import InputError
+from cog_ros.core.errors import InputError, ShapeError
 from cog_ros.core.scene3d import Cuboid, RoomLayout
 from msg_adapters.errors import MessageContentError
 from msg_adapters.header import resolve_header
@@ -34,8 +34,18 @@ ROOM_NS = 'room'
 # Tableau 10: distinct, colour-blind-friendlier hues.
 PALETTE: tuple[tuple[float, float, float], ...] = tuple(
     ((c >> 16) / 255, ((c >> 8) & 0xFF) / 255, (c & 0xFF) / 255)
-    for c in (0x1F77B4, 0xFF7F0E, 0x2CA02C, 0xD62728, 0x9467BD,
-              0x8C564B, 0xE377C2, 0x7F7F7F, 0xBCBD22, 0x17BECF)
+    for c in (
+        0x1F77B4,
+        0xFF7F0E,
+        0x2CA02C,
+        0xD62728,
+        0x9467BD,
+        0x8C564B,
+        0xE377C2,
+        0x7F7F7F,
+        0xBCBD22,
+        0x17BECF,
+    )
 )
 _TILT_TOLERANCE = 1e-6
 
@@ -68,8 +78,14 @@ def _check_alpha(name: str, alpha: float) -> None:
 
 
 def cuboids_to_marker_array(
-    cuboids: Sequence[Cuboid], *, header: Any | None = None, frame_id: str = '',
-    stamp_ns: int = 0, text: bool = True, alpha: float = 0.5, text_height_m: float = 0.15,
+    cuboids: Sequence[Cuboid],
+    *,
+    header: Any | None = None,
+    frame_id: str = '',
+    stamp_ns: int = 0,
+    text: bool = True,
+    alpha: float = 0.5,
+    text_height_m: float = 0.15,
 ) -> MarkerArray:
     """A MarkerArray drawing each cuboid as a translucent CUBE (plus a label if ``text``).
 
@@ -157,11 +173,15 @@ def marker_array_to_cuboids(msg: Any) -> list[Cuboid]:
         category = marker.ns.removeprefix(CUBOID_NS_PREFIX)
         p, s = marker.pose.position, marker.scale
         try:
-            cuboids.append(Cuboid(
-                category=category, center_m=np.array([p.x, p.y, p.z]),
-                size_m=np.array([s.x, s.y, s.z]), yaw_rad=_yaw_of(marker),
-                score=scores.get((category, int(marker.id)), 1.0),
-            ))
+            cuboids.append(
+                Cuboid(
+                    category=category,
+                    center_m=np.array([p.x, p.y, p.z]),
+                    size_m=np.array([s.x, s.y, s.z]),
+                    yaw_rad=_yaw_of(marker),
+                    score=scores.get((category, int(marker.id)), 1.0),
+                )
+            )
         except InputError as error:
             raise MessageContentError(f'marker {marker.ns}/{marker.id}: {error}') from error
     return cuboids
@@ -195,8 +215,15 @@ def triangulate_polygon(poly: np.ndarray) -> list[tuple[int, int, int]]:
             if turn < 0:
                 continue  # reflex vertex
             others = (j for j in order if j not in (a, b, c))
-            if any(min(_cross(poly[a], poly[b], poly[j]), _cross(poly[b], poly[c], poly[j]),
-                       _cross(poly[c], poly[a], poly[j])) >= -eps for j in others):
+            if any(
+                min(
+                    _cross(poly[a], poly[b], poly[j]),
+                    _cross(poly[b], poly[c], poly[j]),
+                    _cross(poly[c], poly[a], poly[j]),
+                )
+                >= -eps
+                for j in others
+            ):
                 continue  # another vertex inside or on this ear
             triangles.append((a, b, c))
             del order[k]
@@ -210,14 +237,22 @@ def triangulate_polygon(poly: np.ndarray) -> list[tuple[int, int, int]]:
 
 
 def room_to_marker_array(
-    layout: RoomLayout, *, header: Any | None = None, frame_id: str = '', stamp_ns: int = 0,
-    colour: tuple[float, float, float] = (0.85, 0.85, 0.85), line_width_m: float = 0.03,
+    layout: RoomLayout,
+    *,
+    header: Any | None = None,
+    frame_id: str = '',
+    stamp_ns: int = 0,
+    colour: tuple[float, float, float] = (0.85, 0.85, 0.85),
+    line_width_m: float = 0.03,
     floor_alpha: float = 0.3,
+    r_frame_room: np.ndarray | None = None,
 ) -> MarkerArray:
     """A MarkerArray in ns ``room``: DELETEALL (of that ns), a wireframe, a translucent floor.
 
     The LINE_LIST (id 0) holds the floor edges, then the ceiling edges, then the vertical edges
     (2 points each, so 6 N points for N corners); the TRIANGLE_LIST (id 1) tiles the floor.
+    ``r_frame_room`` (3, 3) rotates the layout's z-up frame into the header's frame (e.g. a
+    camera optical frame, so RViz needs no extra TF); identity when None.
     """
     _check_alpha('floor_alpha', floor_alpha)
     if not line_width_m > 0:
@@ -227,8 +262,13 @@ def room_to_marker_array(
     n = len(poly)
     r, g, b = (float(c) for c in colour)
 
+    rotation = np.eye(3) if r_frame_room is None else np.asarray(r_frame_room, dtype=np.float64)
+    if rotation.shape != (3, 3):
+        raise ShapeError(f'r_frame_room: expected shape (3, 3), got {rotation.shape}')
+
     def point(i: int, z: float) -> Point:
-        return Point(x=float(poly[i % n, 0]), y=float(poly[i % n, 1]), z=float(z))
+        x, y, zz = rotation @ np.array([poly[i % n, 0], poly[i % n, 1], z])
+        return Point(x=float(x), y=float(y), z=float(zz))
 
     floor_z, ceiling_z = float(layout.floor_z_m), float(layout.ceiling_z_m)
     lines = _marker(hdr, ROOM_NS, 0, Marker.LINE_LIST, Marker.ADD)
@@ -246,8 +286,9 @@ def room_to_marker_array(
     return MarkerArray(markers=[_delete_all(hdr, ROOM_NS), lines, floor])
 
 
-def marker_array_to_room(msg: Any) -> RoomLayout:
-    """The RoomLayout drawn by ``room_to_marker_array`` (read from its LINE_LIST)."""
+def marker_array_to_room(msg: Any, *, r_frame_room: np.ndarray | None = None) -> RoomLayout:
+    """The RoomLayout drawn by ``room_to_marker_array`` (read from its LINE_LIST); pass the same
+    ``r_frame_room`` it was drawn with."""
     lines = [m for m in _current_markers(msg) if m.ns == ROOM_NS and m.type == Marker.LINE_LIST]
     if not lines:
         raise MessageContentError(f'no LINE_LIST marker in ns {ROOM_NS!r}')
@@ -257,10 +298,14 @@ def marker_array_to_room(msg: Any) -> RoomLayout:
             f'room LINE_LIST: expected 6 N points (N >= 3 corners), got {len(points)}'
         )
     n = len(points) // 6
+    xyz = np.array([[p.x, p.y, p.z] for p in points])
+    if r_frame_room is not None:
+        xyz = xyz @ np.asarray(r_frame_room, dtype=np.float64)  # rows: R^T p
     try:
         return RoomLayout(
-            floor_polygon_xy_m=np.array([[points[2 * i].x, points[2 * i].y] for i in range(n)]),
-            floor_z_m=float(points[0].z), ceiling_z_m=float(points[2 * n].z),
+            floor_polygon_xy_m=xyz[0 : 2 * n : 2, :2],
+            floor_z_m=float(xyz[0, 2]),
+            ceiling_z_m=float(xyz[2 * n, 2]),
         )
     except InputError as error:
         raise MessageContentError(f'room LINE_LIST: {error}') from error

@@ -149,6 +149,9 @@ UPRIGHT_FROM_OPTICAL = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
 def _write_sunrgbd_frame(writer: McapWriter, frame: SunRgbdFrame, stamp_ns: int) -> None:
     header = make_header(stamp_ns, COLOR_FRAME)
     writer.write('/dataset/frame', string_msg(frame.name), stamp_ns)
+    # Gravity first: a node that needs it has it when the images of this stamp arrive.
+    r_world_camera = frame.r_tilt @ UPRIGHT_FROM_OPTICAL
+    writer.write('/camera/imu', gravity_imu(r_world_camera, header=header), stamp_ns)
     writer.write(
         '/camera/color/image_raw', array_to_image(frame.rgb, 'rgb8', header=header), stamp_ns
     )
@@ -159,9 +162,6 @@ def _write_sunrgbd_frame(writer: McapWriter, frame: SunRgbdFrame, stamp_ns: int)
     info = pinhole_to_camera_info(zero_based_camera(frame.camera), header=header)
     writer.write('/camera/color/camera_info', info, stamp_ns)
     writer.write('/camera/depth/camera_info', info, stamp_ns)
-    writer.write(
-        '/camera/imu', gravity_imu(frame.r_tilt @ UPRIGHT_FROM_OPTICAL, header=header), stamp_ns
-    )
     writer.write_raw(
         '/tf_static', 'tf2_msgs/msg/TFMessage', stamp_ns, _tf_static_raw(frame.r_tilt, stamp_ns)
     )

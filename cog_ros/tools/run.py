@@ -77,7 +77,7 @@ def eval_command(args: argparse.Namespace) -> dict:
     report = evaluate_scene_flow([(f.name, f.ground_truth, f.estimate) for f in frames])
     print(format_table(report))
     if seconds is not None:
-        print(f'seconds per frame (median): {seconds:.3f}')
+        print(f'seconds per frame: {seconds:.3f}')
     result = report.to_json_dict(seconds if seconds is not None else float('nan'))
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)

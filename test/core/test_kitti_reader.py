@@ -25,7 +25,6 @@ KITTI = DATA / 'kitti_scene_flow_2015'
 PARTIAL = DATA / 'kitti_scene_flow_2015_partial'
 CALIB_2011_09_26 = KITTI / 'training' / 'calib_cam_to_cam' / '000002.txt'
 
-needs_data = pytest.mark.skipif(not KITTI.is_dir(), reason=f'real samples not found at {KITTI}')
 
 _P2 = '7.215377e+02 0 6.095593e+02 4.485728e+01 0 7.215377e+02 1.728540e+02 2.163791e-01 0 0 1 2.745884e-03'  # noqa: E501
 _P3 = '7.215377e+02 0 6.095593e+02 -3.395242e+02 0 7.215377e+02 1.728540e+02 2.199936e+00 0 0 1 2.729905e-03'  # noqa: E501
@@ -65,14 +64,12 @@ def _consistency(reference: np.ndarray, other: np.ndarray, du: np.ndarray,
 # --- real samples ---------------------------------------------------------------------------
 
 
-@needs_data
 def test_find_kitti_frames_accepts_dataset_or_split_folder():
     assert find_kitti_frames(KITTI) == ['000002', '000003']
     assert find_kitti_frames(KITTI / 'training') == ['000002', '000003']
     assert find_kitti_frames(PARTIAL) == ['000046']
 
 
-@needs_data
 @pytest.mark.parametrize('frame_id', ['000002', '000003'])
 def test_real_frame_images_calibration_and_ground_truth(frame_id):
     frame = read_kitti_frame(KITTI, frame_id)
@@ -99,7 +96,6 @@ def test_real_frame_images_calibration_and_ground_truth(frame_id):
     assert not np.any(noc & ~occ)  # noc is a subset of occ
 
 
-@needs_data
 @pytest.mark.parametrize('frame_id', ['000002', '000003'])
 def test_ground_truth_is_photometrically_consistent(frame_id):
     frame = read_kitti_frame(KITTI, frame_id)
@@ -116,7 +112,6 @@ def test_ground_truth_is_photometrically_consistent(frame_id):
     assert scene < 0.6 * control
 
 
-@needs_data
 def test_partial_frame_needs_a_calibration_fallback():
     missing = PARTIAL / 'training' / 'calib_cam_to_cam' / '000046.txt'
     with pytest.raises(DatasetError, match=re.escape(str(missing)) + '.*--calib'):
@@ -132,7 +127,6 @@ def test_partial_frame_needs_a_calibration_fallback():
     assert error < 0.6 * control
 
 
-@needs_data
 def test_calib_parser_reads_every_numeric_key():
     calib = read_kitti_calib_cam_to_cam(CALIB_2011_09_26)
     assert 'calib_time' not in calib

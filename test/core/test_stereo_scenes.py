@@ -93,7 +93,7 @@ def test_noc_maps_are_subsets_of_occ_maps_and_stay_in_the_image(
     assert np.all(np.isfinite(gt['flow_noc'][..., 0])[np.isfinite(gt['disp_noc_1'])])
 
 
-def test_stereo_occlusions_are_exactly_the_pixels_hidden_by_a_nearer_one(
+def test_stereo_occlusions_match_the_pixels_hidden_by_nearer_ones(
     scene: SyntheticStereoScene,
 ) -> None:
     disparity = scene.ground_truth['disp_occ_0'].astype(np.float64)
@@ -101,14 +101,15 @@ def test_stereo_occlusions_are_exactly_the_pixels_hidden_by_a_nearer_one(
     h, w = disparity.shape
     uu, _ = _pixel_grid((h, w))
     # Only nearer pixels to the right can cover u in the right view: u + k lands at u + k - d'.
+    # The margins skip ambiguous pixels: box faces seen so obliquely that the right camera is
+    # behind their plane, and occluders that are only a sliver at a top or bottom edge.
     hidden_by = np.zeros((h, w), dtype=bool)
     clear_of = np.ones((h, w), dtype=bool)
     for k in range(1, int(np.ceil(disparity.max())) + 2):
         shifted = np.full((h, w), -np.inf)
         shifted[:, :-k] = disparity[:, k:] - k
         hidden_by |= shifted > disparity + 1.0
-        clear_of &= shifted < disparity - 1.0
-    # Near a top or bottom edge the occluder may be a sliver that misses the point: skip those.
+        clear_of &= shifted < disparity - 2.0
     hidden_by[1:-1] &= hidden_by[:-2] & hidden_by[2:]
     in_view, out_of_view = uu - disparity >= 0.5, uu - disparity < -0.5
     assert np.any(occluded & hidden_by & in_view)

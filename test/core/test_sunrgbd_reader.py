@@ -41,7 +41,6 @@ KV2 = SUN / 'SUNRGBD' / 'kv2' / 'align_kv2' / '2014-12-18_11-31-54_260595134347'
 PROCESSED = SUN / 'processed_votenet_mmdet3d'
 VOTES = SUN / 'processed_votenet_pc_bbox_votes'
 
-needs_data = pytest.mark.skipif(not SUN.is_dir(), reason=f'real samples not found at {SUN}')
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -76,14 +75,12 @@ def _synthetic_frame(rng: np.random.Generator) -> SunRgbdFrame:
 # --- raw frames: real samples ---------------------------------------------------------------
 
 
-@needs_data
 def test_find_sunrgbd_frames_lists_both_raw_frames_sorted():
     frames = find_sunrgbd_frames(SUN)
     assert frames == [IMG_0063, KV2]
     assert find_sunrgbd_frames(IMG_0063) == [IMG_0063]
 
 
-@needs_data
 def test_img_0063_image_depth_and_calibration():
     frame = read_sunrgbd_frame(IMG_0063)
     assert frame.name == 'kv1/b3dodata/img_0063'
@@ -106,7 +103,6 @@ def test_img_0063_image_depth_and_calibration():
     assert (bfx.depth_mm > 0).all()
 
 
-@needs_data
 def test_img_0063_boxes_contain_depth_points_and_layout_bounds_them():
     frame = read_sunrgbd_frame(IMG_0063)
     assert [c.category for c in frame.objects] == [
@@ -125,7 +121,6 @@ def test_img_0063_boxes_contain_depth_points_and_layout_bounds_them():
     assert np.mean(points[:, 2] > layout.ceiling_z_m + 0.10) < 0.01
 
 
-@needs_data
 def test_kv2_frame_reads_without_annotations():
     frame = read_sunrgbd_frame(KV2)
     assert frame.sensor == 'kv2'
@@ -208,7 +203,6 @@ def test_write_then_read_round_trips_a_synthetic_frame(tmp_path):
     assert (tmp_path / 'frame_0001' / 'image' / 'frame_0001.jpg').is_file()
 
 
-@needs_data
 def test_write_then_read_round_trips_the_real_frame(tmp_path):
     frame = read_sunrgbd_frame(IMG_0063)
     target = tmp_path / 'kv1' / 'b3dodata' / 'img_0063'
@@ -325,14 +319,12 @@ def test_frame_checks_shapes_against_the_camera():
 # --- VoteNet-processed frames ---------------------------------------------------------------
 
 
-@needs_data
 def test_find_processed_frames_accepts_either_root():
     ids = ['000001', '000002', '000003', '000004']
     assert find_processed_frames(PROCESSED) == ids
     assert find_processed_frames(PROCESSED / 'sunrgbd_trainval') == ids
 
 
-@needs_data
 def test_processed_frame_1_reads_points_calib_and_boxes():
     frame = read_processed_frame(PROCESSED, '000001', labels='v2')
     assert frame.rgb.shape == (530, 730, 3)
@@ -353,7 +345,6 @@ def test_processed_frame_1_reads_points_calib_and_boxes():
     assert [c.category for c in v1.objects] == list(counts)[:5]
 
 
-@needs_data
 @pytest.mark.parametrize('frame_id', ['000001', '000002', '000003', '000004'])
 def test_every_processed_box_contains_points(frame_id):
     frame = read_processed_frame(PROCESSED, frame_id)
@@ -362,7 +353,6 @@ def test_every_processed_box_contains_points(frame_id):
     assert all(c.contains(points).sum() > 100 for c in frame.objects)
 
 
-@needs_data
 @pytest.mark.parametrize('version', ['v1', 'v2'])
 def test_box_convention_matches_votenet_in_box_masks(version):
     votes_dir = VOTES / f'sunrgbd_pc_bbox_votes_50k_{version}_val'
@@ -377,7 +367,6 @@ def test_box_convention_matches_votenet_in_box_masks(version):
     assert np.mean(mask == in_box) > 0.999
 
 
-@needs_data
 def test_processed_points_reproject_onto_the_one_based_pixel_grid():
     frame = read_processed_frame(PROCESSED, '000002')
     optical = upright_to_optical(frame.points_upright, frame.r_tilt)
@@ -431,7 +420,6 @@ def test_malformed_processed_labels(tmp_path, content, message):
         read_processed_labels(tmp_path / '1.txt')
 
 
-@needs_data
 def test_processed_errors(tmp_path):
     root = tmp_path / 'sunrgbd_trainval'
     shutil.copytree(PROCESSED / 'sunrgbd_trainval', root,

@@ -53,7 +53,8 @@ class MovingBox:
         Written as ``p + displacement`` so that a box at rest leaves points bit-identical.
         """
         turn = yaw_rotation(self.yaw_rate_rad_s * time_s) - np.eye(3)
-        return points_t0 + ((points_t0 - self.center_m) @ turn.T + self.velocity_mps * time_s)
+        offset = (points_t0 - self.center_m) @ turn.T
+        return points_t0 + (offset + self.velocity_mps * time_s)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -240,27 +241,23 @@ def shade(
         sid_safe = np.where(valid, sid, 0)
         ju, jv = _pixel_jacobian(hits.point_t0[rows], hits.normal_t0[rows], focal_px)
         # rate in rad/px; fade from 1 at half the limit to 0 at the limit (smoothstep).
-        rate = np.abs(_product(ju.astype(np.float32), waves_t))
-        np.maximum(rate, np.abs(_product(jv.astype(np.float32), waves_t)), out=rate)
+        rate = np.abs(ju.astype(np.float32) @ waves_t)
+        np.maximum(rate, np.abs(jv.astype(np.float32) @ waves_t), out=rate)
         fade = np.subtract(np.float32(2.0), rate / fade_start, out=rate)
         np.clip(fade, 0.0, 1.0, out=fade)
         fade *= fade * (np.float32(3.0) - np.float32(2.0) * fade)
-        phase = _product(hits.material[rows].astype(np.float32), waves_t)
+        phase = hits.material[rows].astype(np.float32) @ waves_t
         phase += phase_table[sid_safe]
         waves = np.sin(phase, out=phase)
         waves *= fade
+        # Renormalise so that far surfaces, left with the coarse waves only, keep their contrast.
         energy = np.maximum(np.einsum('ij,ij->i', fade, fade), floor)
-        texture = _product(waves, wave_rgb) / np.sqrt(energy / 2)[:, None]
+        texture = (waves @ wave_rgb) / np.sqrt(energy / 2)[:, None]
         gain = (hits.gain[rows] * valid).astype(np.float32)
         rgb = scene.base_rgb[sid_safe].astype(np.float32) * gain[:, None]
         rgb *= 1.0 + scene.contrast[sid_safe].astype(np.float32)[:, None] * texture
         out[rows] = np.clip(rgb, 0.0, 255.0)
     return out
-
-
-def _product(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``a @ b`` for skinny matrices without BLAS threads, which only slow these down."""
-    return np.einsum('ij,jk->ik', a, b)
 
 
 def _pixel_jacobian(

@@ -326,14 +326,30 @@ def _sample_boxes(params: StereoSceneParams, rng: np.random.Generator) -> tuple[
 def _box_fits(
     box: MovingBox, others: list[MovingBox], dt_s: float, near_face_min_m: float,
 ) -> bool:
-    radius = float(np.hypot(box.size_m[0], box.size_m[2])) / 2
+    """Clear of the camera and of the other boxes at t0 and t1, and not mostly hidden at t0."""
+    radius = _footprint_radius(box)
     for time_s in (0.0, dt_s):
         center = box.pose_at(time_s)[1]
         if center[2] - radius < near_face_min_m:
             return False
         for other in others:
-            other_radius = float(np.hypot(other.size_m[0], other.size_m[2])) / 2
             gap = np.hypot(*(center - other.pose_at(time_s)[1])[[0, 2]])
-            if gap < radius + other_radius + 0.5:
+            if gap < radius + _footprint_radius(other) + 0.5:
                 return False
+    lo, hi = _view_interval(box)
+    for other in others:
+        other_lo, other_hi = _view_interval(other)
+        if min(hi, other_hi) - max(lo, other_lo) > 0.5 * min(hi - lo, other_hi - other_lo):
+            return False
     return True
+
+
+def _footprint_radius(box: MovingBox) -> float:
+    return float(np.hypot(box.size_m[0], box.size_m[2])) / 2
+
+
+def _view_interval(box: MovingBox) -> tuple[float, float]:
+    """Approximate x/z extent (tangent of the viewing angle) of the box seen from the origin."""
+    x, _, z = box.center_m
+    radius = _footprint_radius(box)
+    return (x - radius) / z, (x + radius) / z

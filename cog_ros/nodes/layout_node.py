@@ -1,0 +1,92 @@
+"""``layout_node``: a Manhattan room box from a depth camera and gravity.
+
+Subscribes (relative, remappable; sensor-data QoS): ``depth/image_raw`` (REP 118: 16UC1 mm or
+32FC1 m) and ``depth/camera_info`` (synchronized), and ``imu`` (sensor_msgs/Imu; its
+orientation, camera frame -> a z-up world frame, gives gravity; the latest one no older than
+``max_imu_age_s`` is used). With ``use_imu: false`` gravity comes from ``camera_pitch_deg`` /
+``camera_roll_deg`` instead.
+
+Publishes ``room`` (visualization_msgs/MarkerArray, ns ``room``: DELETEALL, LINE_LIST wireframe,
+translucent floor) in the depth image's frame, so RViz needs no extra transform.
+
+The estimator is the heuristic baseline of ``cog_ros.core.layout.room_box`` (floor/ceiling
+quantiles, best-supported Manhattan orientation); the learned Manhattan-voxel model will plug in
+behind the same topics.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sensor_msgs.msg import CameraInfo, Image, Imu
+from visualization_msgs.msg import MarkerArray
+
+from cog_ros.core.errors import InputError
+from cog_ros.core.layout.node_params import LayoutNodeParams
+from cog_ros.core.layout.room_box import estimate_room_box_from_depth, r_world_camera_from_angles
+from cog_ros.nodes.framework import CogNode, run_node
+from msg_adapters.camera_info import camera_info_to_pinhole
+from msg_adapters.header import header_stamp_ns
+from msg_adapters.image import depth_image_to_metres
+from msg_adapters.imu import imu_to_r_world_camera
+from msg_adapters.markers import room_to_marker_array
+
+NODE_NAME = 'layout_node'
+REPLAY_NAMESPACE = '/camera'
+
+
+class LayoutNode(CogNode):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, LayoutNodeParams, **kwargs)
+        params: LayoutNodeParams = self.params
+        self._imu: Imu | None = None
+        self._pub_room = self.advertise(MarkerArray, 'room')
+        inputs = [(Image, 'depth/image_raw'), (CameraInfo, 'depth/camera_info')]
+        self._sync = self.synchronizer(params.sync, [t for _, t in inputs], self._on_depth)
+        qos = self.input_qos(params.sync)
+        for index, (msg_type, topic) in enumerate(inputs):
+            self.subscribe(msg_type, topic, self.sync_input(self._sync, index), qos)
+        if params.use_imu:
+            self.subscribe(Imu, 'imu', self._on_imu, qos)
+
+    def _on_imu(self, msg: Imu) -> None:
+        self._imu = msg
+
+    def _gravity(self, stamp_ns: int) -> np.ndarray:
+        params: LayoutNodeParams = self.params
+        if not params.use_imu:
+            return r_world_camera_from_angles(params.camera_pitch_deg, params.camera_roll_deg)
+        if self._imu is None:
+            raise InputError('no imu message received yet: gravity unknown (or set use_imu false)')
+        age_s = abs(stamp_ns - header_stamp_ns(self._imu)) * 1e-9
+        if age_s > params.max_imu_age_s:
+            raise InputError(
+                f'latest imu is {age_s:.2f} s from the depth image '
+                f'(max_imu_age_s={params.max_imu_age_s})'
+            )
+        return imu_to_r_world_camera(self._imu)
+
+    def _on_depth(self, depth_msg: Image, info: CameraInfo) -> None:
+        params: LayoutNodeParams = self.params
+        camera = camera_info_to_pinhole(info)
+        depth_m = depth_image_to_metres(depth_msg)
+        if depth_m.shape != (camera.height_px, camera.width_px):
+            raise InputError(
+                f'depth image is {depth_m.shape[1]}x{depth_m.shape[0]} but '
+                f'camera_info says {camera.width_px}x{camera.height_px}'
+            )
+        r_world_camera = self._gravity(header_stamp_ns(depth_msg))
+        result = estimate_room_box_from_depth(depth_m, camera, r_world_camera, params=params.room)
+        if not result:
+            self.get_logger().warning(f'no room box: {result.reason}', throttle_duration_sec=5.0)
+            return
+        self._pub_room.publish(
+            room_to_marker_array(
+                result.layout, header=depth_msg.header, r_frame_room=r_world_camera.T
+            )
+        )
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(LayoutNode, NODE_NAME, args)

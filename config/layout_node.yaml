@@ -1,0 +1,21 @@
+# Parameters of layout_node (schema: cog_ros/core/layout/node_params.py).
+# Loaded first by the console script; pass your own --params-file to override any of them.
+layout_node:
+  ros__parameters:
+    sync:
+      queue_size: 10
+      exact_sync: false
+      slop_s: 0.02            # depth image and its camera_info
+      reliable_inputs: false
+    room:                     # heuristic Manhattan room box (cog_ros/core/layout/room_box.py)
+      floor_quantile: 0.001
+      ceiling_quantile: 0.999
+      wall_quantile: 0.01
+      orientations: 18        # wall orientations tried in [0, 90) degrees
+      wall_band_m: 0.15
+      min_points: 500
+      max_points: 60000
+    use_imu: true             # gravity from the imu topic's orientation
+    camera_pitch_deg: 0.0     # used when use_imu is false
+    camera_roll_deg: 0.0
+    max_imu_age_s: 1.0
