@@ -101,34 +101,38 @@ class CogNode(Node):
         self.output_publishers.append(publisher)
         return publisher
 
-    def synchronizer(
-        self, sync: SyncParams, input_names: list[str], callback: Callable[..., None]
+    def subscribe_synchronized(
+        self, sync: SyncParams, inputs: list[tuple[type, str]], callback: Callable[..., None]
     ) -> TimeSynchronizer | ApproximateTimeSynchronizer:
-        """A synchronizer whose unmatched, evicted messages are logged and counted."""
+        """Subscribe to ``inputs`` ((type, topic) pairs) and call ``callback`` with one message
+        of each once their stamps match (exactly, or within ``slop_s``). Messages evicted
+        without a match are logged and counted."""
+        names = [topic for _, topic in inputs]
 
         def on_drop(index: int, stamp_ns: int, reason: str) -> None:
             self.reject(
                 f'unsynchronized_{reason}',
-                f'{input_names[index]} @ {stamp_ns * 1e-9:.3f} s never matched the other inputs '
+                f'{names[index]} @ {stamp_ns * 1e-9:.3f} s never matched the other inputs '
                 f'({reason}; missing camera_info or stamps further apart than slop_s?)',
             )
 
-        n_inputs = len(input_names)
+        synchronizer: TimeSynchronizer | ApproximateTimeSynchronizer
         if sync.exact_sync:
-            return TimeSynchronizer(n_inputs, sync.queue_size, callback, on_drop=on_drop)
-        return ApproximateTimeSynchronizer(
-            n_inputs, sync.queue_size, sync.slop_s, callback, on_drop=on_drop
-        )
+            synchronizer = TimeSynchronizer(
+                len(inputs), sync.queue_size, callback, on_drop=on_drop
+            )
+        else:
+            synchronizer = ApproximateTimeSynchronizer(
+                len(inputs), sync.queue_size, sync.slop_s, callback, on_drop=on_drop
+            )
+        qos = self.input_qos(sync)
+        for index, (msg_type, topic) in enumerate(inputs):
 
-    def sync_input(
-        self, synchronizer: TimeSynchronizer | ApproximateTimeSynchronizer, index: int
-    ) -> Callable[[Any], None]:
-        """A subscription callback feeding input ``index`` of ``synchronizer``."""
+            def add(msg: Any, index: int = index) -> None:
+                synchronizer.add(index, msg, header_stamp_ns(msg))
 
-        def add(msg: Any) -> None:
-            synchronizer.add(index, msg, header_stamp_ns(msg))
-
-        return add
+            self.subscribe(msg_type, topic, add, qos)
+        return synchronizer
 
     # -- bookkeeping ----------------------------------------------------------------------------
     def reject(self, reason: str, detail: str) -> None:

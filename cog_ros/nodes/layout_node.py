@@ -42,13 +42,13 @@ class LayoutNode(CogNode):
         params: LayoutNodeParams = self.params
         self._imu: Imu | None = None
         self._pub_room = self.advertise(MarkerArray, 'room')
-        inputs = [(Image, 'depth/image_raw'), (CameraInfo, 'depth/camera_info')]
-        self._sync = self.synchronizer(params.sync, [t for _, t in inputs], self._on_depth)
-        qos = self.input_qos(params.sync)
-        for index, (msg_type, topic) in enumerate(inputs):
-            self.subscribe(msg_type, topic, self.sync_input(self._sync, index), qos)
+        self.subscribe_synchronized(
+            params.sync,
+            [(Image, 'depth/image_raw'), (CameraInfo, 'depth/camera_info')],
+            self._on_depth,
+        )
         if params.use_imu:
-            self.subscribe(Imu, 'imu', self._on_imu, qos)
+            self.subscribe(Imu, 'imu', self._on_imu, self.input_qos(params.sync))
 
     def _on_imu(self, msg: Imu) -> None:
         self._imu = msg

@@ -67,10 +67,7 @@ class SceneFlowNode(CogNode):
             (CameraInfo, 'left/camera_info'),
             (CameraInfo, 'right/camera_info'),
         ]
-        self._sync = self.synchronizer(params.sync, [t for _, t in inputs], self._on_stereo)
-        qos = self.input_qos(params.sync)
-        for index, (msg_type, topic) in enumerate(inputs):
-            self.subscribe(msg_type, topic, self.sync_input(self._sync, index), qos)
+        self.subscribe_synchronized(params.sync, inputs, self._on_stereo)
 
     def _on_stereo(
         self, left_msg: Image, right_msg: Image, left_info: CameraInfo, right_info: CameraInfo
