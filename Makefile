@@ -3,7 +3,7 @@ VENV := .venv
 STAMP := $(VENV)/.installed
 PYTHON := $(VENV)/bin/python
 
-.PHONY: demo test lint venv bags clean
+.PHONY: demo test lint venv bags bench clean
 
 $(STAMP): requirements.txt setup.py scripts/bootstrap.sh
 	@bash scripts/bootstrap.sh
@@ -14,7 +14,7 @@ demo: $(STAMP)
 	@$(VENV)/bin/cog-ros demo --out out/demo
 
 lint: $(STAMP)
-	@$(VENV)/bin/ruff check cog_ros msg_adapters test scripts setup.py
+	@$(VENV)/bin/ruff check cog_ros msg_adapters test scripts benchmarks setup.py
 
 test: lint
 	@$(PYTHON) -m pytest
@@ -22,6 +22,10 @@ test: lint
 # Regenerate the small procedural demo bag shipped in bags/ (deterministic).
 bags: $(STAMP)
 	@$(VENV)/bin/cog-ros synth stereo-demo -o bags/demo_stereo.mcap
+
+# Timings (medians, ratios vs the default configuration in the same process); not part of test.
+bench: $(STAMP)
+	@$(PYTHON) benchmarks/bench_scene_flow.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache

@@ -104,3 +104,15 @@ def test_shipped_demo_bag_is_what_the_generator_makes(tmp_path: Path) -> None:
             assert np.abs(x - y).max() <= 1 and np.mean(x != y) < 1e-3, old.topic
         else:
             np.testing.assert_allclose(x, y, atol=1e-3, equal_nan=True, err_msg=old.topic)
+
+
+def test_demo_runs_without_the_shared_data(tmp_path: Path, capsys) -> None:
+    out = tmp_path / 'demo'
+    assert main(['demo', '--out', str(out), '--data', str(tmp_path / 'nowhere')]) == 0
+    printed = capsys.readouterr().out
+    assert 'only the procedural bag was run' in printed and 'D1-all' in printed
+    summary = json.loads((out / 'summary.json').read_text())
+    assert set(summary) == {'procedural'}
+    # Exact ground truth and a textured scene: the baseline's disparities are nearly all right.
+    assert summary['procedural']['D1-all'] < 5.0
+    assert len(list((out / 'demo_stereo_png').glob('*.png'))) == 3

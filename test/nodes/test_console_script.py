@@ -1,0 +1,57 @@
+"""The installed console scripts start real node processes that read config/<node>.yaml first,
+take -p overrides, answer parameter services and shut down cleanly on SIGINT."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from rcl_interfaces.srv import GetParameters
+from rclpy.node import Node
+
+from cog_ros.nodes.dds_env import unsafe_dds_settings
+from ros_harness import ros_context, spin_until
+
+pytestmark = pytest.mark.ros
+BIN = Path(sys.executable).parent
+
+
+@pytest.mark.parametrize(
+    ('script', 'namespace', 'override', 'from_yaml'),
+    [
+        ('scene_flow_node', '/stereo', ('max_frame_gap_s', 0.7),
+         ('algorithm.stereo.num_disparities_px', 192)),
+        ('layout_node', '/camera', ('camera_pitch_deg', 12.5), ('room.orientations', 18)),
+    ],
+)
+def test_console_script_process(script, namespace, override, from_yaml) -> None:
+    executable = shutil.which(script, path=str(BIN))
+    assert executable, f'{script} is not installed in {BIN}'
+    assert unsafe_dds_settings(os.environ) == []  # the child inherits the safe settings
+    name, value = override
+    process = subprocess.Popen(
+        [executable, '--ros-args', '-r', f'__ns:={namespace}', '-p', f'{name}:={value}'],
+        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+    )
+    try:
+        with ros_context() as (context, executor):
+            node = Node('param_client', context=context)
+            executor.add_node(node)
+            client = node.create_client(GetParameters, f'{namespace}/{script}/get_parameters')
+            assert spin_until(executor, client.service_is_ready, timeout_s=30.0), (
+                f'{script} did not come up')
+            future = client.call_async(GetParameters.Request(names=[name, from_yaml[0]]))
+            assert spin_until(executor, future.done)
+            got = future.result().values
+            assert got[0].double_value == pytest.approx(value)
+            assert got[1].integer_value == from_yaml[1]
+    finally:
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=20)
+    assert process.returncode == 0, output
+    assert 'Traceback' not in output, output
