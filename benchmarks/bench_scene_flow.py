@@ -25,6 +25,8 @@ from cog_ros.core.scene_flow.baseline import (
 )
 from cog_ros.core.scene_flow.params import BaselineSceneFlowParams, FlowParams, StereoParams
 from cog_ros.nodes.dds_env import apply_safe_dds_environment
+from cog_ros.nodes.replay import replay_bag
+from cog_ros.tools.convert import convert_kitti
 
 KITTI = Path(__file__).resolve().parents[1].parent / 'shared' / 'data' / 'kitti_scene_flow_2015'
 
@@ -87,9 +89,6 @@ def main() -> int:
         frame.left_0, frame.right_0, frame.left_1, frame.right_1, params=params), args.repeats)
     with tempfile.TemporaryDirectory() as tmp:
         apply_safe_dds_environment(Path(tmp) / 'log', in_process_only=True)
-        from cog_ros.nodes.replay import replay_bag
-        from cog_ros.tools.convert import convert_kitti
-
         bag = Path(tmp) / 'k.mcap'
         convert_kitti(args.data, bag, frames=[frame.frame_id], progress=False)
         replays = []

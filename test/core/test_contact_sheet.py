@@ -55,9 +55,13 @@ def test_projected_box_corner_is_drawn_in_the_category_colour():
     corners = _project_0_based(CHAIR.corners())
     u, v = corners[np.argmax(corners[:, 1])]  # lowest corner on screen: away from the label
     col, row = round((u + 0.5) * 2 - 0.5) + GAP, round((v + 0.5) * 2 - 0.5) + GAP
-    patch = sheet[row - 2:row + 3, col - 2:col + 3].reshape(-1, 3)
     color = np.array(category_color('chair'))
-    assert (patch == color).all(axis=1).sum() >= 5
+    patch = sheet[row - 1:row + 2, col - 1:col + 2]
+    assert (patch == color).all(axis=2).sum() >= 3
+    # Just beyond the corner (away from the box) the grey background is untouched.
+    outward = corners[np.argmax(corners[:, 1])] - corners.mean(axis=0)
+    step = np.rint(4 * outward / np.linalg.norm(outward)).astype(int)
+    assert (sheet[row + step[1], col + step[0]] == 128).all()
     # Far from every edge the image is untouched; the colour appears nowhere in the depth half.
     far = _project_0_based(np.array([[-0.9, 3.0, 0.5]]))[0]
     assert (sheet[round(far[1] * 2) + GAP, round(far[0] * 2) + GAP] == 128).all()

@@ -13,9 +13,9 @@ from pathlib import Path
 import pytest
 from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
+from ros_harness import ros_context, spin_until
 
 from cog_ros.nodes.dds_env import unsafe_dds_settings
-from ros_harness import ros_context, spin_until
 
 pytestmark = pytest.mark.ros
 BIN = Path(sys.executable).parent
