@@ -14,9 +14,10 @@ This module imports nothing from ROS, so it can run before rclpy is imported.
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Mapping, MutableMapping
 from pathlib import Path
+
+from cog_ros.nodes.package_files import config_file_candidates, find_config_file
 
 LEAKY_VARIABLES = ('ROS_STATIC_PEERS', 'ROS_DISCOVERY_SERVER', 'ROS_SUPER_CLIENT')
 PROFILE_NAME = 'fastdds_localhost.xml'
@@ -24,14 +25,11 @@ PROFILE_NAME = 'fastdds_localhost.xml'
 
 def fastdds_profile_path() -> Path:
     """The FastDDS loopback profile, from the work tree's or the installed config folder."""
-    candidates = [
-        Path(__file__).resolve().parents[2] / 'config' / PROFILE_NAME,
-        Path(sys.prefix) / 'share' / 'cog_ros' / 'config' / PROFILE_NAME,
-    ]
-    for candidate in candidates:
-        if candidate.is_file():
-            return candidate
-    raise FileNotFoundError(f'{PROFILE_NAME} not found in {[str(c) for c in candidates]}')
+    path = find_config_file(PROFILE_NAME)
+    if path is None:
+        searched = [str(c) for c in config_file_candidates(PROFILE_NAME)]
+        raise FileNotFoundError(f'{PROFILE_NAME} not found in {searched}')
+    return path
 
 
 def safe_dds_variables(

@@ -29,6 +29,7 @@ from rclpy.qos import (
 from cog_ros.core.config import SyncParams
 from cog_ros.core.errors import CogError
 from cog_ros.nodes.bagio import msgtype_of
+from cog_ros.nodes.package_files import find_config_file
 from cog_ros.nodes.params import declare_params
 from msg_adapters.header import header_stamp_ns
 from msg_adapters.sync import ApproximateTimeSynchronizer, TimeSynchronizer
@@ -159,13 +160,7 @@ class CogNode(Node):
 
 def default_params_file(node_name: str) -> Path | None:
     """``config/<node>.yaml`` from the work tree or the installed share/cog_ros/config."""
-    for candidate in (
-        Path(__file__).resolve().parents[2] / 'config' / f'{node_name}.yaml',
-        Path(sys.prefix) / 'share' / 'cog_ros' / 'config' / f'{node_name}.yaml',
-    ):
-        if candidate.is_file():
-            return candidate
-    return None
+    return find_config_file(f'{node_name}.yaml')
 
 
 def run_node(node_factory: Callable[..., Node], node_name: str, args: list[str] | None) -> None:

@@ -50,22 +50,33 @@ def _project_0_based(points_upright: np.ndarray) -> np.ndarray:
     return np.column_stack([K[0, 0] * x / z + K[0, 2] - 1, K[1, 1] * y / z + K[1, 2] - 1])
 
 
+def _sheet_px(uv: np.ndarray, scale: int) -> tuple[int, int]:
+    """0-based source pixel (u, v) -> (column, row) of a one-tile sheet scaled by ``scale``."""
+    return round((uv[0] + 0.5) * scale - 0.5) + GAP, round((uv[1] + 0.5) * scale - 0.5) + GAP
+
+
 def test_projected_box_corner_is_drawn_in_the_category_colour():
-    sheet = contact_sheet([_frame()], tile_width_px=2 * W)  # panels scaled by 2
-    corners = _project_0_based(CHAIR.corners())
-    u, v = corners[np.argmax(corners[:, 1])]  # lowest corner on screen: away from the label
-    col, row = round((u + 0.5) * 2 - 0.5) + GAP, round((v + 0.5) * 2 - 0.5) + GAP
+    box = Cuboid('chair', [-0.7, 3.0, -0.3], [0.6, 0.5, 0.8], 0.0)  # x -1..-0.4, y 2.75..3.25
+    sheet = contact_sheet([_frame([box])], tile_width_px=2 * W)  # panels scaled by 2
     color = np.array(category_color('chair'))
-    patch = sheet[row - 1:row + 2, col - 1:col + 2]
-    assert (patch == color).all(axis=2).sum() >= 3
-    # Just beyond the corner (away from the box) the grey background is untouched.
-    outward = corners[np.argmax(corners[:, 1])] - corners.mean(axis=0)
-    step = np.rint(4 * outward / np.linalg.norm(outward)).astype(int)
-    assert (sheet[row + step[1], col + step[0]] == 128).all()
+    is_box = (sheet == color).all(axis=2)
+    corners = _project_0_based(box.corners())
+    col, row = _sheet_px(corners[np.argmax(corners[:, 1])], 2)  # lowest corner: off the label
+    assert is_box[row - 1:row + 2, col - 1:col + 2].sum() >= 3
+    # Halfway up, the front-left vertical edge (x = -1, y = 2.75) is centred where the pinhole
+    # model with the 1-based principal point puts it, to a pixel of the 2x tile.
+    front_left = _project_0_based(np.array([[-1.0, 2.75, -0.3]]))[0]
+    col, row = _sheet_px(front_left, 2)
+    hits = np.flatnonzero(is_box[row, col - 5:col + 6]) + col - 5
+    assert len(hits) >= 2 and abs(hits.mean() - col) <= 1.0
+    # Likewise the front bottom edge (y = 2.75, z = -0.7) at its middle.
+    col, row = _sheet_px(_project_0_based(np.array([[-0.7, 2.75, -0.7]]))[0], 2)
+    hits = np.flatnonzero(is_box[row - 5:row + 6, col]) + row - 5
+    assert len(hits) >= 2 and abs(hits.mean() - row) <= 1.0
     # Far from every edge the image is untouched; the colour appears nowhere in the depth half.
-    far = _project_0_based(np.array([[-0.9, 3.0, 0.5]]))[0]
-    assert (sheet[round(far[1] * 2) + GAP, round(far[0] * 2) + GAP] == 128).all()
-    assert not (sheet[:, GAP + 2 * W:] == color).all(axis=2).any()
+    col, row = _sheet_px(_project_0_based(np.array([[0.6, 3.0, -0.3]]))[0], 2)
+    assert (sheet[row, col] == 128).all()
+    assert not is_box[:, GAP + 2 * W:].any()
 
 
 def test_sheet_shape_is_a_grid_of_rgb_and_depth_tiles():
