@@ -46,10 +46,25 @@ def _parser() -> argparse.ArgumentParser:
     render.add_argument('-o', '--out', type=Path, required=True, help='output folder')
 
     synth = sub.add_parser('synth', help='procedural data with exact ground truth')
-    synth.add_argument('kind', choices=['stereo-demo'])
-    synth.add_argument('-o', '--out', type=Path, required=True)
-    synth.add_argument('--frames', type=int, default=3)
-    synth.add_argument('--seed', type=int, default=20181205)
+    kinds = synth.add_subparsers(dest='kind', required=True)
+    stereo = kinds.add_parser('stereo-demo', help='the procedural stereo bag of bags/')
+    stereo.add_argument('-o', '--out', type=Path, required=True, help='output .mcap')
+    stereo.add_argument('--frames', type=int, default=3)
+    stereo.add_argument('--seed', type=int, default=20181205)
+    indoor = kinds.add_parser('indoor', help='indoor RGB-D scenes in the SUN RGB-D layout')
+    indoor.add_argument('-o', '--out', type=Path, required=True, help='output folder')
+    indoor.add_argument('--scenes', type=int, required=True)
+    indoor.add_argument('--seed', type=int, default=0)
+    indoor.add_argument('--split', help='sub-folder name, e.g. train or val')
+    stats = kinds.add_parser('stats', help='statistics of SUN RGB-D-layout frames vs real ones')
+    stats.add_argument('root', type=Path)
+    stats.add_argument('--reference', type=Path, help='real frames (default: ../shared/data)')
+    stats.add_argument('--json', type=Path, help='write the statistics here')
+    sheet = kinds.add_parser('sheet', help='contact sheet PNG: RGB + boxes | depth')
+    sheet.add_argument('root', type=Path)
+    sheet.add_argument('-o', '--out', type=Path, required=True, help='output .png')
+    sheet.add_argument('--count', type=int, default=16)
+    sheet.add_argument('--seed', type=int, default=0)
 
     demo = sub.add_parser('demo', help='the end-to-end demo run by `make demo`')
     demo.add_argument('--out', type=Path, default=Path('out/demo'))
@@ -76,6 +91,26 @@ def _safe_environment(out_dir: Path) -> None:
 
     # Replay's nodes all live in this process: discovery stays inside it.
     apply_safe_dds_environment(out_dir / 'ros_log', in_process_only=True)
+
+
+def _synth(args: argparse.Namespace) -> None:
+    if args.kind == 'stereo-demo':
+        from cog_ros.tools.synth import write_stereo_demo_bag
+
+        write_stereo_demo_bag(args.out, n_frames=args.frames, seed=args.seed)
+        print(f'wrote {args.frames} procedural stereo frame(s) to {args.out}')
+    elif args.kind == 'indoor':
+        from cog_ros.tools.synth_indoor import synth_indoor_command
+
+        synth_indoor_command(args.out, args.scenes, args.seed, args.split, True)
+    elif args.kind == 'stats':
+        from cog_ros.tools.synth_report import synth_stats_command
+
+        synth_stats_command(args.root, reference=args.reference, out_json=args.json)
+    else:
+        from cog_ros.tools.synth_report import contact_sheet_command
+
+        contact_sheet_command(args.root, args.out, count=args.count, seed=args.seed)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -106,10 +141,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             else:
                 render_command(args)
         elif args.command == 'synth':
-            from cog_ros.tools.synth import write_stereo_demo_bag
-
-            write_stereo_demo_bag(args.out, n_frames=args.frames, seed=args.seed)
-            print(f'wrote {args.frames} procedural stereo frame(s) to {args.out}')
+            _synth(args)
         elif args.command == 'demo':
             _safe_environment(args.out)
             from cog_ros.tools.demo import run_demo

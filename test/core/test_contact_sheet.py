@@ -57,26 +57,26 @@ def _sheet_px(uv: np.ndarray, scale: int) -> tuple[int, int]:
 
 def test_projected_box_corner_is_drawn_in_the_category_colour():
     box = Cuboid('chair', [-0.7, 3.0, -0.3], [0.6, 0.5, 0.8], 0.0)  # x -1..-0.4, y 2.75..3.25
-    sheet = contact_sheet([_frame([box])], tile_width_px=2 * W)  # panels scaled by 2
+    sheet = contact_sheet([_frame([box])], tile_width_px=4 * W)  # panels scaled by 4
     color = np.array(category_color('chair'))
     is_box = (sheet == color).all(axis=2)
     corners = _project_0_based(box.corners())
-    col, row = _sheet_px(corners[np.argmax(corners[:, 1])], 2)  # lowest corner: off the label
+    col, row = _sheet_px(corners[np.argmax(corners[:, 1])], 4)  # lowest corner: off the label
     assert is_box[row - 1:row + 2, col - 1:col + 2].sum() >= 3
     # Halfway up, the front-left vertical edge (x = -1, y = 2.75) is centred where the pinhole
-    # model with the 1-based principal point puts it, to a pixel of the 2x tile.
+    # model with the 1-based principal point puts it (a 1 px error would move it by 4).
     front_left = _project_0_based(np.array([[-1.0, 2.75, -0.3]]))[0]
-    col, row = _sheet_px(front_left, 2)
-    hits = np.flatnonzero(is_box[row, col - 5:col + 6]) + col - 5
-    assert len(hits) >= 2 and abs(hits.mean() - col) <= 1.0
+    col, row = _sheet_px(front_left, 4)
+    hits = np.flatnonzero(is_box[row, col - 3:col + 4]) + col - 3
+    assert len(hits) >= 2 and abs(hits.mean() - col) <= 0.5
     # Likewise the front bottom edge (y = 2.75, z = -0.7) at its middle.
-    col, row = _sheet_px(_project_0_based(np.array([[-0.7, 2.75, -0.7]]))[0], 2)
-    hits = np.flatnonzero(is_box[row - 5:row + 6, col]) + row - 5
-    assert len(hits) >= 2 and abs(hits.mean() - row) <= 1.0
+    col, row = _sheet_px(_project_0_based(np.array([[-0.7, 2.75, -0.7]]))[0], 4)
+    hits = np.flatnonzero(is_box[row - 3:row + 4, col]) + row - 3
+    assert len(hits) >= 2 and abs(hits.mean() - row) <= 0.5
     # Far from every edge the image is untouched; the colour appears nowhere in the depth half.
-    col, row = _sheet_px(_project_0_based(np.array([[0.6, 3.0, -0.3]]))[0], 2)
+    col, row = _sheet_px(_project_0_based(np.array([[0.6, 3.0, -0.3]]))[0], 4)
     assert (sheet[row, col] == 128).all()
-    assert not is_box[:, GAP + 2 * W:].any()
+    assert not is_box[:, GAP + 4 * W:].any()
 
 
 def test_sheet_shape_is_a_grid_of_rgb_and_depth_tiles():

@@ -15,8 +15,10 @@ import numpy as np
 
 KINDS = (
     'paint', 'wood', 'plank', 'tile', 'carpet', 'fabric', 'leather', 'metal', 'plastic',
-    'ceramic', 'screen', 'paper', 'poster', 'glass', 'emissive',
+    'ceramic', 'screen', 'display', 'paper', 'poster', 'glass', 'emissive',
 )
+# Kinds that emit light (shaded as their own colour, not lit).
+EMISSIVE_KINDS = ('display', 'emissive', 'glass')
 
 Colour = tuple[float, float, float]
 
@@ -144,6 +146,12 @@ def ceramic(rng: np.random.Generator) -> Material:
 def screen(rng: np.random.Generator) -> Material:
     colour = srgb_to_linear((rng.uniform(8, 22),) * 3)
     return Material('screen', colour, colour, 0.05, _seed(rng), 0.9, 0.15)
+
+
+def display(rng: np.random.Generator) -> Material:
+    """A switched-on screen showing a picture (emissive, glossy, weak IR return)."""
+    return Material('display', _pick(rng, _POSTER), _pick(rng, _WALL_PAINT), 0.0, _seed(rng),
+                    0.9, 0.5)
 
 
 def cardboard(rng: np.random.Generator) -> Material:

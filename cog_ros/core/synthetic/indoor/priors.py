@@ -24,7 +24,7 @@ Sources (facts and figures only):
   per place; coffee tables 0.40-0.46 m; sofas seat 0.40-0.45 m, depth 0.85-1.0 m;
   wardrobes/dressers 0.45-0.60 m deep; night stands level with the mattress top.
 * [NKBA] NKBA kitchen/bath planning guidelines: counters 36 in (0.91 m) high, 24 in (0.61 m)
-  deep; bathroom vanities 0.80-0.86 m; lavatory rim ~0.85 m.
+  deep; bathroom vanities 0.80-0.86 m; lavatory rim ~0.85 m (box height adds the faucet).
 * [ADA] ADA 2010 Standards §604 / typical residential toilets: seat 15-17 in (0.38-0.43 m)
   residential, 17-19 in accessible; bowl+tank 27-30 in (0.69-0.76 m) deep, ~0.75 m tall.
 * [TUB] standard alcove bathtub 60 x 30-32 in (1.52 x 0.76-0.81 m), 14-20 in (0.36-0.51 m) high.
@@ -157,7 +157,7 @@ PRIORS: dict[str, tuple[Variant, ...]] = {
         _v('vanity', (0.55, 0.02), (1.00, 0.15), (0.84, 0.015), 0.6, top=True, source='NKBA'),
     ),
     'sink': (
-        _v('pedestal', (0.46, 0.03), (0.56, 0.04), (0.86, 0.02), 1.0, source='NKBA'),
+        _v('pedestal', (0.46, 0.03), (0.56, 0.04), (0.92, 0.02), 1.0, source='NKBA'),
         _v('vessel', (0.38, 0.03), (0.44, 0.04), (0.17, 0.02), 0.8, source='EST'),
     ),
     'toilet': (
