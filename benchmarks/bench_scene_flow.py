@@ -51,8 +51,10 @@ def main() -> int:
         print(f'no KITTI scene-flow frames under {args.data}', file=sys.stderr)
         return 1
     frame = frames[0]
-    print(f'KITTI frame {frame.frame_id}, {frame.left_0.shape[1]}x{frame.left_0.shape[0]}, '
-          f'median of {args.repeats} runs\n')
+    print(
+        f'KITTI frame {frame.frame_id}, {frame.left_0.shape[1]}x{frame.left_0.shape[0]}, '
+        f'median of {args.repeats} runs\n'
+    )
     stereo_default = StereoParams()
     stereo_variants = {
         'sgbm_3way (default)': stereo_default,
@@ -65,8 +67,8 @@ def main() -> int:
     print(f'{"disparity (one pair)":28s} {"s":>8s} {"ratio":>7s}')
     for name, params in stereo_variants.items():
         seconds = median_seconds(
-            lambda p=params: compute_disparity(frame.left_0, frame.right_0, params=p),
-            args.repeats)
+            lambda p=params: compute_disparity(frame.left_0, frame.right_0, params=p), args.repeats
+        )
         base = base or seconds
         print(f'{name:28s} {seconds:8.3f} {seconds / base:7.2f}')
     flow_variants = {
@@ -80,27 +82,35 @@ def main() -> int:
     for name, params in flow_variants.items():
         seconds = median_seconds(
             lambda p=params: compute_optical_flow(frame.left_0, frame.left_1, params=p),
-            max(1, args.repeats if params.method != 'deepflow' else 1))
+            max(1, args.repeats if params.method != 'deepflow' else 1),
+        )
         base = base or seconds
         print(f'{name:28s} {seconds:8.3f} {seconds / base:7.2f}')
 
     params = BaselineSceneFlowParams()
-    core = median_seconds(lambda: estimate_baseline_scene_flow(
-        frame.left_0, frame.right_0, frame.left_1, frame.right_1, params=params), args.repeats)
+    core = median_seconds(
+        lambda: estimate_baseline_scene_flow(
+            frame.left_0, frame.right_0, frame.left_1, frame.right_1, params=params
+        ),
+        args.repeats,
+    )
     with tempfile.TemporaryDirectory() as tmp:
         apply_safe_dds_environment(Path(tmp) / 'log', in_process_only=True)
         bag = Path(tmp) / 'k.mcap'
         convert_kitti(args.data, bag, frames=[frame.frame_id], progress=False)
         replays = []
         for index in range(args.repeats):
-            report = replay_bag(bag, Path(tmp) / f'r{index}.mcap', ['scene_flow_node'],
-                                progress=False)
+            report = replay_bag(
+                bag, Path(tmp) / f'r{index}.mcap', ['scene_flow_node'], progress=False
+            )
             replays.append(report.seconds)
     node = statistics.median(replays)
     print(f'\n{"one scene-flow frame":28s} {"s":>8s} {"ratio":>7s}')
     print(f'{"core, in process":28s} {core:8.3f} {1.0:7.2f}')
-    print(f'{"replay through the node":28s} {node:8.3f} {node / core:7.2f}  '
-          '(includes node start-up, DDS matching and bag I/O)')
+    print(
+        f'{"replay through the node":28s} {node:8.3f} {node / core:7.2f}  '
+        '(includes node start-up, DDS matching and bag I/O)'
+    )
     return 0
 
 

@@ -82,21 +82,31 @@ def camera_info_to_pinhole(msg: Any) -> PinholeCamera:
         )
     try:
         return PinholeCamera(
-            width_px=roi_w // bx, height_px=roi_h // by,
-            k=_crop_and_bin(k, x_off, y_off, bx, by), p=_crop_and_bin(p, x_off, y_off, bx, by),
-            r=r, d=d, distortion_model=str(msg.distortion_model) or 'plumb_bob',
+            width_px=roi_w // bx,
+            height_px=roi_h // by,
+            k=_crop_and_bin(k, x_off, y_off, bx, by),
+            p=_crop_and_bin(p, x_off, y_off, bx, by),
+            r=r,
+            d=d,
+            distortion_model=str(msg.distortion_model) or 'plumb_bob',
         )
     except InputError as error:
         raise MessageContentError(f'CameraInfo (frame {frame!r}): {error}') from error
 
 
 def pinhole_to_camera_info(
-    camera: PinholeCamera, *, header: Any | None = None, frame_id: str = '', stamp_ns: int = 0,
+    camera: PinholeCamera,
+    *,
+    header: Any | None = None,
+    frame_id: str = '',
+    stamp_ns: int = 0,
 ) -> CameraInfo:
     """A CameraInfo (binning 0, empty ROI) describing ``camera`` exactly."""
     msg = CameraInfo(
-        header=resolve_header(header, frame_id, stamp_ns), height=camera.height_px,
-        width=camera.width_px, distortion_model=camera.distortion_model,
+        header=resolve_header(header, frame_id, stamp_ns),
+        height=camera.height_px,
+        width=camera.width_px,
+        distortion_model=camera.distortion_model,
     )
     msg.d = camera.d.tolist()
     msg.k = camera.k.reshape(-1).tolist()
@@ -132,8 +142,10 @@ def camera_infos_to_stereo(left_msg: Any, right_msg: Any) -> StereoCamera:
     baseline_m = -(right.tx - left.tx) / right.fx
     if not baseline_m > 0:
         if right.tx == left.tx:
-            hint = ('both P have the same Tx; the right CameraInfo must have P[3] = -fx * '
-                    'baseline (is the left CameraInfo published on both topics?)')
+            hint = (
+                'both P have the same Tx; the right CameraInfo must have P[3] = -fx * '
+                'baseline (is the left CameraInfo published on both topics?)'
+            )
         else:
             hint = 'the right P[3] is larger than the left one (are left and right swapped?)'
         raise MessageContentError(

@@ -64,9 +64,15 @@ def valid_bounding_box(valid: np.ndarray) -> tuple[int, int, int, int]:
 
 
 def disparity_to_msg(
-    disparity_px: np.ndarray, stereo: StereoCamera, *, min_disparity_px: float,
-    max_disparity_px: float, delta_d_px: float = 1 / 16, header: Any | None = None,
-    frame_id: str = '', stamp_ns: int = 0,
+    disparity_px: np.ndarray,
+    stereo: StereoCamera,
+    *,
+    min_disparity_px: float,
+    max_disparity_px: float,
+    delta_d_px: float = 1 / 16,
+    header: Any | None = None,
+    frame_id: str = '',
+    stamp_ns: int = 0,
 ) -> DisparityImage:
     """A DisparityImage from a (H, W) float disparity map of the left image (NaN invalid).
 
@@ -83,8 +89,11 @@ def disparity_to_msg(
         )
     if disparity.dtype.kind != 'f':
         raise InputError(f'disparity_px: expected a float dtype, got {disparity.dtype.name}')
-    if not (math.isfinite(min_disparity_px) and math.isfinite(max_disparity_px)
-            and max_disparity_px > min_disparity_px):
+    if not (
+        math.isfinite(min_disparity_px)
+        and math.isfinite(max_disparity_px)
+        and max_disparity_px > min_disparity_px
+    ):
         raise InputError(
             'expected finite min_disparity_px < max_disparity_px, got '
             f'{min_disparity_px} .. {max_disparity_px}'
@@ -96,10 +105,13 @@ def disparity_to_msg(
     hdr = resolve_header(header, frame_id, stamp_ns)
     x, y, w, h = valid_bounding_box(valid)
     return DisparityImage(
-        header=hdr, image=array_to_image(pixels, '32FC1', header=hdr),
-        f=float(stereo.focal_px), t=float(stereo.baseline_m),
+        header=hdr,
+        image=array_to_image(pixels, '32FC1', header=hdr),
+        f=float(stereo.focal_px),
+        t=float(stereo.baseline_m),
         valid_window=RegionOfInterest(x_offset=x, y_offset=y, width=w, height=h),
-        min_disparity=float(min_disparity_px), max_disparity=float(max_disparity_px),
+        min_disparity=float(min_disparity_px),
+        max_disparity=float(max_disparity_px),
         delta_d=float(delta_d_px),
     )
 
@@ -122,9 +134,16 @@ def disparity_msg_to_array(msg: Any) -> DisparityData:
     disparity[~(np.isfinite(disparity) & (disparity >= min_d))] = np.nan
     window = msg.valid_window
     return DisparityData(
-        disparity_px=disparity, focal_px=focal_px, baseline_m=baseline_m,
-        min_disparity_px=float(msg.min_disparity), max_disparity_px=float(msg.max_disparity),
+        disparity_px=disparity,
+        focal_px=focal_px,
+        baseline_m=baseline_m,
+        min_disparity_px=float(msg.min_disparity),
+        max_disparity_px=float(msg.max_disparity),
         delta_d_px=float(msg.delta_d),
-        valid_window=(int(window.x_offset), int(window.y_offset), int(window.width),
-                      int(window.height)),
+        valid_window=(
+            int(window.x_offset),
+            int(window.y_offset),
+            int(window.width),
+            int(window.height),
+        ),
     )

@@ -23,7 +23,11 @@ def _as_flow(flow: np.ndarray) -> np.ndarray:
 
 
 def flow_to_image(
-    flow: np.ndarray, *, header: Any | None = None, frame_id: str = '', stamp_ns: int = 0,
+    flow: np.ndarray,
+    *,
+    header: Any | None = None,
+    frame_id: str = '',
+    stamp_ns: int = 0,
 ) -> Image:
     """A 32FC2 Image (channel 0 = u, channel 1 = v, pixels; NaN kept) from (H, W, 2) flow."""
     return array_to_image(
@@ -38,8 +42,12 @@ def image_to_flow(msg: Any) -> np.ndarray:
 
 
 def flow_color_image(
-    flow: np.ndarray, *, max_flow_px: float | None = None, header: Any | None = None,
-    frame_id: str = '', stamp_ns: int = 0,
+    flow: np.ndarray,
+    *,
+    max_flow_px: float | None = None,
+    header: Any | None = None,
+    frame_id: str = '',
+    stamp_ns: int = 0,
 ) -> Image:
     """An rgb8 Image of the Middlebury-style colour coding of ``flow`` (see ``flow_to_color``)."""
     rgb = flow_to_color(_as_flow(flow), max_flow_px=max_flow_px)

@@ -50,12 +50,24 @@ def _table(*rows: tuple[str, str, int]) -> Mapping[str, ImageEncoding]:
 
 # The one encoding table (names as in sensor_msgs/image_encodings.hpp).
 ENCODINGS: Mapping[str, ImageEncoding] = _table(
-    ('rgb8', 'u1', 3), ('bgr8', 'u1', 3), ('rgba8', 'u1', 4), ('bgra8', 'u1', 4),
-    ('rgb16', 'u2', 3), ('bgr16', 'u2', 3),
-    ('mono8', 'u1', 1), ('mono16', 'u2', 1),
-    ('8UC1', 'u1', 1), ('8UC3', 'u1', 3), ('8UC4', 'u1', 4),
-    ('16UC1', 'u2', 1), ('16SC1', 'i2', 1), ('32SC1', 'i4', 1),
-    ('32FC1', 'f4', 1), ('32FC2', 'f4', 2), ('32FC3', 'f4', 3), ('64FC1', 'f8', 1),
+    ('rgb8', 'u1', 3),
+    ('bgr8', 'u1', 3),
+    ('rgba8', 'u1', 4),
+    ('bgra8', 'u1', 4),
+    ('rgb16', 'u2', 3),
+    ('bgr16', 'u2', 3),
+    ('mono8', 'u1', 1),
+    ('mono16', 'u2', 1),
+    ('8UC1', 'u1', 1),
+    ('8UC3', 'u1', 3),
+    ('8UC4', 'u1', 4),
+    ('16UC1', 'u2', 1),
+    ('16SC1', 'i2', 1),
+    ('32SC1', 'i4', 1),
+    ('32FC1', 'f4', 1),
+    ('32FC2', 'f4', 2),
+    ('32FC3', 'f4', 3),
+    ('64FC1', 'f8', 1),
 )
 SUPPORTED_ENCODINGS: tuple[str, ...] = tuple(ENCODINGS)
 DEPTH_ENCODINGS: tuple[str, ...] = ('16UC1', 'mono16', '32FC1')
@@ -136,7 +148,11 @@ def _check_array_for_encoding(name: str, array: np.ndarray, enc: ImageEncoding) 
 
 
 def array_to_image(
-    array: np.ndarray, encoding: str, *, header: Any | None = None, frame_id: str = '',
+    array: np.ndarray,
+    encoding: str,
+    *,
+    header: Any | None = None,
+    frame_id: str = '',
     stamp_ns: int = 0,
 ) -> Image:
     """A little-endian ``sensor_msgs/Image`` with ``step = width * bytes_per_pixel``.
@@ -156,8 +172,12 @@ def array_to_image(
     height, width = array.shape[:2]
     little = np.ascontiguousarray(array, dtype=enc.dtype.newbyteorder('<'))
     msg = Image(
-        header=resolve_header(header, frame_id, stamp_ns), height=height, width=width,
-        encoding=enc.name, is_bigendian=0, step=width * enc.bytes_per_pixel,
+        header=resolve_header(header, frame_id, stamp_ns),
+        height=height,
+        width=width,
+        encoding=enc.name,
+        is_bigendian=0,
+        step=width * enc.bytes_per_pixel,
     )
     msg.data = pyarray.array('B', little.tobytes())
     return msg
@@ -181,8 +201,12 @@ def depth_image_to_metres(msg: Any) -> np.ndarray:
 
 
 def metres_to_depth_image(
-    depth_m: np.ndarray, encoding: str = '16UC1', *, header: Any | None = None,
-    frame_id: str = '', stamp_ns: int = 0,
+    depth_m: np.ndarray,
+    encoding: str = '16UC1',
+    *,
+    header: Any | None = None,
+    frame_id: str = '',
+    stamp_ns: int = 0,
 ) -> Image:
     """A REP 118 depth Image from (H, W) float metres (NaN, inf or <= 0 invalid).
 
@@ -202,6 +226,4 @@ def metres_to_depth_image(
         pixels = np.where(valid, depth_mm, 0).astype(np.uint16)
     else:
         pixels = np.where(valid, depth, np.nan).astype(np.float32)
-    return array_to_image(
-        pixels, encoding, header=header, frame_id=frame_id, stamp_ns=stamp_ns
-    )
+    return array_to_image(pixels, encoding, header=header, frame_id=frame_id, stamp_ns=stamp_ns)

@@ -40,7 +40,10 @@ _Drop = tuple[int, int, DropReason]
 
 class _Synchronizer:
     def __init__(
-        self, n_inputs: int, queue_size: int, callback: Callable[..., Any],
+        self,
+        n_inputs: int,
+        queue_size: int,
+        callback: Callable[..., Any],
         on_drop: DropCallback | None,
     ) -> None:
         if n_inputs < 2:
@@ -152,7 +155,11 @@ class TimeSynchronizer(_Synchronizer):
     """
 
     def __init__(
-        self, n_inputs: int, queue_size: int, callback: Callable[..., Any], *,
+        self,
+        n_inputs: int,
+        queue_size: int,
+        callback: Callable[..., Any],
+        *,
         on_drop: DropCallback | None = None,
     ) -> None:
         super().__init__(n_inputs, queue_size, callback, on_drop)
@@ -173,7 +180,12 @@ class ApproximateTimeSynchronizer(_Synchronizer):
     """
 
     def __init__(
-        self, n_inputs: int, queue_size: int, slop_s: float, callback: Callable[..., Any], *,
+        self,
+        n_inputs: int,
+        queue_size: int,
+        slop_s: float,
+        callback: Callable[..., Any],
+        *,
         on_drop: DropCallback | None = None,
     ) -> None:
         if not slop_s >= 0:

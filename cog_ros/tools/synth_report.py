@@ -50,8 +50,9 @@ def synth_stats_command(root: Path, *, reference: Path | None, out_json: Path | 
     if out_json is not None:
         doc = {
             'dataset': {'root': str(root), **stats.to_json_dict()},
-            'reference': None if ref_stats is None else {
-                'root': str(reference), **ref_stats.to_json_dict()},
+            'reference': None
+            if ref_stats is None
+            else {'root': str(reference), **ref_stats.to_json_dict()},
         }
         out_json.parent.mkdir(parents=True, exist_ok=True)
         out_json.write_text(json.dumps(doc, indent=2, allow_nan=False) + '\n')

@@ -26,8 +26,11 @@ def full_camera(tx: float = 0.0) -> PinholeCamera:
 
 
 def assert_same_camera(a: PinholeCamera, b: PinholeCamera) -> None:
-    assert (a.width_px, a.height_px, a.distortion_model) == (b.width_px, b.height_px,
-                                                             b.distortion_model)
+    assert (a.width_px, a.height_px, a.distortion_model) == (
+        b.width_px,
+        b.height_px,
+        b.distortion_model,
+    )
     for name in ('k', 'p', 'r', 'd'):
         np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0, atol=1e-12)
 
@@ -41,12 +44,15 @@ def test_round_trip():
     assert_same_camera(camera_info_to_pinhole(msg), camera)
 
 
-@pytest.mark.parametrize(('binning', 'roi'), [
-    ((2, 2), (0, 0, 0, 0)),
-    ((1, 1), (100, 50, 400, 300)),
-    ((2, 4), (100, 48, 400, 300)),
-    ((0, 0), (10, 20, 300, 200)),
-])
+@pytest.mark.parametrize(
+    ('binning', 'roi'),
+    [
+        ((2, 2), (0, 0, 0, 0)),
+        ((1, 1), (100, 50, 400, 300)),
+        ((2, 4), (100, 48, 400, 300)),
+        ((0, 0), (10, 20, 300, 200)),
+    ],
+)
 def test_binning_and_roi_match_the_published_pixels(binning, roi):
     full = full_camera(tx=-60.0)
     msg = pinhole_to_camera_info(full)
@@ -117,8 +123,10 @@ def stereo_msgs(baseline_m: float = 0.12, tx_left: float = 0.0) -> tuple[CameraI
     right_p[0, 3] += tx_left
     left = PinholeCamera(640, 480, k=stereo.left.k, p=left_p)
     right = PinholeCamera(640, 480, k=stereo.right.k, p=right_p)
-    return (pinhole_to_camera_info(left, frame_id='left'),
-            pinhole_to_camera_info(right, frame_id='right'))
+    return (
+        pinhole_to_camera_info(left, frame_id='left'),
+        pinhole_to_camera_info(right, frame_id='right'),
+    )
 
 
 def test_stereo_baseline_from_right_tx():

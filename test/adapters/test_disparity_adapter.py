@@ -29,8 +29,14 @@ def sample_disparity(rng: np.random.Generator) -> np.ndarray:
 def test_message_conventions():
     rng = np.random.default_rng(4)
     disparity = sample_disparity(rng)
-    msg = disparity_to_msg(disparity, STEREO, min_disparity_px=1.0, max_disparity_px=64.0,
-                           frame_id='left_optical', stamp_ns=123)
+    msg = disparity_to_msg(
+        disparity,
+        STEREO,
+        min_disparity_px=1.0,
+        max_disparity_px=64.0,
+        frame_id='left_optical',
+        stamp_ns=123,
+    )
     assert isinstance(msg, DisparityImage)
     assert msg.image.encoding == '32FC1'
     assert msg.header.frame_id == msg.image.header.frame_id == 'left_optical'
@@ -57,8 +63,9 @@ def test_valid_window_is_the_bounding_box_of_valid_pixels():
 
 
 def test_all_invalid_gives_an_empty_window():
-    msg = disparity_to_msg(np.full((H, W), np.nan), STEREO, min_disparity_px=0.0,
-                           max_disparity_px=32.0)
+    msg = disparity_to_msg(
+        np.full((H, W), np.nan), STEREO, min_disparity_px=0.0, max_disparity_px=32.0
+    )
     assert (msg.valid_window.width, msg.valid_window.height) == (0, 0)
     assert np.all(image_to_array(msg.image) == -1.0)
 
@@ -67,8 +74,9 @@ def test_round_trip_with_negative_min_disparity():
     rng = np.random.default_rng(9)
     disparity = rng.uniform(-8.0, 40.0, (H, W)).astype(np.float32)
     disparity[rng.random((H, W)) < 0.2] = np.nan
-    msg = disparity_to_msg(disparity, STEREO, min_disparity_px=-4.0, max_disparity_px=60.0,
-                           delta_d_px=0.25)
+    msg = disparity_to_msg(
+        disparity, STEREO, min_disparity_px=-4.0, max_disparity_px=60.0, delta_d_px=0.25
+    )
     assert np.all(image_to_array(msg.image)[disparity < -4.0] == -5.0)
     data = disparity_msg_to_array(msg)
     expected = np.where(disparity >= -4.0, disparity, np.nan)
@@ -76,16 +84,21 @@ def test_round_trip_with_negative_min_disparity():
     assert data.disparity_px.dtype == np.float32 and data.disparity_px.flags.writeable
     assert data.focal_px == pytest.approx(720.0) and data.baseline_m == pytest.approx(0.54)
     assert (data.min_disparity_px, data.max_disparity_px, data.delta_d_px) == (-4.0, 60.0, 0.25)
-    assert data.valid_window == (msg.valid_window.x_offset, msg.valid_window.y_offset,
-                                 msg.valid_window.width, msg.valid_window.height)
+    assert data.valid_window == (
+        msg.valid_window.x_offset,
+        msg.valid_window.y_offset,
+        msg.valid_window.width,
+        msg.valid_window.height,
+    )
 
 
 def test_depth_from_decoded_message():
     disparity = np.full((H, W), 36.0, np.float32)
     disparity[0, 0] = np.nan
     disparity[0, 1] = 0.0
-    data = disparity_msg_to_array(disparity_to_msg(
-        disparity, STEREO, min_disparity_px=0.0, max_disparity_px=64.0))
+    data = disparity_msg_to_array(
+        disparity_to_msg(disparity, STEREO, min_disparity_px=0.0, max_disparity_px=64.0)
+    )
     depth = data.depth_m()
     assert np.isnan(depth[0, 0]) and np.isnan(depth[0, 1])
     np.testing.assert_allclose(depth[1:], 720.0 * 0.54 / 36.0, rtol=1e-6)
@@ -102,13 +115,15 @@ def test_builder_errors():
     with pytest.raises(ShapeError, match=expected):
         disparity_to_msg(np.zeros((H, W - 1)), STEREO, min_disparity_px=0, max_disparity_px=8)
     with pytest.raises(InputError, match='float dtype, got int16'):
-        disparity_to_msg(np.zeros((H, W), np.int16), STEREO, min_disparity_px=0,
-                         max_disparity_px=8)
+        disparity_to_msg(
+            np.zeros((H, W), np.int16), STEREO, min_disparity_px=0, max_disparity_px=8
+        )
     with pytest.raises(InputError, match=r'min_disparity_px < max_disparity_px, got 8 \.\. 8'):
         disparity_to_msg(np.zeros((H, W)), STEREO, min_disparity_px=8, max_disparity_px=8)
     with pytest.raises(InputError, match='delta_d_px must be positive'):
-        disparity_to_msg(np.zeros((H, W)), STEREO, min_disparity_px=0, max_disparity_px=8,
-                         delta_d_px=0)
+        disparity_to_msg(
+            np.zeros((H, W)), STEREO, min_disparity_px=0, max_disparity_px=8, delta_d_px=0
+        )
 
 
 def test_decoder_errors():

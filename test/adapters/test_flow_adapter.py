@@ -69,8 +69,9 @@ def test_zero_flow_is_white_and_nan_is_black():
 
 
 def test_principal_directions():
-    right, down, left, up = flow_to_color(unit_flow(np.array([0, 0.5, 1, 1.5]) * np.pi),
-                                          max_flow_px=1.0)[0]
+    right, down, left, up = flow_to_color(
+        unit_flow(np.array([0, 0.5, 1, 1.5]) * np.pi), max_flow_px=1.0
+    )[0]
     np.testing.assert_array_equal(right, [255, 0, 0])
     assert down[0] == 255 and 150 < down[1] < 255 and down[2] == 0  # orange-yellow
     assert left[0] == 0 and left[1] > 150 and left[2] == 255  # cyan
@@ -89,8 +90,11 @@ def test_hue_turns_once_around_as_direction_turns():
 
 def test_saturation_grows_with_magnitude_and_overflow_is_dimmed():
     direction = np.full(6, 0.3)
-    flows = np.concatenate([unit_flow(direction[:1], m) for m in (0, 0.25, 0.5, 0.75, 1.0)]
-                           + [unit_flow(direction[:1], 2.0)], axis=1)
+    flows = np.concatenate(
+        [unit_flow(direction[:1], m) for m in (0, 0.25, 0.5, 0.75, 1.0)]
+        + [unit_flow(direction[:1], 2.0)],
+        axis=1,
+    )
     rgb = flow_to_color(flows, max_flow_px=1.0)[0] / 255.0
     saturation = [colorsys.rgb_to_hsv(*c)[1] for c in rgb[:5]]
     assert np.all(np.diff(saturation) > 0) and saturation[0] == 0
@@ -113,8 +117,9 @@ def test_default_normalisation_ignores_outliers():
 def test_scaling_flow_and_max_together_changes_nothing():
     rng = np.random.default_rng(2)
     flow = rng.normal(0, 2, (8, 8, 2))
-    np.testing.assert_array_equal(flow_to_color(flow, max_flow_px=3.0),
-                                  flow_to_color(flow * 10, max_flow_px=30.0))
+    np.testing.assert_array_equal(
+        flow_to_color(flow, max_flow_px=3.0), flow_to_color(flow * 10, max_flow_px=30.0)
+    )
 
 
 def test_legend_disc():

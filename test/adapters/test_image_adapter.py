@@ -37,8 +37,9 @@ class DuckImage:
     data: Any
 
 
-def random_pixels(encoding: str, rng: np.random.Generator, height: int = 5,
-                  width: int = 7) -> np.ndarray:
+def random_pixels(
+    encoding: str, rng: np.random.Generator, height: int = 5, width: int = 7
+) -> np.ndarray:
     enc = ENCODINGS[encoding]
     shape = enc.array_shape(height, width)
     if enc.dtype.kind == 'f':
@@ -47,8 +48,9 @@ def random_pixels(encoding: str, rng: np.random.Generator, height: int = 5,
     return rng.integers(info.min, info.max, shape, dtype=enc.dtype, endpoint=True)
 
 
-def padded_message(pixels: np.ndarray, encoding: str, pad: int, *, big_endian: bool = False,
-                   trailing: bytes = b'') -> DuckImage:
+def padded_message(
+    pixels: np.ndarray, encoding: str, pad: int, *, big_endian: bool = False, trailing: bytes = b''
+) -> DuckImage:
     """Rows of ``pixels`` each followed by ``pad`` junk bytes, built by hand."""
     order = '>' if big_endian else '<'
     rows = pixels.astype(pixels.dtype.newbyteorder(order))
@@ -97,8 +99,9 @@ def test_non_contiguous_and_big_endian_arrays_are_written_little_endian():
     np.testing.assert_array_equal(image_to_array(msg), pixels[:, ::2])
 
 
-@pytest.mark.parametrize('encoding', ['mono8', 'rgb8', 'bgra8', '16UC1', '32FC1', '32FC2',
-                                      '64FC1'])
+@pytest.mark.parametrize(
+    'encoding', ['mono8', 'rgb8', 'bgra8', '16UC1', '32FC1', '32FC2', '64FC1']
+)
 def test_padded_rows_are_a_strided_view(encoding):
     rng = np.random.default_rng(11)
     pixels = random_pixels(encoding, rng, 4, 5)
@@ -109,8 +112,9 @@ def test_padded_rows_are_a_strided_view(encoding):
     assert not out.flags.writeable
 
 
-@pytest.mark.parametrize('encoding', ['mono16', '16UC1', '16SC1', '32SC1', '32FC1', '32FC2',
-                                      '64FC1', 'rgb16'])
+@pytest.mark.parametrize(
+    'encoding', ['mono16', '16UC1', '16SC1', '32SC1', '32FC1', '32FC2', '64FC1', 'rgb16']
+)
 @pytest.mark.parametrize('pad', [0, 2])
 def test_big_endian_buffers_are_swapped_into_a_copy(encoding, pad):
     rng = np.random.default_rng(5)
@@ -149,10 +153,18 @@ def test_message_buffer_is_never_mutated():
     assert writable.data.flags.writeable and writable.data.tobytes() == before
 
 
-@pytest.mark.parametrize('make', [
-    bytes, bytearray, memoryview, lambda b: array.array('B', b),
-    lambda b: np.frombuffer(b, np.uint8), lambda b: list(b),
-], ids=['bytes', 'bytearray', 'memoryview', 'array', 'ndarray', 'list'])
+@pytest.mark.parametrize(
+    'make',
+    [
+        bytes,
+        bytearray,
+        memoryview,
+        lambda b: array.array('B', b),
+        lambda b: np.frombuffer(b, np.uint8),
+        lambda b: list(b),
+    ],
+    ids=['bytes', 'bytearray', 'memoryview', 'array', 'ndarray', 'list'],
+)
 def test_any_byte_container_is_accepted(make):
     pixels = np.arange(30, dtype=np.uint16).reshape(3, 5, 2).astype(np.float32)
     raw = pixels.astype('<f4').tobytes()
@@ -192,12 +204,15 @@ def test_adapter_errors_share_a_base_and_are_value_errors():
     assert issubclass(MessageSizeError, ValueError)
 
 
-@pytest.mark.parametrize(('encoding', 'array', 'expected'), [
-    ('rgb8', np.zeros((4, 5), np.uint8), r'expected shape \(H, W, 3\), got \(4, 5\)'),
-    ('32FC2', np.zeros((4, 5, 3), np.float32), r'expected shape \(H, W, 2\), got \(4, 5, 3\)'),
-    ('mono8', np.zeros((4, 5, 3), np.uint8), r'expected shape \(H, W\), got \(4, 5, 3\)'),
-    ('mono8', np.zeros(5, np.uint8), r'expected shape \(H, W\), got \(5,\)'),
-])
+@pytest.mark.parametrize(
+    ('encoding', 'array', 'expected'),
+    [
+        ('rgb8', np.zeros((4, 5), np.uint8), r'expected shape \(H, W, 3\), got \(4, 5\)'),
+        ('32FC2', np.zeros((4, 5, 3), np.float32), r'expected shape \(H, W, 2\), got \(4, 5, 3\)'),
+        ('mono8', np.zeros((4, 5, 3), np.uint8), r'expected shape \(H, W\), got \(4, 5, 3\)'),
+        ('mono8', np.zeros(5, np.uint8), r'expected shape \(H, W\), got \(5,\)'),
+    ],
+)
 def test_wrong_array_shape_for_encoding(encoding, array, expected):
     with pytest.raises(ShapeError, match=expected):
         array_to_image(array, encoding)
@@ -219,8 +234,9 @@ def test_header_or_frame_and_stamp_but_not_both():
         array_to_image(np.zeros((1, 1), np.uint8), 'mono8', header=header, frame_id='x')
 
 
-@pytest.mark.parametrize('stamp_ns', [0, 1, 999_999_999, 1_000_000_000, 1_700_000_000_123_456_789,
-                                      -1, -1_500_000_000])
+@pytest.mark.parametrize(
+    'stamp_ns', [0, 1, 999_999_999, 1_000_000_000, 1_700_000_000_123_456_789, -1, -1_500_000_000]
+)
 def test_stamp_round_trip(stamp_ns):
     stamp = ns_to_stamp(stamp_ns)
     assert 0 <= stamp.nanosec < 1_000_000_000
@@ -277,8 +293,9 @@ def test_metres_to_millimetre_image_round_trip():
 def test_metres_to_float_image_round_trip():
     depth = np.array([[1.25, np.nan, -1.0], [np.inf, 0.0, 3.0]], dtype=np.float32)
     msg = metres_to_depth_image(depth, '32FC1')
-    np.testing.assert_array_equal(image_to_array(msg), [[1.25, np.nan, np.nan],
-                                                        [np.nan, np.nan, 3.0]])
+    np.testing.assert_array_equal(
+        image_to_array(msg), [[1.25, np.nan, np.nan], [np.nan, np.nan, 3.0]]
+    )
     np.testing.assert_array_equal(depth_image_to_metres(msg), image_to_array(msg))
 
 

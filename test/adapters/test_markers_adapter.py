@@ -32,9 +32,13 @@ CATEGORIES = ('chair', 'table', 'chair', 'night_stand', 'chair', 'table')
 
 def random_cuboids(rng: np.random.Generator) -> list[Cuboid]:
     return [
-        Cuboid(category=c, center_m=rng.uniform(-3, 3, 3), size_m=rng.uniform(0.2, 2.0, 3),
-               yaw_rad=float(rng.uniform(-3 * np.pi, 3 * np.pi)),
-               score=round(float(rng.uniform(0, 1)), 2))
+        Cuboid(
+            category=c,
+            center_m=rng.uniform(-3, 3, 3),
+            size_m=rng.uniform(0.2, 2.0, 3),
+            yaw_rad=float(rng.uniform(-3 * np.pi, 3 * np.pi)),
+            score=round(float(rng.uniform(0, 1)), 2),
+        )
         for c in CATEGORIES
     ]
 
@@ -68,8 +72,9 @@ def test_cuboid_array_structure():
 def test_cuboid_poses_scales_and_labels():
     rng = np.random.default_rng(1)
     cuboids = random_cuboids(rng)
-    msg = cuboids_to_marker_array(cuboids, header=make_header(0, 'map'), alpha=0.4,
-                                  text_height_m=0.2)
+    msg = cuboids_to_marker_array(
+        cuboids, header=make_header(0, 'map'), alpha=0.4, text_height_m=0.2
+    )
     for cuboid, cube, label in zip(cuboids, msg.markers[1::2], msg.markers[2::2]):
         p, q, s = cube.pose.position, cube.pose.orientation, cube.scale
         np.testing.assert_allclose([p.x, p.y, p.z], cuboid.center_m, atol=1e-12)
@@ -81,7 +86,8 @@ def test_cuboid_poses_scales_and_labels():
         assert label.pose.position.z == pytest.approx(cuboid.z_max_m + 0.2)
         assert label.scale.z == pytest.approx(0.2) and label.color.a == 1.0
         assert (cube.color.r, cube.color.g, cube.color.b) == pytest.approx(
-            category_colour(cuboid.category))
+            category_colour(cuboid.category)
+        )
 
 
 def test_cube_axes_are_the_cuboid_axes():
@@ -126,8 +132,10 @@ def test_reader_applies_delete_actions_in_order():
     msg.markers.append(delete)
     assert [c.center_m[0] for c in marker_array_to_cuboids(msg)] == [0.0, 2.0]
     stale = cuboids_to_marker_array([Cuboid('bed', [5, 5, 0], [1, 1, 1], 0.0)], frame_id='f')
-    assert [c.category for c in marker_array_to_cuboids(
-        MarkerArray(markers=stale.markers + msg.markers))] == ['chair', 'chair']
+    assert [
+        c.category
+        for c in marker_array_to_cuboids(MarkerArray(markers=stale.markers + msg.markers))
+    ] == ['chair', 'chair']
 
 
 def test_tilted_cube_is_rejected():
@@ -147,11 +155,14 @@ def test_builder_errors():
 
 def test_category_colours_are_stable_across_processes():
     names = ['chair', 'table', 'night_stand', 'sofa', 'lamp']
-    code = ('from msg_adapters.markers import category_colour; '
-            f'print([category_colour(n) for n in {names!r}])')
+    code = (
+        'from msg_adapters.markers import category_colour; '
+        f'print([category_colour(n) for n in {names!r}])'
+    )
     env = {**os.environ, 'PYTHONHASHSEED': '12345'}
-    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
-                         env=env, check=True, cwd=REPO).stdout
+    out = subprocess.run(
+        [sys.executable, '-c', code], capture_output=True, text=True, env=env, check=True, cwd=REPO
+    ).stdout
     assert out.strip() == str([category_colour(n) for n in names])
     assert all(category_colour(n) in PALETTE for n in names)
     assert len({category_colour(n) for n in names}) > 1
@@ -165,13 +176,16 @@ def polygon_area(poly: np.ndarray) -> float:
 L_SHAPE = np.array([[0, 0], [4, 0], [4, 1], [1, 1], [1, 3], [0, 3]], dtype=float)
 
 
-@pytest.mark.parametrize('poly', [
-    np.array([[-2, 1], [2, 1], [2, 5], [-2, 5]], dtype=float),
-    L_SHAPE,
-    L_SHAPE[::-1].copy(),  # clockwise
-    np.array([[0, 0], [1, 0], [2, 0], [2, 2], [0, 2]], dtype=float),  # a collinear corner
-    np.array([[0, 0], [3, 0], [3, 3], [2, 1], [1, 3], [0, 3], [0.5, 1.5]]),  # two notches
-])
+@pytest.mark.parametrize(
+    'poly',
+    [
+        np.array([[-2, 1], [2, 1], [2, 5], [-2, 5]], dtype=float),
+        L_SHAPE,
+        L_SHAPE[::-1].copy(),  # clockwise
+        np.array([[0, 0], [1, 0], [2, 0], [2, 2], [0, 2]], dtype=float),  # a collinear corner
+        np.array([[0, 0], [3, 0], [3, 3], [2, 1], [1, 3], [0, 3], [0.5, 1.5]]),  # two notches
+    ],
+)
 def test_triangulation_tiles_the_polygon(poly):
     for shift in range(len(poly)):  # every vertex gets to be the first one tried
         rolled = np.roll(poly, shift, axis=0)
@@ -191,8 +205,8 @@ def test_room_array_structure_and_round_trip():
     n = len(L_SHAPE)
     assert len(lines.points) == 6 * n
     zs = np.array([p.z for p in lines.points])
-    assert np.all(zs[: 2 * n] == -1.3) and np.all(zs[2 * n: 4 * n] == 1.4)
-    np.testing.assert_array_equal(zs[4 * n:], np.tile([-1.3, 1.4], n))
+    assert np.all(zs[: 2 * n] == -1.3) and np.all(zs[2 * n : 4 * n] == 1.4)
+    np.testing.assert_array_equal(zs[4 * n :], np.tile([-1.3, 1.4], n))
     assert len(floor.points) == 3 * (n - 2) and all(p.z == -1.3 for p in floor.points)
     assert floor.color.a == pytest.approx(0.3) and lines.scale.x > 0
     assert lines.pose.orientation.w == 1.0

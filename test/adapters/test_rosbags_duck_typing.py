@@ -29,8 +29,9 @@ def through_rosbags(msg, msgtype: str):
     return TYPESTORE.deserialize_cdr(serialize_message(msg), msgtype)
 
 
-@pytest.mark.parametrize('encoding', ['rgb8', 'bgr8', 'mono8', 'mono16', '16UC1', '32FC1',
-                                      '32FC2'])
+@pytest.mark.parametrize(
+    'encoding', ['rgb8', 'bgr8', 'mono8', 'mono16', '16UC1', '32FC1', '32FC2']
+)
 def test_image_from_rosbags_matches_rclpy(encoding):
     enc = ENCODINGS[encoding]
     rng = np.random.default_rng(len(encoding))
@@ -51,8 +52,9 @@ def test_padded_big_endian_image_from_rosbags():
     msg.data = b''.join(row.astype('>u2').tobytes() + b'\x01\x02' for row in pixels)
     bag_msg = through_rosbags(msg, 'sensor_msgs/msg/Image')
     np.testing.assert_array_equal(image_to_array(bag_msg), pixels)
-    np.testing.assert_allclose(depth_image_to_metres(bag_msg),
-                               np.where(pixels > 0, pixels / 1000, np.nan))
+    np.testing.assert_allclose(
+        depth_image_to_metres(bag_msg), np.where(pixels > 0, pixels / 1000, np.nan)
+    )
 
 
 def test_flow_from_rosbags():
@@ -85,15 +87,19 @@ def test_disparity_from_rosbags():
 
 
 def test_markers_from_rosbags():
-    cuboids = [Cuboid('chair', [1, 2, 0.4], [0.5, 0.6, 0.8], 2.5, score=0.87),
-               Cuboid('table', [0, 3, 0.3], [1.2, 0.8, 0.6], -0.4, score=0.5)]
+    cuboids = [
+        Cuboid('chair', [1, 2, 0.4], [0.5, 0.6, 0.8], 2.5, score=0.87),
+        Cuboid('table', [0, 3, 0.3], [1.2, 0.8, 0.6], -0.4, score=0.5),
+    ]
     msg = cuboids_to_marker_array(cuboids, frame_id='upright')
     back = marker_array_to_cuboids(through_rosbags(msg, 'visualization_msgs/msg/MarkerArray'))
     assert [(c.category, c.score) for c in back] == [('chair', 0.87), ('table', 0.5)]
     for a, b in zip(cuboids, back):
         np.testing.assert_allclose(b.corners(), a.corners(), atol=1e-6)
     room = RoomLayout(np.array([[-2, 0.5], [2, 0.5], [2, 6], [-2, 6]]), -1.2, 1.5)
-    bag_room = through_rosbags(room_to_marker_array(room, frame_id='upright'),
-                               'visualization_msgs/msg/MarkerArray')
-    np.testing.assert_allclose(marker_array_to_room(bag_room).floor_polygon_xy_m,
-                               room.floor_polygon_xy_m)
+    bag_room = through_rosbags(
+        room_to_marker_array(room, frame_id='upright'), 'visualization_msgs/msg/MarkerArray'
+    )
+    np.testing.assert_allclose(
+        marker_array_to_room(bag_room).floor_polygon_xy_m, room.floor_polygon_xy_m
+    )

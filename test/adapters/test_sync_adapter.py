@@ -36,8 +36,9 @@ def exact(n: int = 2, queue_size: int = 10) -> tuple[TimeSynchronizer, Recorder]
     return TimeSynchronizer(n, queue_size, rec, on_drop=rec.on_drop), rec
 
 
-def approx(n: int = 2, queue_size: int = 10, slop_ms: float = 10) -> tuple[
-        ApproximateTimeSynchronizer, Recorder]:
+def approx(
+    n: int = 2, queue_size: int = 10, slop_ms: float = 10
+) -> tuple[ApproximateTimeSynchronizer, Recorder]:
     rec = Recorder()
     sync = ApproximateTimeSynchronizer(n, queue_size, slop_ms / 1000, rec, on_drop=rec.on_drop)
     return sync, rec
@@ -137,8 +138,10 @@ def test_approx_duplicate_and_overflow():
     sync.add(0, 'a', 10 * MS)
     sync.add(0, 'b', 10 * MS)
     feed(sync, [(0, 20 * MS), (0, 30 * MS)])
-    assert rec.drops == [(0, 10 * MS, DropReason.DUPLICATE_STAMP),
-                         (0, 10 * MS, DropReason.QUEUE_OVERFLOW)]
+    assert rec.drops == [
+        (0, 10 * MS, DropReason.DUPLICATE_STAMP),
+        (0, 10 * MS, DropReason.QUEUE_OVERFLOW),
+    ]
     feed(sync, [(1, 20 * MS)])
     assert rec.sets == [(f'0@{20 * MS}', f'1@{20 * MS}')]
     assert sync.queue_lengths == (1, 0)
@@ -149,8 +152,10 @@ def test_approx_jittered_cameras_pair_every_frame_once(n):
     rng = np.random.default_rng(n)
     frames = 40
     period, jitter, slop = 100 * MS, 2 * MS, 5 * MS
-    stamps = [[k * period + int(rng.integers(-jitter, jitter + 1)) for k in range(frames)]
-              for _ in range(n)]
+    stamps = [
+        [k * period + int(rng.integers(-jitter, jitter + 1)) for k in range(frames)]
+        for _ in range(n)
+    ]
     events = [(i, s) for i in range(n) for s in stamps[i]]
     # Arrival order: by stamp plus a random transport delay of up to a third of a period.
     delays = rng.uniform(0, period / 3, len(events))

@@ -40,8 +40,14 @@ def _frame(objects=(CHAIR,), *, name='kv2/handmade/f0', rng=None) -> SunRgbdFram
         depth = rng.integers(300, 7000, size=(H, W)).astype(np.uint16)
     depth[:10, :10] = 0
     return SunRgbdFrame(
-        name=name, sensor='kv2', rgb=np.full((H, W, 3), 128, np.uint8), depth_mm=depth,
-        camera=PinholeCamera.from_intrinsics(K, W, H), r_tilt=np.eye(3), objects=tuple(objects))
+        name=name,
+        sensor='kv2',
+        rgb=np.full((H, W, 3), 128, np.uint8),
+        depth_mm=depth,
+        camera=PinholeCamera.from_intrinsics(K, W, H),
+        r_tilt=np.eye(3),
+        objects=tuple(objects),
+    )
 
 
 def _project_0_based(points_upright: np.ndarray) -> np.ndarray:
@@ -62,21 +68,21 @@ def test_projected_box_corner_is_drawn_in_the_category_colour():
     is_box = (sheet == color).all(axis=2)
     corners = _project_0_based(box.corners())
     col, row = _sheet_px(corners[np.argmax(corners[:, 1])], 4)  # lowest corner: off the label
-    assert is_box[row - 1:row + 2, col - 1:col + 2].sum() >= 3
+    assert is_box[row - 1 : row + 2, col - 1 : col + 2].sum() >= 3
     # Halfway up, the front-left vertical edge (x = -1, y = 2.75) is centred where the pinhole
     # model with the 1-based principal point puts it (a 1 px error would move it by 4).
     front_left = _project_0_based(np.array([[-1.0, 2.75, -0.3]]))[0]
     col, row = _sheet_px(front_left, 4)
-    hits = np.flatnonzero(is_box[row, col - 3:col + 4]) + col - 3
+    hits = np.flatnonzero(is_box[row, col - 3 : col + 4]) + col - 3
     assert len(hits) >= 2 and abs(hits.mean() - col) <= 0.5
     # Likewise the front bottom edge (y = 2.75, z = -0.7) at its middle.
     col, row = _sheet_px(_project_0_based(np.array([[-0.7, 2.75, -0.7]]))[0], 4)
-    hits = np.flatnonzero(is_box[row - 3:row + 4, col]) + row - 3
+    hits = np.flatnonzero(is_box[row - 3 : row + 4, col]) + row - 3
     assert len(hits) >= 2 and abs(hits.mean() - row) <= 0.5
     # Far from every edge the image is untouched; the colour appears nowhere in the depth half.
     col, row = _sheet_px(_project_0_based(np.array([[0.6, 3.0, -0.3]]))[0], 4)
     assert (sheet[row, col] == 128).all()
-    assert not is_box[:, GAP + 4 * W:].any()
+    assert not is_box[:, GAP + 4 * W :].any()
 
 
 def test_sheet_shape_is_a_grid_of_rgb_and_depth_tiles():

@@ -70,10 +70,16 @@ def _frame(objects, *, name='kv2/handmade/f0', layout=None, r_tilt=None, rng=Non
     depth = rng.integers(500, 4000, size=(h, w)).astype(np.uint16)
     k = np.array([[35.0, 0, 20.5], [0, 35.0, 15.5], [0, 0, 1]])
     return SunRgbdFrame(
-        name=name, sensor='kv2', rgb=np.full((h, w, 3), 90, np.uint8), depth_mm=depth,
+        name=name,
+        sensor='kv2',
+        rgb=np.full((h, w, 3), 90, np.uint8),
+        depth_mm=depth,
         camera=PinholeCamera.from_intrinsics(k, w, h),
-        r_tilt=np.eye(3) if r_tilt is None else r_tilt, scene='living_room',
-        objects=tuple(objects), layout=layout)
+        r_tilt=np.eye(3) if r_tilt is None else r_tilt,
+        scene='living_room',
+        objects=tuple(objects),
+        layout=layout,
+    )
 
 
 def _written(tmp_path: Path, frame: SunRgbdFrame) -> SunRgbdFrame:
@@ -153,18 +159,21 @@ def test_real_camera_pitch_and_roll(real_frames, real_stats):
 # --- hand-made frames -----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(('pitch_deg', 'roll_deg', 'yaw_deg'),
-                         [(0, 0, 0), (-20, 0, 0), (15, -7, 0), (-35, 12, 40)])
+@pytest.mark.parametrize(
+    ('pitch_deg', 'roll_deg', 'yaw_deg'), [(0, 0, 0), (-20, 0, 0), (15, -7, 0), (-35, 12, 40)]
+)
 def test_pitch_and_roll_from_a_hand_made_r_tilt(pitch_deg, roll_deg, yaw_deg):
-    r_tilt = _rz(math.radians(yaw_deg)) @ _rx(math.radians(pitch_deg)) @ _ry(
-        -math.radians(roll_deg))
+    r_tilt = (
+        _rz(math.radians(yaw_deg)) @ _rx(math.radians(pitch_deg)) @ _ry(-math.radians(roll_deg))
+    )
     pitch, roll = camera_pitch_roll_deg(r_tilt)
     assert pitch == pytest.approx(pitch_deg, abs=1e-9)
     assert roll == pytest.approx(roll_deg, abs=1e-9)
     # The signs mean what they say: the optical axis rises with pitch, the image's right edge
     # rises with roll.
     forward, right, left = optical_to_upright(
-        np.array([[0, 0, 1.0], [1, 0, 0], [-1, 0, 0]]), r_tilt)
+        np.array([[0, 0, 1.0], [1, 0, 0], [-1, 0, 0]]), r_tilt
+    )
     assert forward[2] == pytest.approx(math.sin(math.radians(pitch_deg)))
     assert np.sign(right[2] - left[2]) == np.sign(roll_deg)
 
@@ -192,9 +201,9 @@ def test_support_needs_the_centre_inside_the_rotated_footprint():
 
 def test_sizes_are_sorted_extents_and_yaw_bins_the_long_axis():
     boxes = [
-        Cuboid('sofa', [0, 3, -1], [2.0, 0.9, 0.8], 0.1),            # long axis 5.7° -> bin 0
-        Cuboid('sofa', [1, 3, -1], [0.9, 2.0, 0.8], 0.1),            # long axis 95.7° -> bin 4
-        Cuboid('sofa', [2, 3, -1], [1.8, 1.0, 0.6], -0.3),           # 162.8° -> bin 7
+        Cuboid('sofa', [0, 3, -1], [2.0, 0.9, 0.8], 0.1),  # long axis 5.7° -> bin 0
+        Cuboid('sofa', [1, 3, -1], [0.9, 2.0, 0.8], 0.1),  # long axis 95.7° -> bin 4
+        Cuboid('sofa', [2, 3, -1], [1.8, 1.0, 0.6], -0.3),  # 162.8° -> bin 7
         Cuboid('sofa', [3, 3, -1], [1.9, 0.7, 0.7], 0.1 + math.pi),  # 5.7° again
     ]
     stats = compute_indoor_stats([_frame(boxes)])
@@ -211,7 +220,8 @@ def test_json_export_is_plain_json_and_keeps_the_numbers(real_stats):
     doc = json.loads(json.dumps(real_stats.to_json_dict(), allow_nan=False))
     assert doc['categories']['chair']['count'] == 1
     assert doc['categories']['chair']['visible_points']['median'] == (
-        real_stats.categories['chair'].visible_points.median)
+        real_stats.categories['chair'].visible_points.median
+    )
     assert doc['yaw_counts'] == list(real_stats.yaw_counts)
     assert doc['camera_height_m']['min'] == pytest.approx(1.2)
     empty = compute_indoor_stats([])
@@ -228,7 +238,10 @@ def test_table_puts_reference_numbers_next_to_the_dataset(real_stats):
     assert next(x for x in lines if x.startswith('[lamp] count')).split()[-2:] == ['2', '0']
     assert next(x for x in lines if x.startswith('[chair] count')).split()[-2:] == ['0', '1']
     assert next(x for x in lines if x.strip().startswith('lamp')).split()[1:] == [
-        '1.00', '(2/2)', '-']
+        '1.00',
+        '(2/2)',
+        '-',
+    ]
     assert 'reference' not in format_stats_table(synthetic).splitlines()[0]
     with pytest.raises(InputError, match='max_categories'):
         format_stats_table(synthetic, max_categories=-1)

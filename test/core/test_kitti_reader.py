@@ -31,8 +31,11 @@ _P3 = '7.215377e+02 0 6.095593e+02 -3.395242e+02 0 7.215377e+02 1.728540e+02 2.1
 
 
 def _calib_text(p2: str = _P2, p3: str | None = _P3) -> str:
-    lines = ['calib_time: 09-Jan-2012 13:57:47', 'S_rect_02: 1.242000e+03 3.750000e+02',
-             f'P_rect_02: {p2}']
+    lines = [
+        'calib_time: 09-Jan-2012 13:57:47',
+        'S_rect_02: 1.242000e+03 3.750000e+02',
+        f'P_rect_02: {p2}',
+    ]
     if p3 is not None:
         lines.append(f'P_rect_03: {p3}')
     return '\n'.join(lines)
@@ -54,11 +57,11 @@ def _warp_error(reference: np.ndarray, other: np.ndarray, du: np.ndarray, dv: np
     return float(np.abs(reference - warped)[inside].mean())
 
 
-def _consistency(reference: np.ndarray, other: np.ndarray, du: np.ndarray,
-                 dv: np.ndarray) -> tuple[float, float]:
+def _consistency(
+    reference: np.ndarray, other: np.ndarray, du: np.ndarray, dv: np.ndarray
+) -> tuple[float, float]:
     """Warp error with the GT and with the GT offset by (7, 3) px (the PROVENANCE control)."""
-    return (_warp_error(reference, other, du, dv),
-            _warp_error(reference, other, du + 7, dv + 3))
+    return (_warp_error(reference, other, du, dv), _warp_error(reference, other, du + 7, dv + 3))
 
 
 # --- real samples ---------------------------------------------------------------------------
@@ -122,8 +125,9 @@ def test_partial_frame_needs_a_calibration_fallback():
     assert frame.stereo.baseline_m == pytest.approx(0.5327, abs=1e-4)
     disparity = frame.ground_truth['disp_occ_0']
     assert 0.10 < np.isfinite(disparity).mean() < 0.13
-    error, control = _consistency(_gray(frame.left_0), _gray(frame.right_0), -disparity,
-                                  np.zeros_like(disparity))
+    error, control = _consistency(
+        _gray(frame.left_0), _gray(frame.right_0), -disparity, np.zeros_like(disparity)
+    )
     assert error < 0.6 * control
 
 
@@ -206,14 +210,17 @@ def test_missing_and_mismatched_files_raise(tmp_path):
         find_kitti_frames(tmp_path / 'nowhere')
 
 
-@pytest.mark.parametrize(('text', 'message'), [
-    (_calib_text(p3=None), r'missing key P_rect_03'),
-    (_calib_text(p3='1 2 3'), r'P_rect_03 expected 12 numbers'),
-    (_calib_text(p3=_P3.replace('-3.395242e+02', 'abc')), r'missing key P_rect_03'),
-    (_calib_text(p3=_P3.replace('7.215377e+02', '7.0e+02', 1)), 'different intrinsics'),
-    (_calib_text(p3=_P2), 'baseline'),
-    ('calib_time: now\nR: 1 0 0 0 1 0 0 0 1', r'no P_rect_02 / P_rect_03'),
-])
+@pytest.mark.parametrize(
+    ('text', 'message'),
+    [
+        (_calib_text(p3=None), r'missing key P_rect_03'),
+        (_calib_text(p3='1 2 3'), r'P_rect_03 expected 12 numbers'),
+        (_calib_text(p3=_P3.replace('-3.395242e+02', 'abc')), r'missing key P_rect_03'),
+        (_calib_text(p3=_P3.replace('7.215377e+02', '7.0e+02', 1)), 'different intrinsics'),
+        (_calib_text(p3=_P2), 'baseline'),
+        ('calib_time: now\nR: 1 0 0 0 1 0 0 0 1', r'no P_rect_02 / P_rect_03'),
+    ],
+)
 def test_malformed_calibration_names_the_file(tmp_path, text, message):
     _synthetic_dataset(tmp_path, np.random.default_rng(3))
     path = tmp_path / 'training' / 'calib_cam_to_cam' / '000007.txt'

@@ -15,11 +15,22 @@ from cog_ros.core.synthetic.stereo_scenes import (
     render_stereo_scene,
 )
 
-GT_KEYS = {'disp_occ_0', 'disp_noc_0', 'disp_occ_1', 'disp_noc_1', 'flow_occ', 'flow_noc',
-           'obj_map'}
+GT_KEYS = {
+    'disp_occ_0',
+    'disp_noc_0',
+    'disp_occ_1',
+    'disp_noc_1',
+    'flow_occ',
+    'flow_noc',
+    'obj_map',
+}
 SMALL = {'width_px': 160, 'height_px': 64, 'focal_px': 96.0}
-STATIC = {'ego_speed_mps': 0.0, 'ego_yaw_rate_rad_s': 0.0, 'max_object_speed_mps': 0.0,
-          'max_object_yaw_rate_rad_s': 0.0}
+STATIC = {
+    'ego_speed_mps': 0.0,
+    'ego_yaw_rate_rad_s': 0.0,
+    'max_object_speed_mps': 0.0,
+    'max_object_yaw_rate_rad_s': 0.0,
+}
 
 
 @pytest.fixture(scope='module')
@@ -33,8 +44,13 @@ def _grey(image: np.ndarray) -> np.ndarray:
 
 def _sample(image: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Bilinear lookup of a grey image at float pixel coordinates (edges replicated)."""
-    return cv2.remap(_grey(image), x.astype(np.float32), y.astype(np.float32),
-                     cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    return cv2.remap(
+        _grey(image),
+        x.astype(np.float32),
+        y.astype(np.float32),
+        cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REPLICATE,
+    )
 
 
 def _pixel_grid(shape: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -79,8 +95,11 @@ def test_noc_maps_are_subsets_of_occ_maps_and_stay_in_the_image(
     scene: SyntheticStereoScene,
 ) -> None:
     gt = scene.ground_truth
-    for noc, occ in (('disp_noc_0', 'disp_occ_0'), ('disp_noc_1', 'disp_occ_1'),
-                     ('flow_noc', 'flow_occ')):
+    for noc, occ in (
+        ('disp_noc_0', 'disp_occ_0'),
+        ('disp_noc_1', 'disp_occ_1'),
+        ('flow_noc', 'flow_occ'),
+    ):
         valid_noc, valid_occ = np.isfinite(gt[noc]), np.isfinite(gt[occ])
         assert np.all(valid_occ[valid_noc])
         assert 0.7 < valid_noc.mean() < valid_occ.mean()
@@ -138,16 +157,22 @@ def test_next_left_image_matches_at_gt_flow(scene: SyntheticStereoScene) -> None
     left = _grey(scene.left_0)
     errors = {}
     for shift_px in (0.0, 3.0):
-        warped = _sample(scene.left_1, uu + np.nan_to_num(flow[..., 0]) + shift_px,
-                         vv + np.nan_to_num(flow[..., 1]))
+        warped = _sample(
+            scene.left_1,
+            uu + np.nan_to_num(flow[..., 0]) + shift_px,
+            vv + np.nan_to_num(flow[..., 1]),
+        )
         errors[shift_px] = float(np.mean(np.abs(warped - left)[valid]))
     assert errors[0.0] < 4.0
     assert errors[3.0] > 5 * errors[0.0]
     # The right image at t1 agrees too, at the t1 disparity of the same points.
     disparity_1 = scene.ground_truth['disp_noc_1']
     valid_1 = np.isfinite(disparity_1)
-    warped = _sample(scene.right_1, uu + np.nan_to_num(flow[..., 0] - disparity_1),
-                     vv + np.nan_to_num(flow[..., 1]))
+    warped = _sample(
+        scene.right_1,
+        uu + np.nan_to_num(flow[..., 0] - disparity_1),
+        vv + np.nan_to_num(flow[..., 1]),
+    )
     assert float(np.mean(np.abs(warped - left)[valid_1])) < 4.0
 
 
@@ -159,8 +184,9 @@ def test_flow_is_the_rigid_motion_of_each_object(scene: SyntheticStereoScene) ->
     cam = scene.stereo.left
     uu, vv = _pixel_grid(obj_map.shape)
     depth = scene.stereo.disparity_to_depth(gt['disp_occ_0'])
-    points = np.stack([(uu - cam.cx) * depth / cam.fx, (vv - cam.cy) * depth / cam.fy, depth],
-                      axis=-1)
+    points = np.stack(
+        [(uu - cam.cx) * depth / cam.fx, (vv - cam.cy) * depth / cam.fy, depth], axis=-1
+    )
     moved = points.copy()
     for box in scene.objects:
         on_box = obj_map == box.object_id
@@ -172,7 +198,8 @@ def test_flow_is_the_rigid_motion_of_each_object(scene: SyntheticStereoScene) ->
     np.testing.assert_allclose(gt['flow_occ'][..., 0], expected_u, atol=2e-3)
     np.testing.assert_allclose(gt['flow_occ'][..., 1], expected_v, atol=2e-3)
     np.testing.assert_allclose(
-        gt['disp_occ_1'], scene.stereo.focal_px * scene.stereo.baseline_m / in_cam_1[..., 2],
+        gt['disp_occ_1'],
+        scene.stereo.focal_px * scene.stereo.baseline_m / in_cam_1[..., 2],
         rtol=1e-5,
     )
     # The objects really move relative to the background.
@@ -194,8 +221,9 @@ def test_static_scene_has_zero_flow_and_unchanged_disparity() -> None:
 
 def test_forward_ego_motion_makes_ground_disparities_grow() -> None:
     speed_mps = 10.0
-    params = StereoSceneParams(**SMALL, ego_speed_mps=speed_mps, ego_yaw_rate_rad_s=0.0,
-                               n_objects=0)
+    params = StereoSceneParams(
+        **SMALL, ego_speed_mps=speed_mps, ego_yaw_rate_rad_s=0.0, n_objects=0
+    )
     scene = render_stereo_scene(params, rng=np.random.default_rng(4))
     gt = scene.ground_truth
     ground = slice(48, 64)  # below every static panel's foot: only the ground plane
@@ -214,8 +242,12 @@ def test_sgbm_recovers_most_non_occluded_disparities(scene: SyntheticStereoScene
     num_disparities = 16 * math.ceil((np.nanmax(truth) + 1) / 16)
     block_px = 5
     sgbm = cv2.StereoSGBM_create(
-        minDisparity=0, numDisparities=num_disparities, blockSize=block_px,
-        P1=8 * 3 * block_px**2, P2=32 * 3 * block_px**2, uniquenessRatio=5,
+        minDisparity=0,
+        numDisparities=num_disparities,
+        blockSize=block_px,
+        P1=8 * 3 * block_px**2,
+        P2=32 * 3 * block_px**2,
+        uniquenessRatio=5,
     )
     estimate = sgbm.compute(scene.left_0, scene.right_0).astype(np.float32) / 16.0
     valid = np.isfinite(truth)
@@ -223,18 +255,25 @@ def test_sgbm_recovers_most_non_occluded_disparities(scene: SyntheticStereoScene
     assert good[valid].mean() > 0.7
 
 
-@pytest.mark.parametrize(('field', 'value', 'message'), [
-    ('n_objects', 5, r'n_objects in \[0, 3\], got 5'),
-    ('width_px', 8, r'width_px in \[16, 4096\], got 8'),
-    ('height_px', 100.5, r'height_px in \[16, 4096\], got 100.5'),
-    ('focal_px', -1.0, r'focal_px > 0, got -1.0'),
-    ('max_object_speed_mps', -2.0, r'max_object_speed_mps >= 0, got -2.0'),
-    ('object_depth_range_m', (20.0, 10.0), r'6 <= near <= far, got \(20.0, 10.0\)'),
-    ('static_plane_depth_range_m', (10.0, 30.0), r'wall_depth_m=60.0, got \(10.0, 30.0\)'),
-    ('supersampling', 0, r'supersampling in \[1, 4\], got 0'),
-    ('texture_max_cycles_per_px', 0.9, r'texture_max_cycles_per_px in \[0.05, 0.5\], got 0.9'),
-    ('ego_yaw_rate_rad_s', 5.0, r'\|ego_yaw_rate_rad_s \* dt_s\| <= 0.2 rad per frame, got 5.0'),
-])
+@pytest.mark.parametrize(
+    ('field', 'value', 'message'),
+    [
+        ('n_objects', 5, r'n_objects in \[0, 3\], got 5'),
+        ('width_px', 8, r'width_px in \[16, 4096\], got 8'),
+        ('height_px', 100.5, r'height_px in \[16, 4096\], got 100.5'),
+        ('focal_px', -1.0, r'focal_px > 0, got -1.0'),
+        ('max_object_speed_mps', -2.0, r'max_object_speed_mps >= 0, got -2.0'),
+        ('object_depth_range_m', (20.0, 10.0), r'6 <= near <= far, got \(20.0, 10.0\)'),
+        ('static_plane_depth_range_m', (10.0, 30.0), r'wall_depth_m=60.0, got \(10.0, 30.0\)'),
+        ('supersampling', 0, r'supersampling in \[1, 4\], got 0'),
+        ('texture_max_cycles_per_px', 0.9, r'texture_max_cycles_per_px in \[0.05, 0.5\], got 0.9'),
+        (
+            'ego_yaw_rate_rad_s',
+            5.0,
+            r'\|ego_yaw_rate_rad_s \* dt_s\| <= 0.2 rad per frame, got 5.0',
+        ),
+    ],
+)
 def test_invalid_params_raise_input_error(field: str, value: object, message: str) -> None:
     with pytest.raises(InputError, match=message):
         StereoSceneParams(**{field: value})

@@ -42,7 +42,6 @@ PROCESSED = SUN / 'processed_votenet_mmdet3d'
 VOTES = SUN / 'processed_votenet_pc_bbox_votes'
 
 
-
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     rvec = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis) * angle
     return cv2.Rodrigues(rvec)[0]
@@ -65,10 +64,15 @@ def _synthetic_frame(rng: np.random.Generator) -> SunRgbdFrame:
     v, u = np.mgrid[0:h, 0:w]
     rgb = np.stack([u * 4, v * 5, np.full_like(u, 128)], axis=-1).astype(np.uint8)
     return SunRgbdFrame(
-        name='kv2/synthetic/frame_0001', sensor='kv2', rgb=rgb, depth_mm=depth,
+        name='kv2/synthetic/frame_0001',
+        sensor='kv2',
+        rgb=rgb,
+        depth_mm=depth,
         camera=PinholeCamera.from_intrinsics(k, w, h),
-        r_tilt=_rotation(rng.normal(size=3) * [1, 1, 0], 0.2), scene='bedroom',
-        objects=objects, layout=layout,
+        r_tilt=_rotation(rng.normal(size=3) * [1, 1, 0], 0.2),
+        scene='bedroom',
+        objects=objects,
+        layout=layout,
     )
 
 
@@ -90,15 +94,21 @@ def test_img_0063_image_depth_and_calibration():
     assert (frame.camera.width_px, frame.camera.height_px) == (561, 427)
     np.testing.assert_allclose(
         [frame.camera.fx, frame.camera.fy, frame.camera.cx, frame.camera.cy],
-        [520.532, 520.7444, 277.9258, 215.115])
+        [520.532, 520.7444, 277.9258, 215.115],
+    )
     valid = frame.depth_mm > 0
     assert frame.depth_mm.dtype == np.uint16
     assert valid.mean() == pytest.approx(0.677, abs=0.005)
     assert (frame.depth_mm[valid].min(), frame.depth_mm[valid].max()) == (1430, 2525)
     # File [E | 0] converted as the toolbox does: Rtilt = T E T^T (here [0,1] and [0,2] swap).
-    np.testing.assert_allclose(frame.r_tilt, [[0.999681, 0.002537, -0.025146],
-                                              [0.002537, 0.979854, 0.199699],
-                                              [0.025146, -0.199699, 0.979535]])
+    np.testing.assert_allclose(
+        frame.r_tilt,
+        [
+            [0.999681, 0.002537, -0.025146],
+            [0.002537, 0.979854, 0.199699],
+            [0.025146, -0.199699, 0.979535],
+        ],
+    )
     bfx = read_sunrgbd_frame(IMG_0063, depth='bfx')
     assert (bfx.depth_mm > 0).all()
 
@@ -106,7 +116,14 @@ def test_img_0063_image_depth_and_calibration():
 def test_img_0063_boxes_contain_depth_points_and_layout_bounds_them():
     frame = read_sunrgbd_frame(IMG_0063)
     assert [c.category for c in frame.objects] == [
-        'bookshelf', 'bookshelf', 'chair', 'projector', 'books', 'books', 'switch']
+        'bookshelf',
+        'bookshelf',
+        'chair',
+        'projector',
+        'books',
+        'books',
+        'switch',
+    ]
     points = depth_mm_to_upright_points(frame.depth_mm, frame.camera, frame.r_tilt).points_m
     counts = {c.category: int(c.contains(points).sum()) for c in frame.objects}
     assert all(int(c.contains(points).sum()) > 500 for c in frame.objects)
@@ -154,8 +171,9 @@ def test_upright_optical_round_trip_and_gravity():
     np.testing.assert_allclose(upright_to_optical(up, r_tilt), points, atol=1e-12)
     np.testing.assert_allclose(np.linalg.norm(up, axis=1), np.linalg.norm(points, axis=1))
     # Untilted: optical +y (down) is upright -z, optical +z (forward) is upright +y.
-    np.testing.assert_allclose(optical_to_upright(np.eye(3), np.eye(3)),
-                               [[1, 0, 0], [0, 0, -1], [0, 1, 0]])
+    np.testing.assert_allclose(
+        optical_to_upright(np.eye(3), np.eye(3)), [[1, 0, 0], [0, 0, -1], [0, 1, 0]]
+    )
     np.testing.assert_allclose(gravity_from_r_tilt(np.eye(3)), [0, 1, 0])
     g = gravity_from_r_tilt(r_tilt)
     np.testing.assert_allclose(optical_to_upright(g[None], r_tilt)[0], [0, 0, -1], atol=1e-12)
@@ -171,8 +189,9 @@ def test_depth_points_use_the_one_based_toolbox_grid_and_clamp_at_8_m():
     np.testing.assert_array_equal(result.pixel_index, [1 * 6 + 2, 3 * 6 + 5])
     np.testing.assert_allclose(result.points_m[0], [0.0, 2.0, 0.0])
     np.testing.assert_allclose(result.points_m[1], [8 * 3 / 100, 8.0, -8 * 2 / 100])
-    zero_based = depth_mm_to_upright_points(depth, camera, np.eye(3), first_pixel_index=0,
-                                            max_depth_m=None)
+    zero_based = depth_mm_to_upright_points(
+        depth, camera, np.eye(3), first_pixel_index=0, max_depth_m=None
+    )
     np.testing.assert_allclose(zero_based.points_m[1], [9 * 2 / 100, 9.0, -9 * 1 / 100])
 
 
@@ -257,7 +276,8 @@ def test_annotation_names_the_extrinsics_file_else_last_sorted(tmp_path):
     folder = _written(tmp_path)
     other = _rotation([1, 0, 0], 0.5)
     (folder / 'extrinsics' / '29990101000000.txt').write_text(
-        '\n'.join(' '.join(map(str, row)) + ' 0' for row in other))
+        '\n'.join(' '.join(map(str, row)) + ' 0' for row in other)
+    )
     named = read_sunrgbd_frame(folder).r_tilt
     assert not np.allclose(named, other)
     shutil.rmtree(folder / 'annotation3Dfinal')
@@ -279,18 +299,31 @@ def test_missing_parts_name_the_path(tmp_path, missing):
         read_sunrgbd_frame(_written(tmp_path / 'other'), depth='bfx')
 
 
-@pytest.mark.parametrize(('relative', 'content', 'message'), [
-    ('intrinsics.txt', '1 0 2\n0 1 2\n0 0', r'intrinsics\.txt: expected 9 numbers'),
-    ('intrinsics.txt', '1 0 2 0 1 2 0 0 one', r'intrinsics\.txt: expected a 3x3 intrinsic'),
-    ('intrinsics.txt', '0 0 2 0 1 2 0 0 1', r'intrinsics\.txt: .*positive focal'),
-    ('annotation3Dfinal/index.json', '{"objects": [', r'index\.json: malformed JSON'),
-    ('annotation3Dfinal/index.json', '{"objects": 3}', r'index\.json: expected .*"objects" list'),
-    ('annotation3Dfinal/index.json', '{"objects": [{"name": "bed", "polygon": [{"X": [1]}]}]}',
-     r'object 0: expected polygon\[0\]'),
-    ('annotation3Dlayout/index.json',
-     '{"objects": [{"name": "room", "polygon": [{"X": [0, 1, 1], "Z": [0, 0, 1], '
-     '"Ymin": 1, "Ymax": -1}]}]}', r'room object 0: expected ceiling_z_m > floor_z_m'),
-])
+@pytest.mark.parametrize(
+    ('relative', 'content', 'message'),
+    [
+        ('intrinsics.txt', '1 0 2\n0 1 2\n0 0', r'intrinsics\.txt: expected 9 numbers'),
+        ('intrinsics.txt', '1 0 2 0 1 2 0 0 one', r'intrinsics\.txt: expected a 3x3 intrinsic'),
+        ('intrinsics.txt', '0 0 2 0 1 2 0 0 1', r'intrinsics\.txt: .*positive focal'),
+        ('annotation3Dfinal/index.json', '{"objects": [', r'index\.json: malformed JSON'),
+        (
+            'annotation3Dfinal/index.json',
+            '{"objects": 3}',
+            r'index\.json: expected .*"objects" list',
+        ),
+        (
+            'annotation3Dfinal/index.json',
+            '{"objects": [{"name": "bed", "polygon": [{"X": [1]}]}]}',
+            r'object 0: expected polygon\[0\]',
+        ),
+        (
+            'annotation3Dlayout/index.json',
+            '{"objects": [{"name": "room", "polygon": [{"X": [0, 1, 1], "Z": [0, 0, 1], '
+            '"Ymin": 1, "Ymax": -1}]}]}',
+            r'room object 0: expected ceiling_z_m > floor_z_m',
+        ),
+    ],
+)
 def test_malformed_files_name_the_file_and_the_expectation(tmp_path, relative, content, message):
     folder = _written(tmp_path)
     (folder / relative).write_text(content)
@@ -309,11 +342,13 @@ def test_extrinsics_must_be_a_rotation(tmp_path):
 def test_frame_checks_shapes_against_the_camera():
     frame = _synthetic_frame(np.random.default_rng(4))
     with pytest.raises(InputError, match='depth_mm'):
-        SunRgbdFrame(frame.name, frame.sensor, frame.rgb, frame.depth_mm[:, :-1], frame.camera,
-                     frame.r_tilt)
+        SunRgbdFrame(
+            frame.name, frame.sensor, frame.rgb, frame.depth_mm[:, :-1], frame.camera, frame.r_tilt
+        )
     with pytest.raises(InputError, match='r_tilt'):
-        SunRgbdFrame(frame.name, frame.sensor, frame.rgb, frame.depth_mm, frame.camera,
-                     2 * np.eye(3))
+        SunRgbdFrame(
+            frame.name, frame.sensor, frame.rgb, frame.depth_mm, frame.camera, 2 * np.eye(3)
+        )
 
 
 # --- VoteNet-processed frames ---------------------------------------------------------------
@@ -332,8 +367,10 @@ def test_processed_frame_1_reads_points_calib_and_boxes():
     assert frame.point_colors.min() >= 0 and frame.point_colors.max() <= 1
     np.testing.assert_allclose(frame.camera.k, [[529.5, 0, 365], [0, 529.5, 265], [0, 0, 1]])
     np.testing.assert_allclose(frame.r_tilt[0], [0.97959, 0.012593, -0.20061])
-    counts = {c.category: int(c.contains(frame.points_upright.astype(np.float64)).sum())
-              for c in frame.objects}
+    counts = {
+        c.category: int(c.contains(frame.points_upright.astype(np.float64)).sum())
+        for c in frame.objects
+    }
     assert list(counts) == ['bed', 'night_stand', 'ottoman', 'dresser_mirror', 'dresser', 'lamp']
     assert 14_000 < counts['bed'] < 22_000  # PROVENANCE: 19k
     assert counts['dresser'] == pytest.approx(72_000, rel=0.05)
@@ -379,8 +416,11 @@ def test_processed_points_reproject_onto_the_one_based_pixel_grid():
 def _toolbox_label_line(category: str, corners: np.ndarray, z_min: float, z_max: float) -> str:
     # Label fields as readframeSUNRGBD.m + extract_rgbd_data_v2.m derive them from a polygon.
     centroid = 0.5 * (corners[0] + corners[2])
-    coeffs = [np.linalg.norm(corners[1] - corners[0]) / 2,
-              np.linalg.norm(corners[2] - corners[1]) / 2, (z_max - z_min) / 2]
+    coeffs = [
+        np.linalg.norm(corners[1] - corners[0]) / 2,
+        np.linalg.norm(corners[2] - corners[1]) / 2,
+        (z_max - z_min) / 2,
+    ]
     orientation = 0.5 * (corners[0] + corners[1]) - centroid
     orientation /= np.linalg.norm(orientation)
     values = [0, 0, 10, 10, *centroid, (z_min + z_max) / 2, *coeffs, *orientation]
@@ -391,8 +431,12 @@ def _toolbox_label_line(category: str, corners: np.ndarray, z_min: float, z_max:
 def test_processed_labels_give_the_raw_readers_box(tmp_path, clockwise):
     rng = np.random.default_rng(11)
     for trial in range(5):
-        box = Cuboid('bed', [*rng.normal(size=2), 0.1], rng.uniform(0.3, 2.0, size=3),
-                     rng.uniform(-math.pi, math.pi))
+        box = Cuboid(
+            'bed',
+            [*rng.normal(size=2), 0.1],
+            rng.uniform(0.3, 2.0, size=3),
+            rng.uniform(-math.pi, math.pi),
+        )
         corners = box.corners_bev()
         if clockwise:
             corners = corners[::-1]
@@ -408,12 +452,15 @@ def test_processed_labels_give_the_raw_readers_box(tmp_path, clockwise):
             assert _angle_diff(parsed.yaw_rad, raw.yaw_rad) < 1e-9
 
 
-@pytest.mark.parametrize(('content', 'message'), [
-    ('bed 1 2 3 4 1 2 3 0.5 0.5 0.5 1\n', r'1\.txt:1: expected 13 fields'),
-    ('bed 1 2 3 4 1 2 3 0.5 0.5 0.5 1 x\n', r'1\.txt:1: expected numbers'),
-    ('\nbed 1 2 3 4 1 2 3 0.5 0.5 0.5 0 0\n', r'1\.txt:2: orientation vector'),
-    ('bed 1 2 3 4 1 2 3 0.5 0 0.5 1 0\n', r'1\.txt:1: size_m must be positive'),
-])
+@pytest.mark.parametrize(
+    ('content', 'message'),
+    [
+        ('bed 1 2 3 4 1 2 3 0.5 0.5 0.5 1\n', r'1\.txt:1: expected 13 fields'),
+        ('bed 1 2 3 4 1 2 3 0.5 0.5 0.5 1 x\n', r'1\.txt:1: expected numbers'),
+        ('\nbed 1 2 3 4 1 2 3 0.5 0.5 0.5 0 0\n', r'1\.txt:2: orientation vector'),
+        ('bed 1 2 3 4 1 2 3 0.5 0 0.5 1 0\n', r'1\.txt:1: size_m must be positive'),
+    ],
+)
 def test_malformed_processed_labels(tmp_path, content, message):
     (tmp_path / '1.txt').write_text(content)
     with pytest.raises(DatasetError, match=message):
@@ -422,8 +469,11 @@ def test_malformed_processed_labels(tmp_path, content, message):
 
 def test_processed_errors(tmp_path):
     root = tmp_path / 'sunrgbd_trainval'
-    shutil.copytree(PROCESSED / 'sunrgbd_trainval', root,
-                    ignore=shutil.ignore_patterns('lidar', '00000[234].*'))
+    shutil.copytree(
+        PROCESSED / 'sunrgbd_trainval',
+        root,
+        ignore=shutil.ignore_patterns('lidar', '00000[234].*'),
+    )
     with pytest.raises(InputError, match='labels'):
         read_processed_frame(tmp_path, '000001', labels='v3')
     (root / 'calib' / '000001.txt').write_text('1 0 0 0 1 0 0 0 1\n')

@@ -24,8 +24,12 @@ BIN = Path(sys.executable).parent
 @pytest.mark.parametrize(
     ('script', 'namespace', 'override', 'from_yaml'),
     [
-        ('scene_flow_node', '/stereo', ('max_frame_gap_s', 0.7),
-         ('algorithm.stereo.num_disparities_px', 192)),
+        (
+            'scene_flow_node',
+            '/stereo',
+            ('max_frame_gap_s', 0.7),
+            ('algorithm.stereo.num_disparities_px', 192),
+        ),
         ('layout_node', '/camera', ('camera_pitch_deg', 12.5), ('room.orientations', 18)),
     ],
 )
@@ -36,7 +40,10 @@ def test_console_script_process(script, namespace, override, from_yaml) -> None:
     name, value = override
     process = subprocess.Popen(
         [executable, '--ros-args', '-r', f'__ns:={namespace}', '-p', f'{name}:={value}'],
-        env=dict(os.environ), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env=dict(os.environ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
     )
     try:
         with ros_context() as (context, executor):
@@ -44,7 +51,8 @@ def test_console_script_process(script, namespace, override, from_yaml) -> None:
             executor.add_node(node)
             client = node.create_client(GetParameters, f'{namespace}/{script}/get_parameters')
             assert spin_until(executor, client.service_is_ready, timeout_s=30.0), (
-                f'{script} did not come up')
+                f'{script} did not come up'
+            )
             future = client.call_async(GetParameters.Request(names=[name, from_yaml[0]]))
             assert spin_until(executor, future.done)
             got = future.result().values

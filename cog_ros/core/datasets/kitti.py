@@ -56,7 +56,8 @@ def _split_dir(root: Path) -> Path:
     if (root / 'training' / 'image_2').is_dir():
         return root / 'training'
     raise DatasetError(
-        f'{root}: expected a KITTI 2015 folder with image_2/ (or training/image_2/)')
+        f'{root}: expected a KITTI 2015 folder with image_2/ (or training/image_2/)'
+    )
 
 
 def find_kitti_frames(root: Path) -> list[str]:
@@ -90,7 +91,8 @@ def read_kitti_calib_cam_to_cam(path: Path) -> dict[str, np.ndarray]:
             continue
     if _LEFT_KEY not in calib and _RIGHT_KEY not in calib:
         raise DatasetError(
-            f'{path}: no {_LEFT_KEY} / {_RIGHT_KEY} lines; is this a calib_cam_to_cam file?')
+            f'{path}: no {_LEFT_KEY} / {_RIGHT_KEY} lines; is this a calib_cam_to_cam file?'
+        )
     return calib
 
 
@@ -104,7 +106,11 @@ def _projection(calib: dict[str, np.ndarray], key: str, path: Path) -> np.ndarra
 
 
 def stereo_from_calib(
-    calib: dict[str, np.ndarray], width_px: int, height_px: int, *, path: Path = Path('calib'),
+    calib: dict[str, np.ndarray],
+    width_px: int,
+    height_px: int,
+    *,
+    path: Path = Path('calib'),
 ) -> StereoCamera:
     """The colour pair (cams 2, 3) re-expressed with the left camera as reference.
 
@@ -118,7 +124,8 @@ def stereo_from_calib(
     k = p_left[:, :3]
     if not np.allclose(p_right[:, :3], k, rtol=1e-6, atol=1e-6):
         raise DatasetError(
-            f'{path}: {_LEFT_KEY} and {_RIGHT_KEY} have different intrinsics; not rectified?')
+            f'{path}: {_LEFT_KEY} and {_RIGHT_KEY} have different intrinsics; not rectified?'
+        )
     focal = k[0, 0]
     baseline = (p_left[0, 3] - p_right[0, 3]) / focal
     left = np.hstack([k, np.zeros((3, 1))])
@@ -151,8 +158,11 @@ def _read_obj_map(path: Path) -> np.ndarray:
 
 
 def _read_ground_truth(base: Path, frame_id: str, shape: tuple[int, int]) -> dict[str, np.ndarray]:
-    readers = {**dict.fromkeys(DISPARITY_KEYS, read_kitti_disparity_png),
-               **dict.fromkeys(FLOW_KEYS, read_kitti_flow_png), 'obj_map': _read_obj_map}
+    readers = {
+        **dict.fromkeys(DISPARITY_KEYS, read_kitti_disparity_png),
+        **dict.fromkeys(FLOW_KEYS, read_kitti_flow_png),
+        'obj_map': _read_obj_map,
+    }
     ground_truth = {}
     for key in GROUND_TRUTH_KEYS:
         path = base / key / f'{frame_id}_10.png'
@@ -161,13 +171,17 @@ def _read_ground_truth(base: Path, frame_id: str, shape: tuple[int, int]) -> dic
         value = readers[key](path)
         if value.shape[:2] != shape:
             raise DatasetError(
-                f'{path}: size {value.shape[1::-1]} differs from the image size {shape[::-1]}')
+                f'{path}: size {value.shape[1::-1]} differs from the image size {shape[::-1]}'
+            )
         ground_truth[key] = value
     return ground_truth
 
 
 def read_kitti_frame(
-    root: Path, frame_id: str, *, calib_fallback: Path | None = None,
+    root: Path,
+    frame_id: str,
+    *,
+    calib_fallback: Path | None = None,
 ) -> KittiFrame:
     """Read frame ``frame_id`` (images, calibration, present GT).
 
@@ -177,26 +191,34 @@ def read_kitti_frame(
     """
     base = _split_dir(root)
     images = {}
-    for name, folder, t in (('left_0', 'image_2', 10), ('right_0', 'image_3', 10),
-                            ('left_1', 'image_2', 11), ('right_1', 'image_3', 11)):
+    for name, folder, t in (
+        ('left_0', 'image_2', 10),
+        ('right_0', 'image_3', 10),
+        ('left_1', 'image_2', 11),
+        ('right_1', 'image_3', 11),
+    ):
         path = base / folder / f'{frame_id}_{t}.png'
         images[name] = _read_rgb(path) if t == 10 or path.is_file() else None
     if (images['left_1'] is None) != (images['right_1'] is None):
         missing = 'image_2' if images['left_1'] is None else 'image_3'
-        raise DatasetError(f'{base / missing / f"{frame_id}_11.png"}: file not found '
-                           '(the other t=11 image exists)')
+        raise DatasetError(
+            f'{base / missing / f"{frame_id}_11.png"}: file not found '
+            '(the other t=11 image exists)'
+        )
     shape = images['left_0'].shape[:2]
     for name, image in images.items():
         if image is not None and image.shape[:2] != shape:
             raise DatasetError(
                 f'{base}: frame {frame_id}: {name} is {image.shape[1::-1]}, '
-                f'left_0 is {shape[::-1]}')
+                f'left_0 is {shape[::-1]}'
+            )
     calib_path = base / 'calib_cam_to_cam' / f'{frame_id}.txt'
     if not calib_path.is_file():
         if calib_fallback is None:
             raise DatasetError(
                 f'{calib_path}: calibration file not found; pass a calib_cam_to_cam file of '
-                'the same recording day as fallback (--calib)')
+                'the same recording day as fallback (--calib)'
+            )
         calib_path = Path(calib_fallback)
     calib = read_kitti_calib_cam_to_cam(calib_path)
     return KittiFrame(

@@ -131,8 +131,12 @@ def gravity_from_r_tilt(r_tilt: np.ndarray) -> np.ndarray:
 
 
 def depth_mm_to_upright_points(
-    depth_mm: np.ndarray, camera: PinholeCamera, r_tilt: np.ndarray, *,
-    max_depth_m: float | None = TOOLBOX_MAX_DEPTH_M, first_pixel_index: int = 1,
+    depth_mm: np.ndarray,
+    camera: PinholeCamera,
+    r_tilt: np.ndarray,
+    *,
+    max_depth_m: float | None = TOOLBOX_MAX_DEPTH_M,
+    first_pixel_index: int = 1,
 ) -> UprightPoints:
     """Back-project valid depth pixels like the toolbox's ``read3dPoints``.
 
@@ -155,8 +159,11 @@ def depth_mm_to_upright_points(
 
 
 def _is_frame_folder(path: Path) -> bool:
-    return (path / 'image').is_dir() and (path / 'depth').is_dir() and (
-        path / 'intrinsics.txt').is_file()
+    return (
+        (path / 'image').is_dir()
+        and (path / 'depth').is_dir()
+        and (path / 'intrinsics.txt').is_file()
+    )
 
 
 def find_sunrgbd_frames(root: Path) -> list[Path]:
@@ -223,8 +230,9 @@ def _read_json(path: Path) -> dict[str, Any]:
 def _polygon(obj: dict[str, Any], path: Path, index: int) -> tuple[np.ndarray, float, float]:
     try:
         poly = obj['polygon'][0]
-        xy = np.column_stack([np.asarray(poly['X'], dtype=np.float64),
-                              np.asarray(poly['Z'], dtype=np.float64)])
+        xy = np.column_stack(
+            [np.asarray(poly['X'], dtype=np.float64), np.asarray(poly['Z'], dtype=np.float64)]
+        )
         y_min, y_max = float(poly['Ymin']), float(poly['Ymax'])
     except (KeyError, IndexError, TypeError, ValueError) as exc:
         raise DatasetError(
@@ -250,7 +258,8 @@ def _parse_objects(doc: dict[str, Any], path: Path) -> tuple[Cuboid, ...]:
         xy, y_min, y_max = _polygon(obj, path, index)
         if xy.shape != (4, 2):
             raise DatasetError(
-                f'{path}: object {index} ({category}): expected 4 box corners, got {len(xy)}')
+                f'{path}: object {index} ({category}): expected 4 box corners, got {len(xy)}'
+            )
         try:
             cuboids.append(Cuboid.from_floor_polygon(category, xy, -y_max, -y_min))
         except InputError as exc:
@@ -259,8 +268,9 @@ def _parse_objects(doc: dict[str, Any], path: Path) -> tuple[Cuboid, ...]:
 
 
 def _parse_layout(doc: dict[str, Any], path: Path) -> RoomLayout | None:
-    candidates = [(i, o) for i, o in enumerate(doc['objects'])
-                  if isinstance(o, dict) and o.get('polygon')]
+    candidates = [
+        (i, o) for i, o in enumerate(doc['objects']) if isinstance(o, dict) and o.get('polygon')
+    ]
     rooms = [(i, o) for i, o in candidates if _category(o.get('name', '')) == 'room']
     chosen = rooms or candidates
     if not chosen:
@@ -302,7 +312,8 @@ def read_sunrgbd_frame(folder: Path, *, depth: str = 'raw') -> SunRgbdFrame:
     if raw.shape != bgr.shape[:2]:
         raise DatasetError(
             f'{depth_path}: depth size {raw.shape[::-1]} differs from image size '
-            f'{bgr.shape[1::-1]} of {rgb_path}')
+            f'{bgr.shape[1::-1]} of {rgb_path}'
+        )
     try:
         camera = PinholeCamera.from_intrinsics(k.reshape(3, 3), raw.shape[1], raw.shape[0])
     except InputError as exc:
@@ -315,8 +326,12 @@ def read_sunrgbd_frame(folder: Path, *, depth: str = 'raw') -> SunRgbdFrame:
     scene_path = folder / 'scene.txt'
     name, sensor = _name_and_sensor(folder)
     return SunRgbdFrame(
-        name=name, sensor=sensor, rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
-        depth_mm=decode_sunrgbd_depth(raw), camera=camera, r_tilt=r_tilt,
+        name=name,
+        sensor=sensor,
+        rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
+        depth_mm=decode_sunrgbd_depth(raw),
+        camera=camera,
+        r_tilt=r_tilt,
         scene=scene_path.read_text().strip() if scene_path.is_file() else '',
         objects=_parse_objects(boxes_doc, boxes_path) if boxes_doc is not None else (),
         layout=_parse_layout(layout_doc, layout_path) if layout_doc is not None else None,
@@ -328,14 +343,27 @@ def _box_polygon(cuboid: Cuboid) -> dict[str, Any]:
     (hx, hy), (ax, ay) = cuboid.size_m[:2] / 2, cuboid.axes_xy()
     signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
     corners = cuboid.center_m[:2] + signs[:, :1] * hx * ax + signs[:, 1:] * hy * ay
-    return {'Ymin': -cuboid.z_max_m, 'Ymax': -cuboid.z_min_m, 'rectangle': True,
-            'X': corners[:, 0].tolist(), 'Z': corners[:, 1].tolist()}
+    return {
+        'Ymin': -cuboid.z_max_m,
+        'Ymax': -cuboid.z_min_m,
+        'rectangle': True,
+        'X': corners[:, 0].tolist(),
+        'Z': corners[:, 1].tolist(),
+    }
 
 
-def _annotation_doc(name: str, objects: list[dict[str, Any]], extrinsics: str,
-                    image_name: str) -> dict[str, Any]:
-    return {'date': '', 'name': name, 'frames': [{}], 'objects': objects,
-            'extrinsics': extrinsics, 'conflictList': [None], 'fileList': [image_name]}
+def _annotation_doc(
+    name: str, objects: list[dict[str, Any]], extrinsics: str, image_name: str
+) -> dict[str, Any]:
+    return {
+        'date': '',
+        'name': name,
+        'frames': [{}],
+        'objects': objects,
+        'extrinsics': extrinsics,
+        'conflictList': [None],
+        'fileList': [image_name],
+    }
 
 
 def _write_text(path: Path, text: str) -> None:
@@ -350,7 +378,10 @@ def _write_image(path: Path, image: np.ndarray, params: list[int]) -> None:
 
 
 def write_sunrgbd_frame(
-    folder: Path, frame: SunRgbdFrame, *, jpeg_quality: int = 95,
+    folder: Path,
+    frame: SunRgbdFrame,
+    *,
+    jpeg_quality: int = 95,
     extrinsics_name: str = '20150101000000.txt',
 ) -> None:
     """Write ``frame`` in the official per-frame layout into a new (or empty) ``folder``.
@@ -367,8 +398,11 @@ def write_sunrgbd_frame(
     def fmt(rows: np.ndarray) -> str:
         return ''.join(' '.join(format(float(v), '.17g') for v in row) + '\n' for row in rows)
 
-    _write_image(folder / 'image' / image_name, cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR),
-                 [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)])
+    _write_image(
+        folder / 'image' / image_name,
+        cv2.cvtColor(frame.rgb, cv2.COLOR_RGB2BGR),
+        [cv2.IMWRITE_JPEG_QUALITY, int(jpeg_quality)],
+    )
     _write_image(folder / 'depth' / f'{stem}.png', encode_sunrgbd_depth(frame.depth_mm), [])
     _write_text(folder / 'intrinsics.txt', fmt(frame.camera.k))
     e = _T.T @ frame.r_tilt @ _T
@@ -380,10 +414,18 @@ def write_sunrgbd_frame(
         _write_text(folder / 'annotation3Dfinal' / 'index.json', json.dumps(doc, indent=4))
     if frame.layout is not None:
         lay = frame.layout
-        room = {'name': 'room', 'polygon': [{
-            'Ymin': -lay.ceiling_z_m, 'Ymax': -lay.floor_z_m, 'rectangle': False,
-            'X': lay.floor_polygon_xy_m[:, 0].tolist(), 'Z': lay.floor_polygon_xy_m[:, 1].tolist(),
-        }]}
+        room = {
+            'name': 'room',
+            'polygon': [
+                {
+                    'Ymin': -lay.ceiling_z_m,
+                    'Ymax': -lay.floor_z_m,
+                    'rectangle': False,
+                    'X': lay.floor_polygon_xy_m[:, 0].tolist(),
+                    'Z': lay.floor_polygon_xy_m[:, 1].tolist(),
+                }
+            ],
+        }
         doc = _annotation_doc(frame.name, [room], extrinsics_name, image_name)
         _write_text(folder / 'annotation3Dlayout' / 'index.json', json.dumps(doc, indent=4))
 
@@ -398,6 +440,11 @@ def zero_based_camera(camera: PinholeCamera) -> PinholeCamera:
     k = shift @ camera.k
     p = shift @ camera.p
     return PinholeCamera(
-        width_px=camera.width_px, height_px=camera.height_px, k=k, p=p, r=camera.r,
-        d=camera.d, distortion_model=camera.distortion_model,
+        width_px=camera.width_px,
+        height_px=camera.height_px,
+        k=k,
+        p=p,
+        r=camera.r,
+        d=camera.d,
+        distortion_model=camera.distortion_model,
     )

@@ -75,8 +75,9 @@ def find_processed_frames(root: Path) -> list[str]:
     ``root`` is ``sunrgbd_trainval/`` or the folder containing it.
     """
     base = _trainval_dir(root)
-    return sorted(p.stem for p in base.glob('depth/*.mat')
-                  if (base / 'calib' / f'{p.stem}.txt').is_file())
+    return sorted(
+        p.stem for p in base.glob('depth/*.mat') if (base / 'calib' / f'{p.stem}.txt').is_file()
+    )
 
 
 def _read_points(path: Path) -> np.ndarray:
@@ -107,7 +108,8 @@ def _read_calib(path: Path) -> tuple[np.ndarray, np.ndarray]:
     if len(rows) != 2 or any(r.size != 9 for r in rows):
         raise DatasetError(
             f'{path}: expected 2 lines of 9 numbers (Rtilt, K column-major), got '
-            f'{[r.size for r in rows]}')
+            f'{[r.size for r in rows]}'
+        )
     r_tilt, k = (r.reshape(3, 3, order='F') for r in rows)
     if np.abs(r_tilt @ r_tilt.T - np.eye(3)).max() > 1e-3:
         raise DatasetError(f'{path}: line 1 is not a rotation matrix: {r_tilt.tolist()}')
@@ -119,7 +121,8 @@ def _parse_label_line(line: str, path: Path, number: int) -> Cuboid:
     if len(tokens) != _LABEL_FIELDS:
         raise DatasetError(
             f'{path}:{number}: expected {_LABEL_FIELDS} fields '
-            f'(class xmin ymin w h cx cy cz sx sy sz ox oy), got {len(tokens)}')
+            f'(class xmin ymin w h cx cy cz sx sy sz ox oy), got {len(tokens)}'
+        )
     try:
         values = np.array([float(t) for t in tokens[1:]])
     except ValueError as exc:
@@ -129,8 +132,12 @@ def _parse_label_line(line: str, path: Path, number: int) -> Cuboid:
         raise DatasetError(f'{path}:{number}: orientation vector (ox, oy) is zero')
     yaw = math.atan2(oy, ox) + math.pi / 2
     try:
-        return Cuboid(category=tokens[0], center_m=center, size_m=2 * half,
-                      yaw_rad=math.atan2(math.sin(yaw), math.cos(yaw)))
+        return Cuboid(
+            category=tokens[0],
+            center_m=center,
+            size_m=2 * half,
+            yaw_rad=math.atan2(math.sin(yaw), math.cos(yaw)),
+        )
     except InputError as exc:
         raise DatasetError(f'{path}:{number}: {exc}') from exc
 
@@ -140,13 +147,18 @@ def read_processed_labels(path: Path) -> tuple[Cuboid, ...]:
     path = Path(path)
     if not path.is_file():
         raise DatasetError(f'{path}: file not found')
-    return tuple(_parse_label_line(line, path, number)
-                 for number, line in enumerate(path.read_text().splitlines(), start=1)
-                 if line.strip())
+    return tuple(
+        _parse_label_line(line, path, number)
+        for number, line in enumerate(path.read_text().splitlines(), start=1)
+        if line.strip()
+    )
 
 
 def read_processed_frame(
-    root: Path, frame_id: str, *, labels: str = 'v1',
+    root: Path,
+    frame_id: str,
+    *,
+    labels: str = 'v1',
 ) -> ProcessedSunRgbdFrame:
     """Read frame ``frame_id``; ``labels`` picks ``label_v1/`` ('v1') or ``label/`` ('v2')."""
     if labels not in LABEL_FOLDERS:

@@ -23,8 +23,18 @@ from cog_ros.core.scene3d import Cuboid
 
 # Corner indices of Cuboid.corners() (bottom 0-3, top 4-7) joined by the 12 box edges.
 CUBOID_EDGES = (
-    (0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4),
-    (0, 4), (1, 5), (2, 6), (3, 7),
+    (0, 1),
+    (1, 2),
+    (2, 3),
+    (3, 0),
+    (4, 5),
+    (5, 6),
+    (6, 7),
+    (7, 4),
+    (0, 4),
+    (1, 5),
+    (2, 6),
+    (3, 7),
 )
 _BACKGROUND = 48
 _GAP_PX = 4
@@ -40,7 +50,11 @@ def category_color(category: str) -> tuple[int, int, int]:
 
 
 def project_cuboid_edges(
-    box: Cuboid, camera: PinholeCamera, r_tilt: np.ndarray, *, near_m: float = 0.05,
+    box: Cuboid,
+    camera: PinholeCamera,
+    r_tilt: np.ndarray,
+    *,
+    near_m: float = 0.05,
 ) -> np.ndarray:
     """(M, 2, 2) float64 0-based pixel (u, v) end points of the box edges in front of the camera.
 
@@ -68,15 +82,25 @@ def project_cuboid_edges(
     return np.column_stack([u, v]).reshape(-1, 2, 2)
 
 
-def _put_label(image: np.ndarray, text: str, origin: tuple[int, int], color: tuple[int, ...],
-               scale: float = 0.4) -> None:
+def _put_label(
+    image: np.ndarray,
+    text: str,
+    origin: tuple[int, int],
+    color: tuple[int, ...],
+    scale: float = 0.4,
+) -> None:
     cv2.putText(image, text, origin, _FONT, scale, (0, 0, 0), 3, cv2.LINE_AA)
     cv2.putText(image, text, origin, _FONT, scale, color, 1, cv2.LINE_AA)
 
 
 def draw_cuboids(
-    rgb: np.ndarray, objects: Sequence[Cuboid], camera: PinholeCamera, r_tilt: np.ndarray, *,
-    thickness_px: int = 2, label: bool = True,
+    rgb: np.ndarray,
+    objects: Sequence[Cuboid],
+    camera: PinholeCamera,
+    r_tilt: np.ndarray,
+    *,
+    thickness_px: int = 2,
+    label: bool = True,
 ) -> np.ndarray:
     """Copy of an (h, w, 3) uint8 image with the boxes' 12 edges drawn in category colours.
 
@@ -97,11 +121,19 @@ def draw_cuboids(
         ends = (ends + 0.5) * scale - 0.5
         color = category_color(box.category)
         for a, b in np.rint(ends * (1 << shift)).astype(np.int64):
-            cv2.line(out, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])), color, thickness_px,
-                     cv2.LINE_8, shift)
+            cv2.line(
+                out,
+                (int(a[0]), int(a[1])),
+                (int(b[0]), int(b[1])),
+                color,
+                thickness_px,
+                cv2.LINE_8,
+                shift,
+            )
         points = ends.reshape(-1, 2)
-        inside = points[(points[:, 0] >= 0) & (points[:, 0] < w) & (points[:, 1] >= 0)
-                        & (points[:, 1] < h)]
+        inside = points[
+            (points[:, 0] >= 0) & (points[:, 0] < w) & (points[:, 1] >= 0) & (points[:, 1] < h)
+        ]
         if label and len(inside):
             top = inside[np.argmin(inside[:, 1])]
             x = int(np.clip(top[0], 0, max(w - 40, 0)))
@@ -111,7 +143,10 @@ def draw_cuboids(
 
 
 def colorize_depth(
-    depth_mm: np.ndarray, *, min_depth_m: float = 0.5, max_depth_m: float = 6.0,
+    depth_mm: np.ndarray,
+    *,
+    min_depth_m: float = 0.5,
+    max_depth_m: float = 6.0,
 ) -> np.ndarray:
     """(H, W) uint16 depth in mm -> (H, W, 3) uint8 RGB (turbo: near blue, far red; 0 = black).
 
@@ -148,13 +183,17 @@ def frame_tile(frame: SunRgbdFrame, *, tile_width_px: int = 320) -> np.ndarray:
     caption = f'{frame.name}  ({len(frame.objects)} boxes)'
     while len(caption) > 4 and cv2.getTextSize(caption, _FONT, 0.45, 1)[0][0] > tile.shape[1] - 8:
         caption = '...' + caption[4:]
-    cv2.putText(tile, caption, (4, height + _CAPTION_PX - 6), _FONT, 0.45, (255, 255, 255), 1,
-                cv2.LINE_AA)
+    cv2.putText(
+        tile, caption, (4, height + _CAPTION_PX - 6), _FONT, 0.45, (255, 255, 255), 1, cv2.LINE_AA
+    )
     return tile
 
 
 def contact_sheet(
-    frames: Sequence[SunRgbdFrame], *, columns: int = 4, tile_width_px: int = 320,
+    frames: Sequence[SunRgbdFrame],
+    *,
+    columns: int = 4,
+    tile_width_px: int = 320,
 ) -> np.ndarray:
     """(H, W, 3) uint8 grid of :func:`frame_tile` tiles, row by row, ``columns`` per row.
 
@@ -173,5 +212,5 @@ def contact_sheet(
     for index, tile in enumerate(tiles):
         top = _GAP_PX + (index // cols) * cell_h
         left = _GAP_PX + (index % cols) * cell_w
-        sheet[top:top + tile.shape[0], left:left + tile.shape[1]] = tile
+        sheet[top : top + tile.shape[0], left : left + tile.shape[1]] = tile
     return sheet

@@ -25,7 +25,15 @@ from cog_ros.core.scene3d import Cuboid
 
 SMALL_CATEGORIES = ('pillow', 'lamp', 'monitor', 'tv', 'box')
 LARGE_CATEGORIES = (
-    'bed', 'table', 'desk', 'dresser', 'night_stand', 'sofa', 'counter', 'bookshelf')
+    'bed',
+    'table',
+    'desk',
+    'dresser',
+    'night_stand',
+    'sofa',
+    'counter',
+    'bookshelf',
+)
 YAW_BINS = 8
 
 
@@ -46,8 +54,14 @@ class Summary:
         v = v[np.isfinite(v)]
         if v.size == 0:
             return cls(0, math.nan, math.nan, math.nan, math.nan, math.nan)
-        return cls(int(v.size), float(v.mean()), float(v.std()), float(v.min()),
-                   float(np.median(v)), float(v.max()))
+        return cls(
+            int(v.size),
+            float(v.mean()),
+            float(v.std()),
+            float(v.min()),
+            float(np.median(v)),
+            float(v.max()),
+        )
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,8 +135,9 @@ class IndoorStats:
     def to_json_dict(self) -> dict[str, Any]:
         """Everything as plain JSON types; NaN becomes None."""
         out = _jsonable(asdict(self))
-        out['yaw_definition'] = ('long horizontal box axis modulo 180 deg, upright camera frame, '
-                                 'from +x towards +y')
+        out['yaw_definition'] = (
+            'long horizontal box axis modulo 180 deg, upright camera frame, from +x towards +y'
+        )
         for name, s in self.support.items():
             out['support'][name]['fraction'] = _jsonable(s.fraction)
         return out
@@ -163,7 +178,10 @@ def depth_missing_fraction(frame: SunRgbdFrame) -> float:
 
 
 def camera_height_m(
-    frame: SunRgbdFrame, points_m: np.ndarray | None = None, *, floor_percentile: float = 0.5,
+    frame: SunRgbdFrame,
+    points_m: np.ndarray | None = None,
+    *,
+    floor_percentile: float = 0.5,
 ) -> tuple[float, bool]:
     """Camera height above the floor and whether it came from the room layout.
 
@@ -204,8 +222,11 @@ def _category_key(name: str) -> str:
 
 
 def supported_mask(
-    objects: Sequence[Cuboid], *, small_categories: Sequence[str] = SMALL_CATEGORIES,
-    large_categories: Sequence[str] = LARGE_CATEGORIES, tolerance_m: float = 0.05,
+    objects: Sequence[Cuboid],
+    *,
+    small_categories: Sequence[str] = SMALL_CATEGORIES,
+    large_categories: Sequence[str] = LARGE_CATEGORIES,
+    tolerance_m: float = 0.05,
 ) -> np.ndarray:
     """(len(objects),) bool: small boxes resting on top of a large box of the same frame.
 
@@ -241,8 +262,11 @@ def _sorted_counts(counter: Counter[str]) -> dict[str, int]:
 
 
 def compute_indoor_stats(
-    frames: Iterable[SunRgbdFrame], *, small_categories: Sequence[str] = SMALL_CATEGORIES,
-    large_categories: Sequence[str] = LARGE_CATEGORIES, support_tolerance_m: float = 0.05,
+    frames: Iterable[SunRgbdFrame],
+    *,
+    small_categories: Sequence[str] = SMALL_CATEGORIES,
+    large_categories: Sequence[str] = LARGE_CATEGORIES,
+    support_tolerance_m: float = 0.05,
     floor_percentile: float = 0.5,
 ) -> IndoorStats:
     """Statistics of ``frames`` (consumed once, one frame in memory at a time).
@@ -269,26 +293,32 @@ def compute_indoor_stats(
         height, layout_used = camera_height_m(frame, points, floor_percentile=floor_percentile)
         from_layout += layout_used
         pitch, roll = camera_pitch_roll_deg(frame.r_tilt)
-        per_frame.append(
-            (len(frame.objects), depth_missing_fraction(frame), height, pitch, roll))
+        per_frame.append((len(frame.objects), depth_missing_fraction(frame), height, pitch, roll))
         visible = visible_point_counts(frame.objects, points)
         resting = supported_mask(
-            frame.objects, small_categories=small_categories, large_categories=large_categories,
-            tolerance_m=support_tolerance_m)
+            frame.objects,
+            small_categories=small_categories,
+            large_categories=large_categories,
+            tolerance_m=support_tolerance_m,
+        )
         for box, n_points, on_top in zip(frame.objects, visible, resting):
             length, width = sorted(box.size_m[:2].tolist(), reverse=True)
             boxes.setdefault(box.category, []).append(
-                (length, width, float(box.size_m[2]), int(n_points), bool(on_top)))
+                (length, width, float(box.size_m[2]), int(n_points), bool(on_top))
+            )
             yaws.append(long_axis_yaw_rad(box))
     categories = {}
     for name in sorted(boxes, key=lambda n: (-len(boxes[n]), n)):
         cols = np.array(boxes[name], dtype=np.float64).T
         categories[name] = CategoryStats(
-            count=len(boxes[name]), length_m=Summary.of(cols[0]), width_m=Summary.of(cols[1]),
-            height_m=Summary.of(cols[2]), visible_points=Summary.of(cols[3]))
+            count=len(boxes[name]),
+            length_m=Summary.of(cols[0]),
+            width_m=Summary.of(cols[1]),
+            height_m=Summary.of(cols[2]),
+            visible_points=Summary.of(cols[3]),
+        )
     small_keys = {_category_key(c) for c in small_categories}
-    n_objects, missing, heights, pitches, rolls = (
-        zip(*per_frame) if per_frame else ((),) * 5)
+    n_objects, missing, heights, pitches, rolls = zip(*per_frame) if per_frame else ((),) * 5
     edges = np.linspace(0.0, math.pi, YAW_BINS + 1)
     yaw_counts = np.histogram(np.asarray(yaws, dtype=np.float64), bins=edges)[0]
     return IndoorStats(
@@ -305,8 +335,11 @@ def compute_indoor_stats(
         camera_height_from_layout=from_layout,
         camera_pitch_deg=Summary.of(pitches),
         camera_roll_deg=Summary.of(rolls),
-        support={name: SupportStats(len(boxes[name]), sum(b[4] for b in boxes[name]))
-                 for name in sorted(boxes) if _category_key(name) in small_keys},
+        support={
+            name: SupportStats(len(boxes[name]), sum(b[4] for b in boxes[name]))
+            for name in sorted(boxes)
+            if _category_key(name) in small_keys
+        },
     )
 
 
@@ -327,8 +360,11 @@ def _fmt_support(s: SupportStats | None) -> str:
     return '-' if s is None or s.count == 0 else f'{s.fraction:.2f} ({s.supported}/{s.count})'
 
 
-def _rows(s: IndoorStats, categories: Sequence[str], small: Sequence[str],
-          ) -> list[tuple[str, str]]:
+def _rows(
+    s: IndoorStats,
+    categories: Sequence[str],
+    small: Sequence[str],
+) -> list[tuple[str, str]]:
     rows = [
         ('frames', str(s.frame_count)),
         ('sensors', _fmt_counts(s.sensors)),
@@ -344,26 +380,36 @@ def _rows(s: IndoorStats, categories: Sequence[str], small: Sequence[str],
     ]
     edges, total = s.yaw_bin_edges_deg, sum(s.yaw_counts)
     for i, n in enumerate(s.yaw_counts):
-        rows.append((f'  {edges[i]:5.1f}-{edges[i + 1]:5.1f}°',
-                     f'{n / total:.2f} ({n})' if total else '-'))
+        rows.append(
+            (f'  {edges[i]:5.1f}-{edges[i + 1]:5.1f}°', f'{n / total:.2f} ({n})' if total else '-')
+        )
     rows.append(('resting on a large object', ''))
     rows.extend((f'  {name}', _fmt_support(s.support.get(name))) for name in small)
     for name in categories:
         c = s.categories.get(name)
         rows.append((f'[{name}] count', str(c.count if c else 0)))
         if c is None:
-            rows.extend((f'  {k}', '-') for k in ('length m', 'width m', 'height m',
-                                                  'visible points median'))
+            rows.extend(
+                (f'  {k}', '-')
+                for k in ('length m', 'width m', 'height m', 'visible points median')
+            )
         else:
-            rows.extend([('  length m', _fmt_summary(c.length_m, 2)),
-                         ('  width m', _fmt_summary(c.width_m, 2)),
-                         ('  height m', _fmt_summary(c.height_m, 2)),
-                         ('  visible points median', f'{c.visible_points.median:.0f}')])
+            rows.extend(
+                [
+                    ('  length m', _fmt_summary(c.length_m, 2)),
+                    ('  width m', _fmt_summary(c.width_m, 2)),
+                    ('  height m', _fmt_summary(c.height_m, 2)),
+                    ('  visible points median', f'{c.visible_points.median:.0f}'),
+                ]
+            )
     return rows
 
 
 def format_stats_table(
-    stats: IndoorStats, reference: IndoorStats | None = None, *, max_categories: int = 25,
+    stats: IndoorStats,
+    reference: IndoorStats | None = None,
+    *,
+    max_categories: int = 25,
 ) -> str:
     """A text table of ``stats`` with the ``reference`` numbers in a column next to them.
 
@@ -376,8 +422,11 @@ def format_stats_table(
     names = list(stats.categories)[:max_categories]
     if reference is not None:
         names += [n for n in list(reference.categories)[:max_categories] if n not in names]
-    small = list(dict.fromkeys([*SMALL_CATEGORIES, *stats.support,
-                                *(reference.support if reference else ())]))
+    small = list(
+        dict.fromkeys(
+            [*SMALL_CATEGORIES, *stats.support, *(reference.support if reference else ())]
+        )
+    )
     left = _rows(stats, names, small)
     columns = [[label for label, _ in left], [value for _, value in left]]
     header = ['quantity', 'dataset']

@@ -128,7 +128,10 @@ def _safe_inverse(values: np.ndarray) -> np.ndarray:
 
 
 def _box_entry(
-    origin: np.ndarray, dirs: np.ndarray, rotation: np.ndarray, center: np.ndarray,
+    origin: np.ndarray,
+    dirs: np.ndarray,
+    rotation: np.ndarray,
+    center: np.ndarray,
     half: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Slab test in box coordinates: (entry distance (N,) or inf, face index (N,))."""
@@ -148,7 +151,10 @@ def _box_entry(
 
 
 def cast_rays(
-    scene: SceneSurfaces, origin: np.ndarray, dirs: np.ndarray, time_s: float,
+    scene: SceneSurfaces,
+    origin: np.ndarray,
+    dirs: np.ndarray,
+    time_s: float,
 ) -> RayHits:
     """Intersect rays ``origin + t * dirs`` (origin (3,), dirs (N, 3)) with the scene at a time."""
     n = dirs.shape[0]
@@ -166,9 +172,12 @@ def cast_rays(
             x = origin[0] + t * dirs[:, 0]
             y = origin[1] + t * dirs[:, 1]
         inside = (
-            (dirs[:, 2] > 0) & (t > 0)
-            & (x >= plane.x_range_m[0]) & (x <= plane.x_range_m[1])
-            & (y >= plane.y_range_m[0]) & (y <= plane.y_range_m[1])
+            (dirs[:, 2] > 0)
+            & (t > 0)
+            & (x >= plane.x_range_m[0])
+            & (x <= plane.x_range_m[1])
+            & (y >= plane.y_range_m[0])
+            & (y <= plane.y_range_m[1])
         )
         closer = inside & (t < best)
         best[closer], surface[closer] = t[closer], index
@@ -189,8 +198,13 @@ def cast_rays(
 
 
 def _describe_hits(
-    scene: SceneSurfaces, origin: np.ndarray, dirs: np.ndarray, time_s: float,
-    depth: np.ndarray, surface: np.ndarray, face: np.ndarray,
+    scene: SceneSurfaces,
+    origin: np.ndarray,
+    dirs: np.ndarray,
+    time_s: float,
+    depth: np.ndarray,
+    surface: np.ndarray,
+    face: np.ndarray,
 ) -> RayHits:
     hit = surface >= 0
     points = origin + np.where(hit, depth, 0.0)[:, None] * dirs
@@ -218,7 +232,11 @@ def _describe_hits(
 
 
 def shade(
-    scene: SceneSurfaces, hits: RayHits, *, focal_px: float, max_cycles_per_px: float,
+    scene: SceneSurfaces,
+    hits: RayHits,
+    *,
+    focal_px: float,
+    max_cycles_per_px: float,
 ) -> np.ndarray:
     """(N, 3) float RGB (0..255) of the hits; black where nothing was hit.
 
@@ -229,8 +247,9 @@ def shade(
     out = np.zeros((hits.depth.shape[0], 3), dtype=np.float32)
     waves_t = scene.wave_vectors.T.astype(np.float32)
     # Per-surface phases (material offset folded in, reduced mod 2 pi) keep float32 accurate.
-    phase_table = np.mod(scene.material_offset_m @ scene.wave_vectors.T + scene.wave_phases,
-                         2 * np.pi).astype(np.float32)
+    phase_table = np.mod(
+        scene.material_offset_m @ scene.wave_vectors.T + scene.wave_phases, 2 * np.pi
+    ).astype(np.float32)
     wave_rgb = scene.wave_rgb.astype(np.float32)
     fade_start = np.float32(2 * np.pi * max_cycles_per_px / 2)
     floor = np.float32(0.15 * scene.wave_vectors.shape[0])
@@ -261,7 +280,9 @@ def shade(
 
 
 def _pixel_jacobian(
-    points: np.ndarray, normals: np.ndarray, focal_px: float,
+    points: np.ndarray,
+    normals: np.ndarray,
+    focal_px: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """d(surface point)/du and /dv (metres per pixel) in the left camera at t0, (N, 3) each.
 

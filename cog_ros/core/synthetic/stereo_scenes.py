@@ -80,26 +80,48 @@ class StereoSceneParams:
         for name in ('focal_px', 'baseline_m', 'camera_height_m', 'dt_s', 'wall_depth_m'):
             value = getattr(self, name)
             require(math.isfinite(value) and value > 0, f'{name} > 0', value)
-        for name in ('ego_speed_mps', 'max_object_speed_mps', 'max_object_yaw_rate_rad_s',
-                     'image_noise_std'):
+        for name in (
+            'ego_speed_mps',
+            'max_object_speed_mps',
+            'max_object_yaw_rate_rad_s',
+            'image_noise_std',
+        ):
             value = getattr(self, name)
             require(math.isfinite(value) and value >= 0, f'{name} >= 0', value)
-        require(abs(self.ego_speed_mps * self.dt_s) <= 3.0,
-                'ego_speed_mps * dt_s <= 3 m per frame', self.ego_speed_mps * self.dt_s)
-        require(math.isfinite(self.ego_yaw_rate_rad_s)
-                and abs(self.ego_yaw_rate_rad_s * self.dt_s) <= 0.2,
-                '|ego_yaw_rate_rad_s * dt_s| <= 0.2 rad per frame', self.ego_yaw_rate_rad_s)
-        require(self.max_object_speed_mps * self.dt_s <= 3.0,
-                'max_object_speed_mps * dt_s <= 3 m per frame', self.max_object_speed_mps)
+        require(
+            abs(self.ego_speed_mps * self.dt_s) <= 3.0,
+            'ego_speed_mps * dt_s <= 3 m per frame',
+            self.ego_speed_mps * self.dt_s,
+        )
+        require(
+            math.isfinite(self.ego_yaw_rate_rad_s)
+            and abs(self.ego_yaw_rate_rad_s * self.dt_s) <= 0.2,
+            '|ego_yaw_rate_rad_s * dt_s| <= 0.2 rad per frame',
+            self.ego_yaw_rate_rad_s,
+        )
+        require(
+            self.max_object_speed_mps * self.dt_s <= 3.0,
+            'max_object_speed_mps * dt_s <= 3 m per frame',
+            self.max_object_speed_mps,
+        )
         near, far = self.object_depth_range_m
-        require(6.0 <= near <= far, 'object_depth_range_m (near, far) with 6 <= near <= far',
-                self.object_depth_range_m)
+        require(
+            6.0 <= near <= far,
+            'object_depth_range_m (near, far) with 6 <= near <= far',
+            self.object_depth_range_m,
+        )
         lo, hi = self.static_plane_depth_range_m
-        require(far + 5.0 <= lo <= hi < self.wall_depth_m,
-                'static_plane_depth_range_m (lo, hi) with object far + 5 <= lo <= hi < '
-                f'wall_depth_m={self.wall_depth_m}', self.static_plane_depth_range_m)
-        require(0.05 <= self.texture_max_cycles_per_px <= 0.5,
-                'texture_max_cycles_per_px in [0.05, 0.5]', self.texture_max_cycles_per_px)
+        require(
+            far + 5.0 <= lo <= hi < self.wall_depth_m,
+            'static_plane_depth_range_m (lo, hi) with object far + 5 <= lo <= hi < '
+            f'wall_depth_m={self.wall_depth_m}',
+            self.static_plane_depth_range_m,
+        )
+        require(
+            0.05 <= self.texture_max_cycles_per_px <= 0.5,
+            'texture_max_cycles_per_px in [0.05, 0.5]',
+            self.texture_max_cycles_per_px,
+        )
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -129,12 +151,19 @@ class SyntheticStereoScene:
 
 
 def render_stereo_scene(
-    params: StereoSceneParams, *, rng: np.random.Generator,
+    params: StereoSceneParams,
+    *,
+    rng: np.random.Generator,
 ) -> SyntheticStereoScene:
     """Sample a random street scene; render it with exact ground truth (same rng, same bytes)."""
     w, h = params.width_px, params.height_px
     stereo = StereoCamera.from_focal_baseline(
-        params.focal_px, params.baseline_m, (w - 1) / 2, (h - 1) / 2, w, h,
+        params.focal_px,
+        params.baseline_m,
+        (w - 1) / 2,
+        (h - 1) / 2,
+        w,
+        h,
     )
     scene = _sample_scene(params, rng)
     yaw = params.ego_yaw_rate_rad_s * params.dt_s
@@ -154,25 +183,38 @@ def render_stereo_scene(
     }
     ground_truth = _ground_truth(scene, params, stereo, views)
     return SyntheticStereoScene(
-        stereo=stereo, ground_truth=ground_truth, dt_s=params.dt_s, camera_motion=motion,
-        objects=scene.boxes, **images,
+        stereo=stereo,
+        ground_truth=ground_truth,
+        dt_s=params.dt_s,
+        camera_motion=motion,
+        objects=scene.boxes,
+        **images,
     )
 
 
 def _pixel_rays(
-    stereo: StereoCamera, rotation: np.ndarray, u: np.ndarray, v: np.ndarray,
+    stereo: StereoCamera,
+    rotation: np.ndarray,
+    u: np.ndarray,
+    v: np.ndarray,
 ) -> np.ndarray:
     """(N, 3) world-frame ray directions with unit depth in the camera for pixels (u, v)."""
     cam = stereo.left
     local = np.stack(
-        [(u.ravel() - cam.cx) / cam.fx, (v.ravel() - cam.cy) / cam.fy, np.ones(u.size)], axis=1,
+        [(u.ravel() - cam.cx) / cam.fx, (v.ravel() - cam.cy) / cam.fy, np.ones(u.size)],
+        axis=1,
     )
     return local @ rotation.T
 
 
 def _render_view(
-    scene: SceneSurfaces, params: StereoSceneParams, stereo: StereoCamera,
-    rotation: np.ndarray, origin: np.ndarray, time_s: float, rng: np.random.Generator,
+    scene: SceneSurfaces,
+    params: StereoSceneParams,
+    stereo: StereoCamera,
+    rotation: np.ndarray,
+    origin: np.ndarray,
+    time_s: float,
+    rng: np.random.Generator,
 ) -> np.ndarray:
     s, w, h = params.supersampling, params.width_px, params.height_px
     sub = (np.arange(s) + 0.5) / s - 0.5
@@ -180,8 +222,9 @@ def _render_view(
     v = (np.arange(h)[:, None] + sub[None, :]).ravel()
     uu, vv = np.meshgrid(u, v)
     hits = cast_rays(scene, origin, _pixel_rays(stereo, rotation, uu, vv), time_s)
-    rgb = shade(scene, hits, focal_px=params.focal_px,
-                max_cycles_per_px=params.texture_max_cycles_per_px)
+    rgb = shade(
+        scene, hits, focal_px=params.focal_px, max_cycles_per_px=params.texture_max_cycles_per_px
+    )
     image = rgb.reshape(h, s, w, s, 3).mean(axis=(1, 3))
     if params.image_noise_std > 0:
         image = image + rng.normal(0.0, params.image_noise_std, image.shape)
@@ -189,8 +232,12 @@ def _render_view(
 
 
 def _visible(
-    scene: SceneSurfaces, stereo: StereoCamera, view: tuple[np.ndarray, np.ndarray, float],
-    u: np.ndarray, v: np.ndarray, depth: np.ndarray,
+    scene: SceneSurfaces,
+    stereo: StereoCamera,
+    view: tuple[np.ndarray, np.ndarray, float],
+    u: np.ndarray,
+    v: np.ndarray,
+    depth: np.ndarray,
 ) -> np.ndarray:
     """Whether points at ``depth`` on the rays through (u, v) are in the image and unoccluded."""
     rotation, origin, time_s = view
@@ -206,7 +253,9 @@ def _visible(
 
 
 def _ground_truth(
-    scene: SceneSurfaces, params: StereoSceneParams, stereo: StereoCamera,
+    scene: SceneSurfaces,
+    params: StereoSceneParams,
+    stereo: StereoCamera,
     views: dict[str, tuple[np.ndarray, np.ndarray, float]],
 ) -> dict[str, np.ndarray]:
     w, h = params.width_px, params.height_px
@@ -231,15 +280,27 @@ def _ground_truth(
     with np.errstate(divide='ignore', invalid='ignore'):
         disp_0 = fb / depth_0
         disp_1 = fb / depth_1
-        start = np.stack([cam.fx * hits.point_t0[:, 0] / depth_0 + cam.cx,
-                          cam.fy * hits.point_t0[:, 1] / depth_0 + cam.cy], axis=1)
-        end = np.stack([cam.fx * cam_1[:, 0] / depth_1 + cam.cx,
-                        cam.fy * cam_1[:, 1] / depth_1 + cam.cy], axis=1)
+        start = np.stack(
+            [
+                cam.fx * hits.point_t0[:, 0] / depth_0 + cam.cx,
+                cam.fy * hits.point_t0[:, 1] / depth_0 + cam.cy,
+            ],
+            axis=1,
+        )
+        end = np.stack(
+            [cam.fx * cam_1[:, 0] / depth_1 + cam.cx, cam.fy * cam_1[:, 1] / depth_1 + cam.cy],
+            axis=1,
+        )
     # NaN coordinates (no hit, or behind the camera) compare False, i.e. count as outside.
     stereo_0 = _visible(scene, stereo, views['right_0'], u0 - disp_0, v0, depth_0)
     temporal = _visible(scene, stereo, views['left_1'], end[:, 0], end[:, 1], depth_1)
     stereo_1 = temporal & _visible(
-        scene, stereo, views['right_1'], end[:, 0] - disp_1, end[:, 1], depth_1,
+        scene,
+        stereo,
+        views['right_1'],
+        end[:, 0] - disp_1,
+        end[:, 1],
+        depth_1,
     )
     flow = end - start
 
@@ -267,15 +328,16 @@ def _sample_scene(params: StereoSceneParams, rng: np.random.Generator) -> SceneS
         half_fov = depth * (params.width_px / 2) / params.focal_px
         x0 = rng.uniform(-1.2 * half_fov, 0.9 * half_fov)
         height = rng.uniform(3.0, 12.0)
-        planes.append(FrontoPlane(depth, (x0, x0 + rng.uniform(4.0, 15.0)),
-                                  (ground_y - height, ground_y)))
+        planes.append(
+            FrontoPlane(depth, (x0, x0 + rng.uniform(4.0, 15.0)), (ground_y - height, ground_y))
+        )
     boxes = _sample_boxes(params, rng)
     n_surfaces = 1 + len(planes) + len(boxes)
     base_rgb = rng.uniform(60.0, 190.0, (n_surfaces, 3))
-    base_rgb[1 + len(planes):] = rng.uniform(40.0, 215.0, (len(boxes), 3))
+    base_rgb[1 + len(planes) :] = rng.uniform(40.0, 215.0, (len(boxes), 3))
     k = _N_OCTAVES * _WAVES_PER_OCTAVE
     octave = np.repeat(np.arange(_N_OCTAVES), _WAVES_PER_OCTAVE) + rng.uniform(0.0, 1.0, k)
-    wavelength = _FINEST_WAVELENGTH_M * 2.0 ** octave
+    wavelength = _FINEST_WAVELENGTH_M * 2.0**octave
     directions = rng.normal(size=(k, 3))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     return SceneSurfaces(
@@ -324,7 +386,10 @@ def _sample_boxes(params: StereoSceneParams, rng: np.random.Generator) -> tuple[
 
 
 def _box_fits(
-    box: MovingBox, others: list[MovingBox], dt_s: float, near_face_min_m: float,
+    box: MovingBox,
+    others: list[MovingBox],
+    dt_s: float,
+    near_face_min_m: float,
 ) -> bool:
     """Clear of the camera and of the other boxes at t0 and t1, and not mostly hidden at t0."""
     radius = _footprint_radius(box)

@@ -25,10 +25,10 @@ _BOUNDS_TOL_M = 1e-6
 
 @dataclass(frozen=True, slots=True)
 class Part:
-    """One solid: a box, or a cylinder with elliptic cross-section (``size`` x/y = diameters).
+    """One solid: a box, or a vertical cylinder with elliptic cross-section.
 
-    ``taper`` scales the cylinder's top cross-section relative to its bottom (1 = straight,
-    < 1 narrower at the top: lamp shades); ``size`` x/y is the larger of the two sections.
+    For a cylinder ``size`` x/y are the diameters of the bottom section and ``taper`` scales the
+    top section relative to it (1 = straight, < 1 narrower at the top: lamp shades).
     ``center`` and ``yaw`` are in the frame of the owner (object frame, or the room frame for
     walls and clutter).
     """
@@ -42,7 +42,8 @@ class Part:
 
     def half_extent_xy(self) -> tuple[float, float]:
         """Half extents of the part's footprint along the owner's x and y axes."""
-        hx, hy = self.size[0] / 2, self.size[1] / 2
+        grow = max(1.0, self.taper) if self.shape == 'cylinder' else 1.0
+        hx, hy = self.size[0] / 2 * grow, self.size[1] / 2 * grow
         c, s = abs(math.cos(self.yaw)), abs(math.sin(self.yaw))
         return hx * c + hy * s, hx * s + hy * c
 
@@ -89,7 +90,7 @@ def box(x0: float, x1: float, y0: float, y1: float, z0: float, z1: float,
 
 def cylinder(x: float, y: float, z0: float, z1: float, dx: float, dy: float,
              material: Material, *, taper: float = 1.0) -> Part:
-    """A vertical (elliptic) cylinder part with diameters dx, dy and top scale ``taper``."""
+    """A vertical (elliptic) cylinder with bottom diameters dx, dy and top scale ``taper``."""
     assert z1 > z0 and dx > 0 and dy > 0, (z0, z1, dx, dy)
     return Part('cylinder', (x, y, (z0 + z1) / 2), (dx, dy, z1 - z0), material, taper=taper)
 
