@@ -15,6 +15,7 @@ demo: $(STAMP)
 
 lint: $(STAMP)
 	@$(VENV)/bin/ruff check cog_ros msg_adapters test scripts benchmarks setup.py
+	@$(VENV)/bin/ruff format --check --quiet cog_ros msg_adapters test scripts benchmarks setup.py
 
 test: lint
 	@$(PYTHON) -m pytest

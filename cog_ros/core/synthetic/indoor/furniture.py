@@ -4,8 +4,9 @@ A :class:`FurnitureModel` lives in its object frame (see ``priors.py``: origin a
 centre on the bottom, +x = front, z up) and fills exactly the box
 ``[-d/2, d/2] x [-w/2, w/2] x [0, h]`` of its size ``(d, w, h)``. It lists its
 :class:`SupportSurface` s (mattress top, table top, shelves, seats) on which small objects may
-rest. Builders for each category live in ``furniture_large.py``, ``furniture_fixtures.py`` and
-``furniture_small.py``; :func:`build_furniture` dispatches on the category.
+rest. Builders for each category live in ``furniture_seating.py`` (bed, chair, sofa),
+``furniture_large.py`` (tables, desks, cabinets, shelves, counters), ``furniture_fixtures.py``
+and ``furniture_small.py``; :func:`build_furniture` dispatches on the category.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cog_ros.core.errors import InputError
+from cog_ros.core.synthetic.indoor import materials as mat
 from cog_ros.core.synthetic.indoor.materials import Material
 from cog_ros.core.synthetic.indoor.priors import SampledSize
 
@@ -80,25 +82,103 @@ class FurnitureModel:
     style: str = ''
 
 
-def box(x0: float, x1: float, y0: float, y1: float, z0: float, z1: float,
-        material: Material) -> Part:
+def box(
+    x0: float, x1: float, y0: float, y1: float, z0: float, z1: float, material: Material
+) -> Part:
     """An axis-aligned box part from its bounds (object frame)."""
     assert x1 > x0 and y1 > y0 and z1 > z0, (x0, x1, y0, y1, z0, z1)
-    return Part('box', ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2),
-                (x1 - x0, y1 - y0, z1 - z0), material)
+    return Part(
+        'box', ((x0 + x1) / 2, (y0 + y1) / 2, (z0 + z1) / 2), (x1 - x0, y1 - y0, z1 - z0), material
+    )
 
 
-def cylinder(x: float, y: float, z0: float, z1: float, dx: float, dy: float,
-             material: Material, *, taper: float = 1.0) -> Part:
+def cylinder(
+    x: float,
+    y: float,
+    z0: float,
+    z1: float,
+    dx: float,
+    dy: float,
+    material: Material,
+    *,
+    taper: float = 1.0,
+) -> Part:
     """A vertical (elliptic) cylinder with bottom diameters dx, dy and top scale ``taper``."""
     assert z1 > z0 and dx > 0 and dy > 0, (z0, z1, dx, dy)
     return Part('cylinder', (x, y, (z0 + z1) / 2), (dx, dy, z1 - z0), material, taper=taper)
 
 
-def rotated_box(x: float, y: float, z0: float, z1: float, length: float, width: float,
-                yaw: float, material: Material) -> Part:
+def rotated_box(
+    x: float,
+    y: float,
+    z0: float,
+    z1: float,
+    length: float,
+    width: float,
+    yaw: float,
+    material: Material,
+) -> Part:
     """A box of footprint length x width centred at (x, y), turned by ``yaw`` about z."""
     return Part('box', (x, y, (z0 + z1) / 2), (length, width, z1 - z0), material, yaw=yaw)
+
+
+def frame_material(rng: np.random.Generator) -> Material:
+    """A material for frames and carcasses: wood (60 %), trim paint or metal."""
+    r = rng.random()
+    if r < 0.6:
+        return mat.wood(rng)
+    if r < 0.8:
+        return mat.paint(rng, trim=True)
+    return mat.metal(rng)
+
+
+def four_legs(
+    x0: float,
+    x1: float,
+    y0: float,
+    y1: float,
+    z1: float,
+    t: float,
+    round_: bool,
+    material: Material,
+) -> list[Part]:
+    """Four legs of thickness t in the corners of [x0, x1] x [y0, y1], from 0 to z1."""
+    parts = []
+    for x in (x0 + t / 2, x1 - t / 2):
+        for y in (y0 + t / 2, y1 - t / 2):
+            if round_:
+                parts.append(cylinder(x, y, 0.0, z1, t, t, material))
+            else:
+                parts.append(box(x - t / 2, x + t / 2, y - t / 2, y + t / 2, 0.0, z1, material))
+    return parts
+
+
+def drawer_fronts(
+    x_front: float,
+    y0: float,
+    y1: float,
+    z0: float,
+    z1: float,
+    cols: int,
+    rows: int,
+    front: Material,
+    handle: Material,
+) -> list[Part]:
+    """A grid of drawer fronts (proud by 15 mm, 6 mm gaps) with handles, on the face x_front."""
+    parts = []
+    gap = 0.006
+    cw, rh = (y1 - y0) / cols, (z1 - z0) / rows
+    for c in range(cols):
+        for r in range(rows):
+            ya, yb = y0 + c * cw + gap / 2, y0 + (c + 1) * cw - gap / 2
+            za, zb = z0 + r * rh + gap / 2, z0 + (r + 1) * rh - gap / 2
+            parts.append(box(x_front - 0.02, x_front - 0.005, ya, yb, za, zb, front))
+            ym, zm = (ya + yb) / 2, za + 0.65 * (zb - za)
+            hw = min(0.06, (yb - ya) / 4)
+            parts.append(
+                box(x_front - 0.005, x_front, ym - hw, ym + hw, zm - 0.008, zm + 0.008, handle)
+            )
+    return parts
 
 
 def model_bounds(parts: tuple[Part, ...]) -> np.ndarray:
@@ -137,6 +217,7 @@ def build_furniture(sampled: SampledSize, rng: np.random.Generator) -> Furniture
     from cog_ros.core.synthetic.indoor import (  # noqa: F401
         furniture_fixtures,
         furniture_large,
+        furniture_seating,
         furniture_small,
     )
 
@@ -144,11 +225,13 @@ def build_furniture(sampled: SampledSize, rng: np.random.Generator) -> Furniture
         builder = _BUILDERS[sampled.category]
     except KeyError:
         raise InputError(
-            f'category: expected one of {sorted(_BUILDERS)}, got {sampled.category!r}') from None
+            f'category: expected one of {sorted(_BUILDERS)}, got {sampled.category!r}'
+        ) from None
     model = builder(sampled, rng)
     d, w, h = model.size_m
     lo, hi = model_bounds(model.parts)
     limit = np.array([d / 2, w / 2, h])
     assert np.all(hi <= limit + _BOUNDS_TOL_M) and np.all(
-        lo >= np.array([-d / 2, -w / 2, 0.0]) - _BOUNDS_TOL_M), (model.category, lo, hi, limit)
+        lo >= np.array([-d / 2, -w / 2, 0.0]) - _BOUNDS_TOL_M
+    ), (model.category, lo, hi, limit)
     return model

@@ -1,4 +1,4 @@
-"""Surface materials of the synthetic indoor scenes: what a part looks like to the RGB and IR camera.
+"""Surface materials of the synthetic indoor scenes: how a part looks to the RGB and IR cameras.
 
 A :class:`Material` names a procedural texture (``kind``, evaluated by ``textures.py``) with its
 colours (linear reflectance in [0, 1]), pattern scale and seed, plus the two numbers the sensor
@@ -14,8 +14,22 @@ from dataclasses import dataclass
 import numpy as np
 
 KINDS = (
-    'paint', 'wood', 'plank', 'tile', 'carpet', 'fabric', 'leather', 'metal', 'plastic',
-    'ceramic', 'screen', 'display', 'paper', 'poster', 'glass', 'emissive',
+    'paint',
+    'wood',
+    'plank',
+    'tile',
+    'carpet',
+    'fabric',
+    'leather',
+    'metal',
+    'plastic',
+    'ceramic',
+    'screen',
+    'display',
+    'paper',
+    'poster',
+    'glass',
+    'emissive',
 )
 # Kinds that emit light (shaded as their own colour, not lit).
 EMISSIVE_KINDS = ('display', 'emissive', 'glass')
@@ -47,26 +61,88 @@ def srgb_to_linear(rgb: tuple[float, float, float]) -> Colour:
 
 
 # sRGB palettes (approximate colours of common finishes).
-_WALL_PAINT = ((238, 234, 224), (226, 220, 205), (214, 222, 228), (235, 228, 212),
-               (200, 210, 196), (232, 214, 200), (190, 200, 214), (245, 245, 240),
-               (222, 205, 170), (176, 190, 180))
+_WALL_PAINT = (
+    (238, 234, 224),
+    (226, 220, 205),
+    (214, 222, 228),
+    (235, 228, 212),
+    (200, 210, 196),
+    (232, 214, 200),
+    (190, 200, 214),
+    (245, 245, 240),
+    (222, 205, 170),
+    (176, 190, 180),
+)
 _TRIM_PAINT = ((250, 250, 246), (236, 232, 224), (120, 96, 72), (60, 58, 56))
-_WOOD = ((160, 110, 70), (120, 78, 48), (196, 152, 104), (90, 60, 40), (210, 180, 140),
-         (140, 100, 64), (70, 46, 32), (182, 132, 86))
-_FABRIC = ((120, 40, 40), (40, 60, 110), (90, 110, 80), (180, 170, 150), (70, 70, 75),
-           (200, 190, 175), (150, 120, 90), (60, 90, 110), (210, 210, 215), (130, 80, 110),
-           (30, 30, 34), (225, 210, 180))
-_BEDDING = ((245, 245, 248), (230, 225, 215), (190, 205, 225), (220, 200, 200),
-            (170, 185, 160), (250, 240, 220), (120, 130, 150))
-_PLASTIC = ((240, 240, 240), (30, 30, 32), (70, 72, 78), (180, 180, 184), (200, 60, 50),
-            (50, 90, 160), (220, 200, 60))
+_WOOD = (
+    (160, 110, 70),
+    (120, 78, 48),
+    (196, 152, 104),
+    (90, 60, 40),
+    (210, 180, 140),
+    (140, 100, 64),
+    (70, 46, 32),
+    (182, 132, 86),
+)
+_FABRIC = (
+    (120, 40, 40),
+    (40, 60, 110),
+    (90, 110, 80),
+    (180, 170, 150),
+    (70, 70, 75),
+    (200, 190, 175),
+    (150, 120, 90),
+    (60, 90, 110),
+    (210, 210, 215),
+    (130, 80, 110),
+    (30, 30, 34),
+    (225, 210, 180),
+)
+_BEDDING = (
+    (245, 245, 248),
+    (230, 225, 215),
+    (190, 205, 225),
+    (220, 200, 200),
+    (170, 185, 160),
+    (250, 240, 220),
+    (120, 130, 150),
+)
+_PLASTIC = (
+    (240, 240, 240),
+    (30, 30, 32),
+    (70, 72, 78),
+    (180, 180, 184),
+    (200, 60, 50),
+    (50, 90, 160),
+    (220, 200, 60),
+)
 _METAL = ((170, 172, 176), (120, 122, 126), (200, 200, 204), (60, 60, 64))
-_TILE = ((235, 235, 230), (200, 200, 196), (180, 190, 200), (150, 140, 130), (90, 90, 95),
-         (220, 210, 190))
-_CARPET = ((120, 110, 100), (80, 90, 110), (150, 140, 120), (100, 60, 60), (70, 80, 70),
-           (180, 170, 160))
-_POSTER = ((200, 40, 40), (240, 200, 40), (40, 80, 180), (30, 30, 30), (240, 240, 240),
-           (60, 150, 80), (230, 120, 40), (130, 60, 160))
+_TILE = (
+    (235, 235, 230),
+    (200, 200, 196),
+    (180, 190, 200),
+    (150, 140, 130),
+    (90, 90, 95),
+    (220, 210, 190),
+)
+_CARPET = (
+    (120, 110, 100),
+    (80, 90, 110),
+    (150, 140, 120),
+    (100, 60, 60),
+    (70, 80, 70),
+    (180, 170, 160),
+)
+_POSTER = (
+    (200, 40, 40),
+    (240, 200, 40),
+    (40, 80, 180),
+    (30, 30, 30),
+    (240, 240, 240),
+    (60, 150, 80),
+    (230, 120, 40),
+    (130, 60, 160),
+)
 
 
 def _pick(rng: np.random.Generator, palette, jitter: float = 0.06) -> Colour:
@@ -90,14 +166,21 @@ def paint(rng: np.random.Generator, *, trim: bool = False) -> Material:
 
 def wood(rng: np.random.Generator) -> Material:
     colour = _pick(rng, _WOOD)
-    return Material('wood', colour, _darker(colour, rng.uniform(0.55, 0.8)),
-                    rng.uniform(0.004, 0.012), _seed(rng), rng.uniform(0.05, 0.3))
+    return Material(
+        'wood',
+        colour,
+        _darker(colour, rng.uniform(0.55, 0.8)),
+        rng.uniform(0.004, 0.012),
+        _seed(rng),
+        rng.uniform(0.05, 0.3),
+    )
 
 
 def plank_floor(rng: np.random.Generator) -> Material:
     colour = _pick(rng, _WOOD)
-    return Material('plank', colour, _darker(colour, 0.45), rng.uniform(0.09, 0.2),
-                    _seed(rng), 0.15)
+    return Material(
+        'plank', colour, _darker(colour, 0.45), rng.uniform(0.09, 0.2), _seed(rng), 0.15
+    )
 
 
 def tile(rng: np.random.Generator, *, size_m: float | None = None) -> Material:
@@ -150,8 +233,9 @@ def screen(rng: np.random.Generator) -> Material:
 
 def display(rng: np.random.Generator) -> Material:
     """A switched-on screen showing a picture (emissive, glossy, weak IR return)."""
-    return Material('display', _pick(rng, _POSTER), _pick(rng, _WALL_PAINT), 0.0, _seed(rng),
-                    0.9, 0.5)
+    return Material(
+        'display', _pick(rng, _POSTER), _pick(rng, _WALL_PAINT), 0.0, _seed(rng), 0.9, 0.5
+    )
 
 
 def cardboard(rng: np.random.Generator) -> Material:
@@ -172,8 +256,10 @@ def emissive() -> Material:
     return Material('emissive', (1.0, 0.98, 0.92), (1.0, 1.0, 1.0), 0.0, 0, 0.0)
 
 
-def solid(kind: str, colour_srgb: tuple[float, float, float], *, specular: float = 0.0,
-          ir: float = 1.0) -> Material:
+def solid(
+    kind: str, colour_srgb: tuple[float, float, float], *, specular: float = 0.0, ir: float = 1.0
+) -> Material:
     """A plain material of a fixed sRGB colour (handles, feet, tape)."""
-    return Material(kind, srgb_to_linear(colour_srgb), srgb_to_linear(colour_srgb), 0.05, 1,
-                    specular, ir)
+    return Material(
+        kind, srgb_to_linear(colour_srgb), srgb_to_linear(colour_srgb), 0.05, 1, specular, ir
+    )

@@ -46,8 +46,24 @@ import numpy as np
 from cog_ros.core.errors import InputError
 
 CATEGORIES = (
-    'bathtub', 'bed', 'bookshelf', 'box', 'chair', 'counter', 'desk', 'door', 'dresser',
-    'garbage_bin', 'lamp', 'monitor', 'night_stand', 'pillow', 'sink', 'sofa', 'table', 'tv',
+    'bathtub',
+    'bed',
+    'bookshelf',
+    'box',
+    'chair',
+    'counter',
+    'desk',
+    'door',
+    'dresser',
+    'garbage_bin',
+    'lamp',
+    'monitor',
+    'night_stand',
+    'pillow',
+    'sink',
+    'sofa',
+    'table',
+    'tv',
     'toilet',
 )
 # Categories that stand on the floor; the others rest on a support surface (box: either).
@@ -103,8 +119,16 @@ class SampledSize:
 
 
 def _v(name, d, w, h, weight=1.0, support=None, top=False, source='') -> Variant:
-    return Variant(name, Dim(*d), Dim(*w), Dim(*h), weight,
-                   None if support is None else Dim(*support), top, source)
+    return Variant(
+        name,
+        Dim(*d),
+        Dim(*w),
+        Dim(*h),
+        weight,
+        None if support is None else Dim(*support),
+        top,
+        source,
+    )
 
 
 # fmt: off

@@ -1,0 +1,87 @@
+"""``cog-ros synth indoor``: synthetic SUN-RGB-D-layout indoor frames with exact ground truth.
+
+Frame i depends only on (seed, i), so the output is the same for any number of worker processes,
+and an interrupted run resumes: frames whose ``support.json`` (written last) exists are skipped,
+half-written frame folders are regenerated.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import shutil
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from tqdm import tqdm
+
+from cog_ros.core.errors import InputError
+from cog_ros.core.synthetic.indoor.camera import SENSORS
+from cog_ros.core.synthetic.indoor.generate import (
+    SUBSET,
+    frame_name,
+    synthesize_indoor_frame,
+    write_synthetic_indoor_frame,
+)
+
+DEFAULT_WORKERS = 2
+
+
+def _existing(out: Path, split: str | None, name: str) -> list[Path]:
+    base = out / split if split else out
+    return [base / s / SUBSET / name for s in SENSORS if (base / s / SUBSET / name).is_dir()]
+
+
+def make_indoor_frame(
+    out: Path, seed: int, index: int, split: str | None, threads: int = 0
+) -> Path | None:
+    """Generate and write frame ``index`` unless it is already complete; returns its folder
+    (None when skipped)."""
+    name = frame_name(seed, index)
+    for folder in _existing(out, split, name):
+        if (folder / 'support.json').is_file():
+            return None
+        shutil.rmtree(folder)  # an interrupted write: start the frame again
+    frame = synthesize_indoor_frame(seed, index, threads=threads)
+    return write_synthetic_indoor_frame(out, frame, split=split)
+
+
+def _job(args: tuple[Path, int, int, str | None, int]) -> Path | None:
+    return make_indoor_frame(*args)
+
+
+def synth_indoor_command(
+    out: Path,
+    scenes: int,
+    seed: int,
+    split: str | None,
+    progress: bool,
+    *,
+    workers: int | None = None,
+) -> None:
+    """Write frames 0..scenes-1 of dataset ``seed`` under ``out`` (``out/[split/]<sensor>/
+    synthetic/synth_<seed>_<index>/``), with ``workers`` processes (default 2)."""
+    if scenes < 1:
+        raise InputError(f'--scenes: expected >= 1, got {scenes}')
+    if seed < 0:
+        raise InputError(f'--seed: expected >= 0, got {seed}')
+    if split is not None and (not split or '/' in split or split in SENSORS):
+        raise InputError(f'--split: expected a plain folder name (not a sensor), got {split!r}')
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    workers = min(workers or DEFAULT_WORKERS, os.cpu_count() or 1, scenes)
+    threads = 0 if workers <= 1 else 1  # one process per core: no ray-casting threads on top
+    jobs = [(out, seed, i, split, threads) for i in range(scenes)]
+    bar = tqdm(total=scenes, desc='synth indoor', unit='frame', disable=not progress)
+    try:
+        if workers <= 1:
+            for job in jobs:
+                _job(job)
+                bar.update()
+        else:
+            context = multiprocessing.get_context('spawn')
+            with ProcessPoolExecutor(workers, mp_context=context) as pool:
+                for _ in pool.map(_job, jobs, chunksize=1):
+                    bar.update()
+    finally:
+        bar.close()
