@@ -190,13 +190,22 @@ def test_support_fraction_of_resting_and_floating_lamps(tmp_path):
 def test_support_needs_the_centre_inside_the_rotated_footprint():
     # TABLE is 1.2 x 0.6 m at yaw 0.3: (0.55, 2.17) is inside along the long axis, the
     # axis-aligned neighbour (0.1, 2.45) lies outside the 0.3 m half-width.
-    inside, outside = _lamp(-0.44, (0.55, 2.17)), _lamp(-0.44, (0.1, 2.45))
+    # Both lamps stand 3 cm above the table top (-0.425): within 5 cm, not within 1 cm.
+    inside, outside = _lamp(-0.395, (0.55, 2.17)), _lamp(-0.395, (0.1, 2.45))
     pillow_on_floor = Cuboid('Pillow', [0.55, 2.17, -1.2], [0.4, 0.3, 0.2], 0.0)
     objects = [TABLE, inside, outside, pillow_on_floor]
     assert supported_mask(objects).tolist() == [False, True, False, False]
     assert supported_mask(objects, tolerance_m=0.01).tolist() == [False] * 4
     with pytest.raises(InputError, match='tolerance_m: expected >= 0'):
         supported_mask(objects, tolerance_m=-0.1)
+
+
+def test_support_surfaces_inside_a_box_count():
+    """A pillow on the mattress of a bed whose box reaches up to the headboard is supported."""
+    bed = Cuboid('bed', [0.0, 3.0, -0.7], [2.0, 1.6, 1.0], 0.0)  # -1.2 .. -0.2 (headboard top)
+    on_mattress = Cuboid('pillow', [0.7, 3.0, -0.6], [0.4, 0.6, 0.2], 0.0)  # bottom -0.7
+    on_floor_beside = Cuboid('pillow', [0.7, 3.0, -1.1], [0.4, 0.6, 0.2], 0.0)  # bottom -1.2
+    assert supported_mask([bed, on_mattress, on_floor_beside]).tolist() == [False, True, False]
 
 
 def test_sizes_are_sorted_extents_and_yaw_bins_the_long_axis():

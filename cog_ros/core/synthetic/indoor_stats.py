@@ -228,10 +228,13 @@ def supported_mask(
     large_categories: Sequence[str] = LARGE_CATEGORIES,
     tolerance_m: float = 0.05,
 ) -> np.ndarray:
-    """(len(objects),) bool: small boxes resting on top of a large box of the same frame.
+    """(len(objects),) bool: small boxes resting on a support surface of a large box.
 
-    A small box rests on a large one when its bottom lies within ``tolerance_m`` of the large
-    box's top and the large box's floor-plane footprint contains the small box's centre.
+    Support surfaces are latent (thesis Sec. 3.3): a pillow lies on the mattress, below the top
+    of the bed's box (the headboard); a lamp may stand on a shelf. So a small box rests on a
+    large one when the large box's floor-plane footprint contains the small box's centre and the
+    small box's bottom lies above the large box's bottom (by more than ``tolerance_m``, i.e. not
+    on the floor) and no higher than ``tolerance_m`` above its top.
     Categories are compared case-insensitively with spaces read as underscores; boxes of other
     categories are False.
     """
@@ -245,7 +248,9 @@ def supported_mask(
         if _category_key(box.category) not in small:
             continue
         for support in large_boxes:
-            if support is box or abs(box.z_min_m - support.z_max_m) > tolerance_m:
+            bottom = box.z_min_m
+            on_surface = support.z_min_m + tolerance_m < bottom <= support.z_max_m + tolerance_m
+            if support is box or not on_surface:
                 continue
             probe = np.array([[box.center_m[0], box.center_m[1], support.center_m[2]]])
             if support.contains(probe)[0]:
