@@ -63,10 +63,11 @@ class Cuboid:
         return np.array([[c, s], [-s, c]])
 
     def corners_bev(self) -> np.ndarray:
-        """(4, 2) floor-plane corners, counter-clockwise seen from above."""
+        """(4, 2) floor-plane corners, counter-clockwise seen from above, the first edge running
+        along +heading (so :meth:`from_floor_polygon` gives back the same yaw and size)."""
         axes = self.axes_xy()
         half = self.size_m[:2] / 2
-        signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64)
+        signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
         return self.center_m[:2] + (signs * half) @ axes
 
     def corners(self) -> np.ndarray:
