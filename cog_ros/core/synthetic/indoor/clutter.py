@@ -10,10 +10,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from cog_ros.core.synthetic.indoor import materials as mat
-from cog_ros.core.synthetic.indoor.furniture import Part
+from cog_ros.core.synthetic.indoor.furniture import Part, rotated_box
 from cog_ros.core.synthetic.indoor.placement import (
     PlacedObject,
     footprint_corners,
+    footprint_within,
     footprints_overlap,
 )
 from cog_ros.core.synthetic.indoor.rooms import Room, point_in_polygon
@@ -48,20 +49,6 @@ def _hits(a: _Solid, others: list[_Solid], margin: float = 0.003) -> bool:
     )
 
 
-def _part(
-    x: float,
-    y: float,
-    z0: float,
-    z1: float,
-    length: float,
-    width: float,
-    yaw: float,
-    material: mat.Material,
-    shape: str = 'box',
-) -> Part:
-    return Part(shape, (x, y, (z0 + z1) / 2), (length, width, z1 - z0), material, yaw=yaw)
-
-
 def ceiling_lights(room: Room, rng: np.random.Generator) -> tuple[list[Part], list[Light]]:
     """1-6 ceiling panels on a grid over the room, each a light source just below it."""
     lo, hi = room.polygon.min(axis=0), room.polygon.max(axis=0)
@@ -80,7 +67,7 @@ def ceiling_lights(room: Room, rng: np.random.Generator) -> tuple[list[Part], li
             if not point_in_polygon(x, y, room.polygon):
                 continue
             h = room.height_m
-            parts.append(_part(x, y, h - 0.02, h, size, size, 0.0, mat.emissive()))
+            parts.append(rotated_box(x, y, h - 0.02, h, size, size, 0.0, mat.emissive()))
             lights.append(
                 Light((x, y, h - 0.1), (per_light, per_light * warm, per_light * warm**2))
             )
@@ -152,14 +139,14 @@ def _framed(
     parts = []
     for sign in (-1, 1):  # side bars
         s = c + direction * sign * (w / 2 - fw / 2)
-        parts.append(_part(s[0], s[1], z0, z1, depth, fw, yaw, frame))
-    parts.append(_part(c[0], c[1], z0, z0 + fw, depth, w - 2 * fw, yaw, frame))
-    parts.append(_part(c[0], c[1], z1 - fw, z1, depth, w - 2 * fw, yaw, frame))
+        parts.append(rotated_box(s[0], s[1], z0, z1, depth, fw, yaw, frame))
+    parts.append(rotated_box(c[0], c[1], z0, z0 + fw, depth, w - 2 * fw, yaw, frame))
+    parts.append(rotated_box(c[0], c[1], z1 - fw, z1, depth, w - 2 * fw, yaw, frame))
     face = mat.glass(rng) if kind == 'window' else mat.poster(rng)
     pane = back + inward * (0.004 if kind == 'window' else depth * 0.6)
-    parts.append(_part(pane[0], pane[1], z0 + fw, z1 - fw, 0.008, w - 2 * fw, yaw, face))
+    parts.append(rotated_box(pane[0], pane[1], z0 + fw, z1 - fw, 0.008, w - 2 * fw, yaw, face))
     if kind == 'window' and rng.random() < 0.6:  # mullion
-        parts.append(_part(pane[0], pane[1], z0 + fw, z1 - fw, 0.02, 0.03, yaw, frame))
+        parts.append(rotated_box(pane[0], pane[1], z0 + fw, z1 - fw, 0.02, 0.03, yaw, frame))
     return parts
 
 
@@ -205,7 +192,7 @@ def _books(o, surface, others, rng) -> list[Part]:
         solid = _Solid((cx, cy, dep / 2, t / 2, o.yaw), z, z + h)
         if not _hits(solid, others):
             cover = mat.plastic if rng.random() < 0.3 else mat.fabric
-            parts.append(_part(cx, cy, z, z + h, dep, t, o.yaw, cover(rng)))
+            parts.append(rotated_box(cx, cy, z, z + h, dep, t, o.yaw, cover(rng)))
         y += t + rng.uniform(0.0, 0.004)
     return parts
 
@@ -225,13 +212,7 @@ def _tabletop_item(o, surface, others, rng) -> list[Part]:
         return []
     u, v = rng.uniform(x0 + d / 2, x1 - d / 2), rng.uniform(y0 + w / 2, y1 - w / 2)
     phi = 0.0 if kind == 'keyboard' else rng.uniform(-math.pi, math.pi)
-    local = footprint_corners((u, v, d / 2, w / 2, phi))
-    if (
-        local[:, 0].min() < x0
-        or local[:, 0].max() > x1
-        or local[:, 1].min() < y0
-        or local[:, 1].max() > y1
-    ):
+    if not footprint_within(footprint_corners((u, v, d / 2, w / 2, phi)), x0, x1, y0, y1):
         return []
     cx, cy = o.to_room(u, v)
     z = o.z + surface.z_m
@@ -247,7 +228,7 @@ def _tabletop_item(o, surface, others, rng) -> list[Part]:
         'book': mat.fabric,
     }[kind](rng)
     shape = 'cylinder' if kind in ('mug', 'bottle') else 'box'
-    return [_part(cx, cy, z, z + h, d, w, o.yaw + phi, material, shape)]
+    return [rotated_box(cx, cy, z, z + h, d, w, o.yaw + phi, material, shape)]
 
 
 def rug(room: Room, objects: list[PlacedObject], rng: np.random.Generator) -> list[Part]:
@@ -261,5 +242,7 @@ def rug(room: Room, objects: list[PlacedObject], rng: np.random.Generator) -> li
         return []
     material = mat.fabric(rng) if rng.random() < 0.6 else mat.carpet(rng)
     return [
-        _part(float(c[0]), float(c[1]), 0.0, 0.008, float(size[0]), float(size[1]), 0.0, material)
+        rotated_box(
+            float(c[0]), float(c[1]), 0.0, 0.008, float(size[0]), float(size[1]), 0.0, material
+        )
     ]

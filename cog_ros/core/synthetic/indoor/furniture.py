@@ -117,9 +117,10 @@ def rotated_box(
     width: float,
     yaw: float,
     material: Material,
+    shape: str = 'box',
 ) -> Part:
-    """A box of footprint length x width centred at (x, y), turned by ``yaw`` about z."""
-    return Part('box', (x, y, (z0 + z1) / 2), (length, width, z1 - z0), material, yaw=yaw)
+    """A box (or ``shape``) of footprint length x width centred at (x, y), turned by ``yaw``."""
+    return Part(shape, (x, y, (z0 + z1) / 2), (length, width, z1 - z0), material, yaw=yaw)
 
 
 def frame_material(rng: np.random.Generator) -> Material:

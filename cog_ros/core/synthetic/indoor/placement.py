@@ -78,6 +78,16 @@ def footprints_overlap(a: Footprint, b: Footprint, margin_m: float = 0.0) -> boo
     return True
 
 
+def footprint_within(corners: np.ndarray, x0: float, x1: float, y0: float, y1: float) -> bool:
+    """Whether (4, 2) footprint corners all lie in the rectangle [x0, x1] x [y0, y1]."""
+    return bool(
+        corners[:, 0].min() >= x0
+        and corners[:, 0].max() <= x1
+        and corners[:, 1].min() >= y0
+        and corners[:, 1].max() <= y1
+    )
+
+
 def footprint_corners(f: Footprint) -> np.ndarray:
     """(4, 2) corners of a footprint."""
     cx, cy, hx, hy, yaw = f
@@ -326,13 +336,7 @@ class _Planner:
             if cat == 'box':
                 phi = int(rng.integers(4)) * math.pi / 2 + rng.normal(0, 0.2)
         v = rng.uniform(y0, y1)
-        local = footprint_corners((u, v, d / 2, w / 2, phi))
-        if (
-            local[:, 0].min() < x0
-            or local[:, 0].max() > x1
-            or local[:, 1].min() < y0
-            or local[:, 1].max() > y1
-        ):
+        if not footprint_within(footprint_corners((u, v, d / 2, w / 2, phi)), x0, x1, y0, y1):
             return False
         x, y = sup.to_room(u, v)
         cand = PlacedObject(
