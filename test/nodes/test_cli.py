@@ -33,42 +33,14 @@ def test_eval_of_replayed_results_equals_in_process_baseline(tmp_path: Path) -> 
     bag, results = tmp_path / 'k.mcap', tmp_path / 'r.mcap'
     assert main(['convert', 'kitti', str(KITTI), '-o', str(bag), '--frames', '000002']) == 0
     assert main(['replay', str(bag), '-o', str(results), '--nodes', 'scene_flow_node']) == 0
-    from_bag, in_process = tmp_path / 'bag.json', tmp_path / 'core.json'
-    assert (
-        main(
-            [
-                'eval',
-                'sceneflow',
-                '--data',
-                str(KITTI),
-                '--frames',
-                '000002',
-                '--results',
-                str(results),
-                '--json',
-                str(from_bag),
-            ]
-        )
-        == 0
-    )
-    assert (
-        main(
-            [
-                'eval',
-                'sceneflow',
-                '--data',
-                str(KITTI),
-                '--frames',
-                '000002',
-                '--method',
-                'baseline',
-                '--json',
-                str(in_process),
-            ]
-        )
-        == 0
-    )
-    a, b = json.loads(from_bag.read_text()), json.loads(in_process.read_text())
+
+    def evaluate(*source: str) -> dict:
+        out = tmp_path / f'{source[-1].replace("/", "_")}.json'
+        command = ['eval', 'sceneflow', '--data', str(KITTI), '--frames', '000002']
+        assert main([*command, *source, '--json', str(out)]) == 0
+        return json.loads(out.read_text())
+
+    a, b = evaluate('--results', str(results)), evaluate('--method', 'baseline')
     assert set(a) == {'frames', 'mean', 'seconds_per_frame'}
     for key in ('D1-all', 'D2-all', 'Fl-all', 'SF-all', 'D1-all-noc'):
         assert a['mean'][key] == pytest.approx(b['mean'][key], abs=0.05), key
