@@ -19,10 +19,9 @@ from tqdm import tqdm
 from cog_ros.core.datasets.kitti import KittiFrame, find_kitti_frames, read_kitti_frame
 from cog_ros.core.datasets.sunrgbd import (
     SunRgbdFrame,
-    find_sunrgbd_frames,
-    read_sunrgbd_frame,
     zero_based_camera,
 )
+from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
 from cog_ros.core.errors import InputError
 from cog_ros.core.synthetic.stereo_scenes import SyntheticStereoScene
 from cog_ros.nodes.bagio import McapWriter
@@ -146,9 +145,11 @@ def _tf_static_raw(r_tilt: np.ndarray, stamp_ns: int) -> bytes:
 UPRIGHT_FROM_OPTICAL = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
 
 
-def _write_sunrgbd_frame(writer: McapWriter, frame: SunRgbdFrame, stamp_ns: int) -> None:
+def _write_sunrgbd_frame(
+    writer: McapWriter, frame: SunRgbdFrame, name: str, stamp_ns: int
+) -> None:
     header = make_header(stamp_ns, COLOR_FRAME)
-    writer.write('/dataset/frame', string_msg(frame.name), stamp_ns)
+    writer.write('/dataset/frame', string_msg(name), stamp_ns)
     # Gravity first: a node that needs it has it when the images of this stamp arrive.
     r_world_camera = frame.r_tilt @ UPRIGHT_FROM_OPTICAL
     writer.write('/camera/imu', gravity_imu(r_world_camera, header=header), stamp_ns)
@@ -182,19 +183,14 @@ def convert_sunrgbd(
     frames: Sequence[str] | None = None,
     progress: bool = True,
 ) -> list[str]:
-    """Write SUN RGB-D raw frames found under ``root`` to ``out`` (.mcap)."""
-    folders = {
-        folder.relative_to(root).as_posix() or folder.name: folder
-        for folder in find_sunrgbd_frames(root)
-    }
-    by_name = {name.split('/')[-1]: name for name in folders}
+    """Write the SUN RGB-D frames under ``root`` (raw layout and VoteNet-processed, whose points
+    become depth images) to ``out`` (.mcap). ``frames`` may name a frame by its full name or by
+    its last path component."""
+    sources = sunrgbd_frame_sources(root)
+    by_name = {name.split('/')[-1]: name for name in sources}
     wanted = None if not frames else [by_name.get(f, f) for f in frames]
-    selected = select_frames(list(folders), wanted)
-    if not selected:
-        raise InputError(
-            f'no SUN RGB-D frame folders (image/, depth/, intrinsics.txt) under {root}'
-        )
+    selected = select_frames(list(sources), wanted)
     with McapWriter(out) as writer:
         for index, name in enumerate(tqdm(selected, desc='sunrgbd', disable=not progress)):
-            _write_sunrgbd_frame(writer, read_sunrgbd_frame(folders[name]), frame_stamp_ns(index))
+            _write_sunrgbd_frame(writer, sources[name](), name, frame_stamp_ns(index))
     return selected

@@ -10,14 +10,19 @@ from pathlib import Path
 import numpy as np
 
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame, find_sunrgbd_frames, read_sunrgbd_frame
+from cog_ros.core.datasets.sunrgbd_processed import (
+    find_processed_frames,
+    processed_to_sunrgbd_frame,
+    read_processed_frame,
+)
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.render import save_png
 from cog_ros.core.synthetic.contact_sheet import contact_sheet
 from cog_ros.core.synthetic.indoor_stats import compute_indoor_stats, format_stats_table
 
 REPO = Path(__file__).resolve().parents[2]
-# The real SUN RGB-D samples: the default reference of ``synth stats``.
-DEFAULT_REFERENCE = REPO.parent / 'shared' / 'data' / 'sunrgbd' / 'SUNRGBD'
+# The real SUN RGB-D samples (raw frames and VoteNet-processed ones): the default reference.
+DEFAULT_REFERENCE = REPO.parent / 'shared' / 'data' / 'sunrgbd'
 
 
 def _frame_folders(root: Path) -> list[Path]:
@@ -27,8 +32,21 @@ def _frame_folders(root: Path) -> list[Path]:
     return folders
 
 
-def _read_all(folders: list[Path]) -> Iterator[SunRgbdFrame]:
-    return (read_sunrgbd_frame(folder) for folder in folders)
+def _read_all(root: Path) -> Iterator[SunRgbdFrame]:
+    """Raw-layout frames under ``root``, then VoteNet-processed ones (their points turned back
+    into depth images), so real samples of both forms count."""
+    folders = find_sunrgbd_frames(root)
+    processed = sorted(p for p in Path(root).rglob('sunrgbd_trainval') if p.is_dir())
+    if not folders and not processed:
+        raise DatasetError(
+            f'{root}: no SUN RGB-D frame folder (image/, depth/, intrinsics.txt) and no '
+            'VoteNet sunrgbd_trainval/ folder'
+        )
+    for folder in folders:
+        yield read_sunrgbd_frame(folder)
+    for trainval in processed:
+        for frame_id in find_processed_frames(trainval):
+            yield processed_to_sunrgbd_frame(read_processed_frame(trainval, frame_id))
 
 
 def synth_stats_command(root: Path, *, reference: Path | None, out_json: Path | None) -> None:
@@ -38,12 +56,12 @@ def synth_stats_command(root: Path, *, reference: Path | None, out_json: Path | 
     prints the dataset column alone. ``out_json`` receives ``{'dataset': ..., 'reference': ...}``
     (``reference`` null when there is none).
     """
-    stats = compute_indoor_stats(_read_all(_frame_folders(root)))
+    stats = compute_indoor_stats(_read_all(root))
     if reference is None and DEFAULT_REFERENCE.is_dir():
         reference = DEFAULT_REFERENCE
     ref_stats = None
     if reference is not None:
-        ref_stats = compute_indoor_stats(_read_all(_frame_folders(reference)))
+        ref_stats = compute_indoor_stats(_read_all(reference))
     print(f'dataset: {root}')
     print(f'reference: {reference if reference is not None else "(none)"}')
     print(format_stats_table(stats, ref_stats))

@@ -11,6 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from cog_ros.core.datasets.kitti import read_kitti_frame
 from cog_ros.core.datasets.sunrgbd import find_sunrgbd_frames, read_sunrgbd_frame
+from cog_ros.core.datasets.sunrgbd_processed import read_processed_frame
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.tools.convert import convert_kitti, convert_sunrgbd
@@ -126,3 +127,17 @@ def test_sunrgbd_bag_round_trip(tmp_path: Path) -> None:
     np.testing.assert_allclose(
         Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix(), r_world_camera, atol=2e-5
     )
+
+
+def test_processed_sunrgbd_frames_convert_with_their_points(tmp_path: Path) -> None:
+    root = DATA / 'sunrgbd' / 'processed_votenet_mmdet3d'
+    bag = tmp_path / 'p.mcap'
+    names = convert_sunrgbd(root, bag, frames=['000003'], progress=False)
+    assert names == ['sunrgbd_trainval/000003']
+    topics = _by_topic(bag)
+    frame = read_processed_frame(root, '000003')
+    depth = image_to_array(topics['/camera/depth/image_raw'][0])
+    assert depth.shape == frame.rgb.shape[:2] and (depth > 0).mean() > 0.5
+    boxes = marker_array_to_cuboids(topics['/ground_truth/cuboids'][0])
+    assert sorted(b.category for b in boxes) == sorted(o.category for o in frame.objects)
+    assert '/ground_truth/layout' not in topics  # the processed form has no room layout

@@ -30,6 +30,7 @@ import numpy as np
 import scipy.io
 
 from cog_ros.core.camera import PinholeCamera
+from cog_ros.core.datasets.sunrgbd import SunRgbdFrame, upright_to_optical
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.scene3d import Cuboid
 
@@ -185,4 +186,37 @@ def read_processed_frame(
         camera=camera,
         r_tilt=r_tilt,
         objects=read_processed_labels(base / LABEL_FOLDERS[labels] / f'{frame_id}.txt'),
+    )
+
+
+def processed_to_sunrgbd_frame(frame: ProcessedSunRgbdFrame) -> SunRgbdFrame:
+    """The raw-layout frame whose depth image back-projects to these points (toolbox rules).
+
+    Each upright point goes back to the optical frame (``upright_to_optical``) and into the pixel
+    it came from (K is 1-based); where several land in one pixel the nearest wins. Pixels no point
+    maps to are missing depth (0), as in a raw frame. The 8 m clamp of the extraction cannot be
+    undone, so clamped far points come back at 8 m.
+    """
+    camera = frame.camera
+    optical = upright_to_optical(frame.points_upright.astype(np.float64), frame.r_tilt)
+    z = optical[:, 2]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        u = np.rint(camera.fx * optical[:, 0] / z + camera.cx - 1).astype(np.int64)
+        v = np.rint(camera.fy * optical[:, 1] / z + camera.cy - 1).astype(np.int64)
+    keep = (z > 0) & (u >= 0) & (u < camera.width_px) & (v >= 0) & (v < camera.height_px)
+    depth_mm = np.zeros((camera.height_px, camera.width_px), dtype=np.uint16)
+    order = np.argsort(-z[keep])  # far first, so the nearest point of a pixel is written last
+    depth_mm[v[keep][order], u[keep][order]] = np.clip(
+        np.rint(z[keep][order] * 1000.0), 1, np.iinfo(np.uint16).max
+    ).astype(np.uint16)
+    return SunRgbdFrame(
+        name=f'processed/{frame.frame_id}',
+        sensor='kv2' if camera.width_px == 730 else 'unknown',
+        rgb=frame.rgb,
+        depth_mm=depth_mm,
+        camera=camera,
+        r_tilt=frame.r_tilt,
+        scene='',
+        objects=frame.objects,
+        layout=None,
     )
