@@ -7,6 +7,8 @@ layout_node:
       exact_sync: false
       slop_s: 0.02            # depth image and its camera_info
       reliable_inputs: false
+    diagnostics:
+      period_s: 1.0           # counters on /diagnostics (handled, published, dropped by reason)
     room:                     # heuristic Manhattan room box (cog_ros/core/layout/room_box.py)
       floor_quantile: 0.001
       ceiling_quantile: 0.999

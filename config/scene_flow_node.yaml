@@ -8,6 +8,8 @@ scene_flow_node:
       exact_sync: false       # true: identical stamps required (stereo drivers usually do this)
       slop_s: 0.02            # approximate sync: max stamp spread inside one stereo set
       reliable_inputs: false  # true: RELIABLE subscriptions (bag replay); false: sensor-data QoS
+    diagnostics:
+      period_s: 1.0           # counters on /diagnostics (handled, published, dropped by reason)
     algorithm:
       stereo:                 # OpenCV StereoSGBM on the rectified colour pair
         min_disparity_px: 0

@@ -207,3 +207,12 @@ class SyncParams:
     reliable_inputs: bool = param(
         False, 'subscribe RELIABLE instead of sensor-data BEST_EFFORT (bag replay sets this)'
     )
+
+
+@dataclass(frozen=True, slots=True)
+class DiagnosticsParams:
+    """The counters every node publishes on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray)."""
+
+    period_s: float = param(
+        1.0, 'publish input/output/drop counters this often; 0 turns it off', (0.0, 3600.0)
+    )

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -31,7 +32,7 @@ from cog_ros.core.errors import CogError
 from cog_ros.nodes.bagio import msgtype_of
 from cog_ros.nodes.package_files import find_config_file
 from cog_ros.nodes.params import declare_params
-from msg_adapters.header import header_stamp_ns
+from msg_adapters.header import header_stamp_ns, make_header
 from msg_adapters.sync import ApproximateTimeSynchronizer, TimeSynchronizer
 
 P = TypeVar('P')
@@ -70,6 +71,11 @@ class CogNode(Node):
         self.published: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
         self.busy_s = 0.0  # time spent in input callbacks (benchmarks, seconds per frame)
+        self._rejected_reported = 0
+        period_s = self.params.diagnostics.period_s
+        if period_s > 0:
+            self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+            self.create_timer(period_s, self.publish_diagnostics)
         self.input_topics: list[str] = []
         self.output_types: dict[str, str] = {}
         self.output_publishers: list[CountingPublisher] = []
@@ -134,6 +140,36 @@ class CogNode(Node):
 
             self.subscribe(msg_type, topic, add, qos)
         return synchronizer
+
+    def publish_diagnostics(self) -> None:
+        """Counters on /diagnostics: WARN while inputs were dropped since the last report."""
+        total_rejected = sum(self.rejected.values())
+        fresh = total_rejected - self._rejected_reported
+        self._rejected_reported = total_rejected
+        values = (
+            [KeyValue(key=f'handled {t}', value=str(n)) for t, n in sorted(self.handled.items())]
+            + [
+                KeyValue(key=f'published {t}', value=str(n))
+                for t, n in sorted(self.published.items())
+            ]
+            + [
+                KeyValue(key=f'dropped {r}', value=str(n))
+                for r, n in sorted(self.rejected.items())
+            ]
+            + [KeyValue(key='busy_s', value=f'{self.busy_s:.3f}')]
+        )
+        status = DiagnosticStatus(
+            level=DiagnosticStatus.WARN if fresh else DiagnosticStatus.OK,
+            name=self.get_fully_qualified_name(),
+            message=f'dropped {fresh} input(s) since the last report' if fresh else 'ok',
+            hardware_id='',
+            values=values,
+        )
+        self._diagnostics.publish(
+            DiagnosticArray(
+                header=make_header(self.get_clock().now().nanoseconds), status=[status]
+            )
+        )
 
     # -- bookkeeping ----------------------------------------------------------------------------
     def reject(self, reason: str, detail: str) -> None:

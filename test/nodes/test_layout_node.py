@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from ros_harness import Collector, ros_context, spin_until
@@ -93,3 +94,49 @@ def test_missing_gravity_is_logged_counted_and_parameters_work() -> None:
             depth_m, zero_based_camera(frame.camera), r_world_camera
         )
         assert room.floor_z_m == pytest.approx(core.layout.floor_z_m, abs=1e-4)
+
+
+def test_diagnostics_report_dropped_inputs() -> None:
+    frame = read_sunrgbd_frame(FRAME)
+    header = make_header(1_000_000_000, 'camera_color_optical_frame')
+    with ros_context() as (context, executor):
+        node = LayoutNode(
+            context=context,
+            namespace='/camera',
+            parameter_overrides=[Parameter('diagnostics.period_s', value=0.1)],
+        )
+        tester = Node('tester', context=context)
+        depth_pub = tester.create_publisher(Image, '/camera/depth/image_raw', 10)
+        info_pub = tester.create_publisher(CameraInfo, '/camera/depth/camera_info', 10)
+        out = Collector(tester, {'/diagnostics': DiagnosticArray})
+        executor.add_node(node)
+        executor.add_node(tester)
+        assert spin_until(
+            executor,
+            lambda: depth_pub.get_subscription_count() and info_pub.get_subscription_count(),
+        )
+        depth_pub.publish(array_to_image(frame.depth_mm, '16UC1', header=header))
+        info_pub.publish(pinhole_to_camera_info(zero_based_camera(frame.camera), header=header))
+
+        def warned() -> bool:
+            return any(
+                s.level == DiagnosticStatus.WARN
+                for m in out.messages['/diagnostics']
+                for s in m.status
+            )
+
+        assert spin_until(executor, warned)
+        status = next(
+            s
+            for m in out.messages['/diagnostics']
+            for s in m.status
+            if s.level == DiagnosticStatus.WARN
+        )
+        assert status.name == '/camera/layout_node'
+        values = {v.key: v.value for v in status.values}
+        assert values['dropped InputError'] == '1'
+        assert values['handled /camera/depth/image_raw'] == '1'
+        # The next report, with nothing new dropped, is OK again.
+        count = len(out.messages['/diagnostics'])
+        assert spin_until(executor, lambda: len(out.messages['/diagnostics']) > count + 1)
+        assert out.messages['/diagnostics'][-1].status[0].level == DiagnosticStatus.OK

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cog_ros.core.config import SyncParams, param
+from cog_ros.core.config import DiagnosticsParams, SyncParams, param
 from cog_ros.core.layout.room_box import RoomBoxParams
 
 
 @dataclass(frozen=True, slots=True)
 class LayoutNodeParams:
     sync: SyncParams = SyncParams()
+    diagnostics: DiagnosticsParams = DiagnosticsParams()
     room: RoomBoxParams = RoomBoxParams()
     use_imu: bool = param(True, 'gravity from the imu topic; false: from the two angles below')
     camera_pitch_deg: float = param(

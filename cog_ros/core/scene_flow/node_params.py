@@ -4,13 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cog_ros.core.config import SyncParams, param
+from cog_ros.core.config import DiagnosticsParams, SyncParams, param
 from cog_ros.core.scene_flow.params import BaselineSceneFlowParams
 
 
 @dataclass(frozen=True, slots=True)
 class SceneFlowNodeParams:
     sync: SyncParams = SyncParams()
+    diagnostics: DiagnosticsParams = DiagnosticsParams()
     algorithm: BaselineSceneFlowParams = BaselineSceneFlowParams()
     max_frame_gap_s: float = param(
         0.5,
