@@ -1,0 +1,1 @@
+"""COG (clouds of oriented gradients) + point-density + normal features of cuboid hypotheses."""

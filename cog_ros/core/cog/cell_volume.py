@@ -1,0 +1,171 @@
+"""Fast path for sliding windows: one cell volume per (yaw, cell size), windows are slices.
+
+For hypotheses of one yaw whose cells lie on a common grid (same cell size, starts on the
+grid), every cell feature (density, normal histogram, normalised COG) depends on the cell alone,
+not on the window: bins depend only on the yaw, the silhouette area only on the cell's 3D
+position, and the COG normalisation is per cell. So the whole scene is binned once into a
+``(X, Y, Z, 35)`` volume and a window's descriptor is the block ``V[i:i+n, j:j+n, k:k+n]``
+plus its view-to-camera RBFs and bias (thesis Sec. 3.2.2 sliding windows; DPM-style).
+:func:`window_features` equals :func:`cog_ros.core.cog.descriptor.cuboid_features` on
+:meth:`CellVolume.window_cuboids` up to float rounding at cell boundaries.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from cog_ros.core.cog.binning import grid_cell_areas, yaw_axes, yaw_bins
+from cog_ros.core.cog.descriptor import assemble_cell_features, finish_descriptors
+from cog_ros.core.cog.params import CELL_CHANNELS, COG_BINS, NORMAL_BINS, CogParams
+from cog_ros.core.cog.scene_features import SceneFeatures
+from cog_ros.core.errors import InputError, check_shape
+from cog_ros.core.scene3d import Cuboid
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class CellVolume:
+    """Finished per-cell features of a yaw-frame grid (frames: :mod:`cog_ros.core.cog.binning`).
+
+    Attributes:
+        yaw_rad: yaw of every window.
+        cell_m: (3,) cell size along heading, side, z.
+        origin_q: (3,) yaw-frame coordinates of the lower corner of cell (0, 0, 0).
+        cells: (X, Y, Z, 35) float32 cell blocks (layout: :mod:`cog_ros.core.cog.params`).
+    """
+
+    yaw_rad: float
+    cell_m: np.ndarray
+    origin_q: np.ndarray
+    cells: np.ndarray
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        x, y, z, _ = self.cells.shape
+        return x, y, z
+
+    def window_starts(self, cells_per_axis: int, *, stride: int = 1) -> np.ndarray:
+        """(M, 3) int64 first cells of every window of n³ cells that fits, at ``stride``."""
+        if stride < 1:
+            raise InputError(f'stride: expected >= 1, got {stride}')
+        ranges = [np.arange(0, s - cells_per_axis + 1, stride) for s in self.shape]
+        grid = np.meshgrid(*ranges, indexing='ij')
+        return np.stack([g.ravel() for g in grid], axis=1).astype(np.int64)
+
+    def window_centers(self, starts: np.ndarray, cells_per_axis: int) -> np.ndarray:
+        """(M, 3) upright-frame centres of the windows starting at ``starts``."""
+        q = self.origin_q + (np.asarray(starts, np.float64) + cells_per_axis / 2) * self.cell_m
+        return q @ yaw_axes(self.yaw_rad)
+
+    def window_cuboids(
+        self, starts: np.ndarray, cells_per_axis: int, category: str = ''
+    ) -> list[Cuboid]:
+        """The windows as cuboids (size = n · cell_m, this volume's yaw)."""
+        size = cells_per_axis * self.cell_m
+        return [
+            Cuboid(category, center, size, self.yaw_rad)
+            for center in self.window_centers(starts, cells_per_axis)
+        ]
+
+
+def accumulate_cell_volume(
+    scene: SceneFeatures,
+    yaw_rad: float,
+    cell_m: np.ndarray,
+    *,
+    params: CogParams = CogParams(),
+    origin_q: np.ndarray | None = None,
+    shape: tuple[int, int, int] | None = None,
+) -> CellVolume:
+    """Bin the whole scene into yaw-frame cells of size ``cell_m`` (3,) (heading, side, z).
+
+    By default the grid starts at the points' minimum rounded down to a multiple of ``cell_m``
+    and covers every point; pass ``origin_q`` (3,) and ``shape`` to fix it (e.g. to put a cell
+    boundary at the floor). Points outside the grid are ignored. Memory: 35 float32 per cell.
+    """
+    if not isinstance(scene, SceneFeatures):
+        raise InputError(f'scene: expected SceneFeatures, got {type(scene).__name__}')
+    cell = np.asarray(cell_m, dtype=np.float64).reshape(-1)
+    if cell.shape != (3,) or not np.all(np.isfinite(cell) & (cell > 0)):
+        raise InputError(f'cell_m: expected 3 positive sizes, got {cell_m!r}')
+    if not math.isfinite(yaw_rad):
+        raise InputError(f'yaw_rad: expected a finite angle, got {yaw_rad}')
+    bins = yaw_bins(scene, float(yaw_rad))
+    q = bins.points_q
+    if origin_q is None:
+        lower = q.min(axis=1) if q.shape[1] else np.zeros(3)
+        origin = np.floor(lower / cell) * cell
+    else:
+        origin = np.asarray(origin_q, dtype=np.float64).reshape(-1)
+        check_shape('origin_q', origin, (3,))
+    index = [np.floor((q[a] - origin[a]) / cell[a]) for a in range(3)]
+    if shape is None:
+        shape = tuple(int(i.max()) + 1 if len(i) else 1 for i in index)
+    if len(shape) != 3 or min(shape) < 1:
+        raise InputError(f'shape: expected 3 positive cell counts, got {shape}')
+    nx, ny, nz = (int(s) for s in shape)
+    inside = np.ones(q.shape[1], bool)
+    for i, s in zip(index, (nx, ny, nz)):
+        inside &= (i >= 0) & (i < s)
+    cell_id = ((index[0] * ny + index[1]) * nz + index[2])[inside].astype(np.int64)
+    total = nx * ny * nz
+    counts = np.bincount(cell_id, minlength=total).astype(np.float64)
+    normals = np.bincount(
+        cell_id * NORMAL_BINS + bins.normal_bin[inside], minlength=total * NORMAL_BINS
+    ).astype(np.float64)
+    low = bins.cog_low[inside]
+    cog = np.bincount(cell_id * COG_BINS + low, bins.cog_weight_low[inside], total * COG_BINS)
+    cog += np.bincount(
+        cell_id * COG_BINS + (low + 1) % COG_BINS,
+        bins.cog_weight_high[inside],
+        total * COG_BINS,
+    )
+    area = grid_cell_areas(
+        origin[None],
+        cell[None],
+        (nx, ny, nz),
+        np.array([float(yaw_rad)]),
+        scene.camera,
+        scene.r_upright_optical,
+        params=params,
+    )[0]
+    cells = assemble_cell_features(
+        counts.reshape(nx, ny, nz),
+        normals.reshape(nx, ny, nz, NORMAL_BINS),
+        cog.reshape(nx, ny, nz, COG_BINS),
+        area,
+        point_weight=scene.point_weight,
+        params=params,
+    )
+    for array in (cell, origin, cells):
+        array.setflags(write=False)
+    return CellVolume(float(yaw_rad), cell, origin, cells)
+
+
+def window_features(
+    volume: CellVolume, starts: np.ndarray, *, params: CogParams = CogParams()
+) -> np.ndarray:
+    """(M, D) float32 descriptors of the windows of ``params.cells_per_axis``³ cells starting
+    at the (M, 3) integer cells ``starts`` (same layout as ``cuboid_features``)."""
+    n = params.cells_per_axis
+    starts = np.asarray(starts)
+    check_shape('starts', starts, (None, 3))
+    if not np.issubdtype(starts.dtype, np.integer):
+        raise InputError(f'starts: expected integer cell indices, got dtype {starts.dtype.name}')
+    limit = np.array(volume.shape) - n
+    bad = np.flatnonzero(np.any((starts < 0) | (starts > limit), axis=1))
+    if len(bad):
+        raise InputError(
+            f'starts: expected 0 <= start <= {limit.tolist()} (volume {volume.shape}, '
+            f'{n} cells per window), got {starts[bad[0]].tolist()} at row {bad[0]}'
+        )
+    offsets = np.arange(n)
+    i = (starts[:, 0, None] + offsets)[:, :, None, None]
+    j = (starts[:, 1, None] + offsets)[:, None, :, None]
+    k = (starts[:, 2, None] + offsets)[:, None, None, :]
+    blocks = volume.cells[i, j, k].reshape(len(starts), n**3, CELL_CHANNELS)
+    centers = volume.window_centers(starts, n)
+    yaws = np.full(len(starts), volume.yaw_rad)
+    return finish_descriptors(blocks, centers, yaws, params=params)

@@ -1,0 +1,96 @@
+"""Surface normals by local plane fits, oriented towards the camera (thesis Sec. 3.2.1).
+
+Two estimators with the same output (unit normals, float32, pointing to the camera centre):
+
+* :func:`knn_normals`: smallest principal axis of the k nearest 3D neighbours (thesis: k = 15,
+  scipy ``cKDTree``). About 0.55 s for 160 k points on two cores.
+* :func:`organized_normals`: the same plane fit over a square pixel window of the organised
+  point map, moments by box filters: about 0.25 s (the batched 3x3 ``eigh`` dominates both). It
+  mixes surfaces across depth discontinuities, which the 3D neighbourhood avoids, so it is the
+  approximation, not the default.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from scipy.spatial import cKDTree
+
+from cog_ros.core.errors import InputError, check_shape
+
+
+def _smallest_axis(cov: np.ndarray) -> np.ndarray:
+    # eigh sorts eigenvalues ascending; the plane normal is the first eigenvector.
+    _, vectors = np.linalg.eigh(cov)
+    return vectors[..., :, 0]
+
+
+def _orient_to_camera(normals: np.ndarray, points: np.ndarray) -> np.ndarray:
+    # The camera centre is the origin, so a normal facing it has a negative dot with the point.
+    flip = np.einsum('ij,ij->i', normals, points) > 0
+    normals[flip] *= -1
+    return normals.astype(np.float32)
+
+
+def knn_normals(
+    query_m: np.ndarray, cloud_m: np.ndarray, *, neighbors: int, tree: cKDTree | None = None
+) -> np.ndarray:
+    """(M, 3) unit normals of ``query_m`` from plane fits to their k nearest ``cloud_m`` points.
+
+    Both clouds are (N, 3) in a frame whose origin is the camera centre (upright or optical).
+    """
+    check_shape('query_m', query_m, (None, 3))
+    check_shape('cloud_m', cloud_m, (None, 3))
+    if neighbors < 3:
+        raise InputError(f'neighbors: expected >= 3, got {neighbors}')
+    if len(query_m) == 0:
+        return np.zeros((0, 3), np.float32)
+    if len(cloud_m) < 3:
+        raise InputError(
+            f'cloud_m: expected at least 3 points for a plane fit, got {len(cloud_m)}'
+        )
+    k = min(neighbors, len(cloud_m))
+    tree = cKDTree(cloud_m) if tree is None else tree
+    _, index = tree.query(query_m, k=k, workers=-1)
+    local = cloud_m[index] - query_m[:, None, :]
+    mean = local.sum(axis=1) / k
+    cov = np.matmul(local.transpose(0, 2, 1), local) / k - mean[:, :, None] * mean[:, None, :]
+    return _orient_to_camera(_smallest_axis(cov), query_m)
+
+
+def organized_normals(points_hw3: np.ndarray, *, window_px: int) -> np.ndarray:
+    """(H, W, 3) unit normals from plane fits over ``window_px`` pixel windows.
+
+    ``points_hw3`` is an organised (H, W, 3) point map with NaN where invalid; invalid pixels
+    and pixels with fewer than 3 valid window neighbours get NaN normals.
+    """
+    check_shape('points_hw3', points_hw3, (None, None, 3))
+    if window_px < 3 or window_px % 2 != 1:
+        raise InputError(f'window_px: expected an odd number >= 3, got {window_px}')
+    valid = np.all(np.isfinite(points_hw3), axis=-1)
+    # Centre coordinates on the image mean for numerically stable second moments.
+    centre = points_hw3[valid].mean(axis=0) if valid.any() else np.zeros(3)
+    p = np.where(valid[..., None], points_hw3 - centre, 0.0)
+    ksize = (window_px, window_px)
+
+    def box(image: np.ndarray) -> np.ndarray:
+        return cv2.boxFilter(
+            image, cv2.CV_64F, ksize, normalize=False, borderType=cv2.BORDER_CONSTANT
+        )
+
+    count = box(valid.astype(np.float64))
+    sums = [box(p[..., i]) for i in range(3)]
+    cov = np.empty((*valid.shape, 3, 3))
+    with np.errstate(divide='ignore', invalid='ignore'):
+        means = [s / count for s in sums]
+        for i in range(3):
+            for j in range(i, 3):
+                second = box(p[..., i] * p[..., j]) / count
+                cov[..., i, j] = cov[..., j, i] = second - means[i] * means[j]
+    usable = valid & (count >= 3)
+    normals = np.full((*valid.shape, 3), np.nan, np.float32)
+    if usable.any():
+        normals[usable] = _orient_to_camera(
+            _smallest_axis(cov[usable]), points_hw3[usable].astype(np.float64)
+        )
+    return normals

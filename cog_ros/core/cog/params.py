@@ -1,0 +1,84 @@
+"""Tunables and the descriptor layout of the COG cuboid features (thesis Sec. 3.2.1, 3.3.1).
+
+Descriptor layout for ``n = cells_per_axis`` (D = n³ · 35 + 11 + 1; 7572 for n = 6):
+
+* ``[0, n³ · 35)``: one 35-value block per cell. Cells are ordered C-style over
+  (heading index, side index, z index), z fastest; index 0 is the -heading / -side / bottom end.
+  Within a block (``CELL_CHANNELS``):
+
+  - ``0``: point density ``N_cell / A_cell`` (``A_cell`` = image area of the cell's silhouette in
+    px²; ``N_cell`` counts points scaled back to the full cloud when it was subsampled), about the
+    fraction of the silhouette covered by valid depth, so it does not fall with distance.
+  - ``1..25``: the same density split by surface-normal orientation in the cuboid frame (bins in
+    :mod:`cog_ros.core.cog.binning`); the 25 values sum to the density.
+  - ``26..34``: COG, 9 orientation bins, magnitude-weighted, then ``phi / sqrt(|phi|² + eps)``.
+
+* next 11: view-to-camera RBFs ``exp(-(x - mu)² / (2 sigma²))``, mu = -1, -0.8, ..., 1, where
+  ``x = heading · (camera -> cuboid centre ray)`` in the floor plane (x = -1 when the cuboid's
+  heading points at the camera).
+* last: bias 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cog_ros.core.config import param
+from cog_ros.core.errors import InputError
+
+NORMAL_BINS = 25
+COG_BINS = 9
+CELL_CHANNELS = 1 + NORMAL_BINS + COG_BINS
+DENSITY_CHANNEL = 0
+NORMAL_CHANNELS = slice(1, 1 + NORMAL_BINS)
+COG_CHANNELS = slice(1 + NORMAL_BINS, CELL_CHANNELS)
+VIEW_RBF_CENTERS = np.round(np.linspace(-1.0, 1.0, 11), 10)
+NORMAL_METHODS = ('knn', 'organized')
+
+
+@dataclass(frozen=True, slots=True)
+class CogParams:
+    """Per-image (``prepare_scene``) and per-hypothesis (``cuboid_features``) tunables."""
+
+    cells_per_axis: int = param(6, 'cells per cuboid axis (6 in CVPR16, 5 later)', (1, 32))
+    normal_method: str = param(
+        'knn', "'knn': plane fit to k nearest 3D neighbours; 'organized': to a pixel window"
+    )
+    normal_neighbors: int = param(15, 'k of the knn plane fit (thesis: 15)', (3, 200))
+    normal_window_px: int = param(5, 'odd window side of the organized plane fit', (3, 31))
+    max_points: int = param(
+        250_000, 'valid points are subsampled (rng) to at most this many', (100, 100_000_000)
+    )
+    cog_eps: float = param(
+        1e-2, 'eps of phi / sqrt(|phi|^2 + eps); gradients in intensity/255 units', (1e-12, 1e6)
+    )
+    view_rbf_sigma: float = param(0.5, 'bandwidth of the view-to-camera RBFs', (1e-3, 10))
+    near_clip_m: float = param(
+        0.05, 'cell corners nearer than this (optical z) are clamped to it', (1e-4, 10)
+    )
+    min_cell_area_px: float = param(
+        1.0, 'silhouette areas are floored to this before dividing', (1e-6, 1e6)
+    )
+    index_cell_m: float = param(0.1, 'bucket side of the upright point index', (0.01, 10))
+
+    def __post_init__(self) -> None:
+        if self.normal_method not in NORMAL_METHODS:
+            raise InputError(
+                f'normal_method: expected one of {NORMAL_METHODS}, got {self.normal_method!r}'
+            )
+        if self.normal_window_px % 2 != 1:
+            raise InputError(
+                f'normal_window_px: expected an odd number, got {self.normal_window_px}'
+            )
+        if not 1 <= self.cells_per_axis <= 32:
+            raise InputError(f'cells_per_axis: expected 1..32, got {self.cells_per_axis}')
+
+    @property
+    def cells(self) -> int:
+        return self.cells_per_axis**3
+
+    @property
+    def descriptor_dim(self) -> int:
+        return self.cells * CELL_CHANNELS + len(VIEW_RBF_CENTERS) + 1

@@ -1,0 +1,1 @@
+"""Plane and box geometry: convex polygon clipping and gravity-aligned cuboid overlaps."""
