@@ -17,7 +17,8 @@ layout_node:
       wall_band_m: 0.15
       min_points: 500
       max_points: 60000
-    use_imu: true             # gravity from the imu topic's orientation
-    camera_pitch_deg: 0.0     # used when use_imu is false
-    camera_roll_deg: 0.0
-    max_imu_age_s: 1.0
+    gravity:
+      use_imu: true           # gravity from the imu topic's orientation
+      camera_pitch_deg: 0.0   # used when use_imu is false (positive = looking down)
+      camera_roll_deg: 0.0
+      max_imu_age_s: 1.0

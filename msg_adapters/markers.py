@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
+from scipy.spatial.transform import Rotation
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -86,16 +87,20 @@ def cuboids_to_marker_array(
     text: bool = True,
     alpha: float = 0.5,
     text_height_m: float = 0.15,
+    r_frame_box: np.ndarray | None = None,
 ) -> MarkerArray:
     """A MarkerArray drawing each cuboid as a translucent CUBE (plus a label if ``text``).
 
     Pose: position = ``center_m``, orientation = yaw about +z; scale = ``size_m``, so the
     marker's x axis is the box's heading axis. Colours come from ``category_colour``.
+    ``r_frame_box`` (3, 3) rotates the boxes' z-up frame into the header's frame (e.g. a camera
+    optical frame, so RViz needs no extra TF); identity when None.
     """
     _check_alpha('alpha', alpha)
     if not text_height_m > 0:
         raise InputError(f'text_height_m must be positive, got {text_height_m}')
     hdr = _header_with_frame(header, frame_id, stamp_ns)
+    rotation = _rotation('r_frame_box', r_frame_box)
     markers = [_delete_all(hdr, '')]
     next_id: defaultdict[str, int] = defaultdict(int)
     for cuboid in cuboids:
@@ -103,12 +108,14 @@ def cuboids_to_marker_array(
         marker_id = next_id[category]
         next_id[category] += 1
         r, g, b = category_colour(category)
-        x, y, z = (float(c) for c in cuboid.center_m)
+        x, y, z = (float(c) for c in rotation @ cuboid.center_m)
         cube = _marker(hdr, CUBOID_NS_PREFIX + category, marker_id, Marker.CUBE, Marker.ADD)
-        half_yaw = cuboid.yaw_rad / 2
+        qx, qy, qz, qw = (
+            Rotation.from_matrix(rotation) * Rotation.from_euler('z', cuboid.yaw_rad)
+        ).as_quat()
         cube.pose = Pose(
             position=Point(x=x, y=y, z=z),
-            orientation=Quaternion(z=math.sin(half_yaw), w=math.cos(half_yaw)),
+            orientation=Quaternion(x=float(qx), y=float(qy), z=float(qz), w=float(qw)),
         )
         sx, sy, sz = (float(s) for s in cuboid.size_m)
         cube.scale = Vector3(x=sx, y=sy, z=sz)
@@ -118,7 +125,8 @@ def cuboids_to_marker_array(
             label = _marker(
                 hdr, LABEL_NS_PREFIX + category, marker_id, Marker.TEXT_VIEW_FACING, Marker.ADD
             )
-            label.pose.position = Point(x=x, y=y, z=z + sz / 2 + text_height_m)
+            above = rotation @ (cuboid.center_m + np.array([0.0, 0.0, sz / 2 + text_height_m]))
+            label.pose.position = Point(x=float(above[0]), y=float(above[1]), z=float(above[2]))
             label.scale.z = float(text_height_m)
             label.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
             label.text = f'{category} {cuboid.score:.2f}'
@@ -140,23 +148,37 @@ def _current_markers(msg: Any) -> list[Any]:
     return list(shown.values())
 
 
-def _yaw_of(marker: Any) -> float:
-    q = marker.pose.orientation
-    norm = math.sqrt(q.x**2 + q.y**2 + q.z**2 + q.w**2)
-    if norm == 0 or abs(q.x) > _TILT_TOLERANCE * norm or abs(q.y) > _TILT_TOLERANCE * norm:
+def _rotation(name: str, matrix: np.ndarray | None) -> np.ndarray:
+    rotation = np.eye(3) if matrix is None else np.asarray(matrix, dtype=np.float64)
+    if rotation.shape != (3, 3):
+        raise ShapeError(f'{name}: expected shape (3, 3), got {rotation.shape}')
+    return rotation
+
+
+def _yaw_of(marker: Any, rotation: np.ndarray) -> float:
+    o = marker.pose.orientation
+    if math.sqrt(o.x**2 + o.y**2 + o.z**2 + o.w**2) == 0:
+        raise MessageContentError(f'marker {marker.ns}/{marker.id}: zero quaternion')
+    # Back in the boxes' z-up frame only a rotation about z may remain.
+    x, y, z, w = (
+        Rotation.from_matrix(rotation).inv() * Rotation.from_quat([o.x, o.y, o.z, o.w])
+    ).as_quat()
+    if abs(x) > _TILT_TOLERANCE or abs(y) > _TILT_TOLERANCE:
         raise MessageContentError(
             f'marker {marker.ns}/{marker.id}: expected a rotation about z only (a gravity-'
-            f'aligned cuboid), got quaternion ({q.x}, {q.y}, {q.z}, {q.w})'
+            f'aligned cuboid), got quaternion ({o.x}, {o.y}, {o.z}, {o.w})'
         )
-    return math.remainder(2 * math.atan2(q.z, q.w), 2 * math.pi)
+    return math.remainder(2 * math.atan2(z, w), 2 * math.pi)
 
 
-def marker_array_to_cuboids(msg: Any) -> list[Cuboid]:
-    """Cuboids from the CUBE markers of a MarkerArray (the inverse of ``cuboids_to_marker_array``).
+def marker_array_to_cuboids(msg: Any, *, r_frame_box: np.ndarray | None = None) -> list[Cuboid]:
+    """Cuboids from the CUBE markers of a MarkerArray (the inverse of ``cuboids_to_marker_array``,
+    given the same ``r_frame_box``).
 
     The category is the ns without ``cuboids/``; the score is read from the label with the same
     id in ``labels/<category>`` (1.0 when there is none). DELETE/DELETEALL are applied in order.
     """
+    rotation = _rotation('r_frame_box', r_frame_box)
     shown = _current_markers(msg)
     scores: dict[tuple[str, int], float] = {}
     for marker in shown:
@@ -176,9 +198,9 @@ def marker_array_to_cuboids(msg: Any) -> list[Cuboid]:
             cuboids.append(
                 Cuboid(
                     category=category,
-                    center_m=np.array([p.x, p.y, p.z]),
+                    center_m=rotation.T @ np.array([p.x, p.y, p.z]),
                     size_m=np.array([s.x, s.y, s.z]),
-                    yaw_rad=_yaw_of(marker),
+                    yaw_rad=_yaw_of(marker, rotation),
                     score=scores.get((category, int(marker.id)), 1.0),
                 )
             )

@@ -2,9 +2,9 @@
 
 Subscribes (relative, remappable; sensor-data QoS): ``depth/image_raw`` (REP 118: 16UC1 mm or
 32FC1 m) and ``depth/camera_info`` (synchronized), and ``imu`` (sensor_msgs/Imu; its
-orientation, camera frame -> a z-up world frame, gives gravity; the latest one no older than
-``max_imu_age_s`` is used). With ``use_imu: false`` gravity comes from ``camera_pitch_deg`` /
-``camera_roll_deg`` instead.
+orientation, camera frame -> a z-up world frame, gives gravity; the latest one within
+``gravity.max_imu_age_s`` is used). With ``gravity.use_imu: false`` gravity comes from
+``gravity.camera_pitch_deg`` / ``gravity.camera_roll_deg`` instead.
 
 Publishes ``room`` (visualization_msgs/MarkerArray, ns ``room``: DELETEALL, LINE_LIST wireframe,
 translucent floor) in the depth image's frame, so RViz needs no extra transform.
@@ -18,18 +18,17 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 from sensor_msgs.msg import CameraInfo, Image, Imu
 from visualization_msgs.msg import MarkerArray
 
 from cog_ros.core.errors import InputError
 from cog_ros.core.layout.node_params import LayoutNodeParams
-from cog_ros.core.layout.room_box import estimate_room_box_from_depth, r_world_camera_from_angles
+from cog_ros.core.layout.room_box import estimate_room_box_from_depth
 from cog_ros.nodes.framework import CogNode, run_node
+from cog_ros.nodes.gravity import GravityTracker
 from msg_adapters.camera_info import camera_info_to_pinhole
 from msg_adapters.header import header_stamp_ns
 from msg_adapters.image import depth_image_to_metres
-from msg_adapters.imu import imu_to_r_world_camera
 from msg_adapters.markers import room_to_marker_array
 
 NODE_NAME = 'layout_node'
@@ -40,32 +39,15 @@ class LayoutNode(CogNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, LayoutNodeParams, **kwargs)
         params: LayoutNodeParams = self.params
-        self._imu: Imu | None = None
+        self._gravity = GravityTracker(params.gravity)
         self._pub_room = self.advertise(MarkerArray, 'room')
         self.subscribe_synchronized(
             params.sync,
             [(Image, 'depth/image_raw'), (CameraInfo, 'depth/camera_info')],
             self._on_depth,
         )
-        if params.use_imu:
-            self.subscribe(Imu, 'imu', self._on_imu, self.input_qos(params.sync))
-
-    def _on_imu(self, msg: Imu) -> None:
-        self._imu = msg
-
-    def _gravity(self, stamp_ns: int) -> np.ndarray:
-        params: LayoutNodeParams = self.params
-        if not params.use_imu:
-            return r_world_camera_from_angles(params.camera_pitch_deg, params.camera_roll_deg)
-        if self._imu is None:
-            raise InputError('no imu message received yet: gravity unknown (or set use_imu false)')
-        age_s = abs(stamp_ns - header_stamp_ns(self._imu)) * 1e-9
-        if age_s > params.max_imu_age_s:
-            raise InputError(
-                f'latest imu is {age_s:.2f} s from the depth image '
-                f'(max_imu_age_s={params.max_imu_age_s})'
-            )
-        return imu_to_r_world_camera(self._imu)
+        if params.gravity.use_imu:
+            self.subscribe(Imu, 'imu', self._gravity.on_imu, self.input_qos(params.sync))
 
     def _on_depth(self, depth_msg: Image, info: CameraInfo) -> None:
         params: LayoutNodeParams = self.params
@@ -76,7 +58,7 @@ class LayoutNode(CogNode):
                 f'depth image is {depth_m.shape[1]}x{depth_m.shape[0]} but '
                 f'camera_info says {camera.width_px}x{camera.height_px}'
             )
-        r_world_camera = self._gravity(header_stamp_ns(depth_msg))
+        r_world_camera = self._gravity.r_world_camera(header_stamp_ns(depth_msg))
         result = estimate_room_box_from_depth(depth_m, camera, r_world_camera, params=params.room)
         if not result:
             self.get_logger().warning(f'no room box: {result.reason}', throttle_duration_sec=5.0)

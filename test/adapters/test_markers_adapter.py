@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 from visualization_msgs.msg import Marker, MarkerArray
 
 from cog_ros.core.errors import InputError
@@ -223,3 +224,25 @@ def test_room_reader_errors():
     msg.markers[1].points = msg.markers[1].points[:-1]
     with pytest.raises(MessageContentError, match=r'expected 6 N points .* got 35'):
         marker_array_to_room(msg)
+
+
+def test_cuboids_in_a_tilted_camera_frame_round_trip() -> None:
+    # camera optical frame <- z-up frame of a camera pitched down 20 degrees, rolled 3 degrees
+    r_frame_box = Rotation.from_euler('xz', [-110.0, 3.0], degrees=True).as_matrix()
+    boxes = [
+        Cuboid('bed', [0.5, 3.0, -0.9], [2.0, 1.5, 0.6], 0.4, score=0.8),
+        Cuboid('chair', [-1.0, 2.0, -1.0], [0.5, 0.5, 0.9], -2.0, score=0.3),
+    ]
+    msg = cuboids_to_marker_array(boxes, frame_id='camera_optical', r_frame_box=r_frame_box)
+    cube = next(m for m in msg.markers if m.ns == 'cuboids/bed')
+    np.testing.assert_allclose(
+        [cube.pose.position.x, cube.pose.position.y, cube.pose.position.z],
+        r_frame_box @ boxes[0].center_m,
+    )
+    back = marker_array_to_cuboids(msg, r_frame_box=r_frame_box)
+    for a, b in zip(sorted(back, key=lambda c: c.category), boxes):
+        np.testing.assert_allclose(a.center_m, b.center_m, atol=1e-9)
+        assert math.remainder(a.yaw_rad - b.yaw_rad, 2 * math.pi) == pytest.approx(0, abs=1e-9)
+        assert a.score == pytest.approx(b.score)
+    with pytest.raises(MessageContentError, match='rotation about z only'):
+        marker_array_to_cuboids(msg)  # read without the rotation: the boxes look tilted

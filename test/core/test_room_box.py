@@ -9,11 +9,11 @@ import pytest
 
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.errors import InputError
+from cog_ros.core.gravity import r_world_camera_from_angles
 from cog_ros.core.layout.room_box import (
     RoomBoxParams,
     estimate_room_box,
     estimate_room_box_from_depth,
-    r_world_camera_from_angles,
 )
 
 

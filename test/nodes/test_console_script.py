@@ -30,7 +30,7 @@ BIN = Path(sys.executable).parent
             ('max_frame_gap_s', 0.7),
             ('algorithm.stereo.num_disparities_px', 192),
         ),
-        ('layout_node', '/camera', ('camera_pitch_deg', 12.5), ('room.orientations', 18)),
+        ('layout_node', '/camera', ('gravity.camera_pitch_deg', 12.5), ('room.orientations', 18)),
     ],
 )
 def test_console_script_process(script, namespace, override, from_yaml) -> None:

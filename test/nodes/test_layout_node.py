@@ -14,7 +14,8 @@ from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import MarkerArray
 
 from cog_ros.core.datasets.sunrgbd import read_sunrgbd_frame, zero_based_camera
-from cog_ros.core.layout.room_box import estimate_room_box_from_depth, r_world_camera_from_angles
+from cog_ros.core.gravity import r_world_camera_from_angles
+from cog_ros.core.layout.room_box import estimate_room_box_from_depth
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.nodes.layout_node import LayoutNode
 from cog_ros.nodes.replay import replay_bag
@@ -61,8 +62,8 @@ def test_missing_gravity_is_logged_counted_and_parameters_work() -> None:
             context=context,
             namespace='/fixed',
             parameter_overrides=[
-                Parameter('use_imu', value=False),
-                Parameter('camera_pitch_deg', value=11.5),
+                Parameter('gravity.use_imu', value=False),
+                Parameter('gravity.camera_pitch_deg', value=11.5),
             ],
         )
         tester = Node('tester', context=context)

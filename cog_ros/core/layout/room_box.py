@@ -117,16 +117,6 @@ def estimate_room_box(
     return RoomBoxResult(layout, yaw_rad=yaw, wall_support=support)
 
 
-def r_world_camera_from_angles(pitch_deg: float, roll_deg: float) -> np.ndarray:
-    """(3, 3) optical camera frame -> z-up frame (x right, y forward) for a camera pitched down by
-    ``pitch_deg`` and rolled by ``roll_deg`` about its optical axis."""
-    optical_to_level = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
-    p, r = math.radians(pitch_deg), math.radians(roll_deg)
-    pitch = np.array([[1, 0, 0], [0, math.cos(p), math.sin(p)], [0, -math.sin(p), math.cos(p)]])
-    roll = np.array([[math.cos(r), 0, math.sin(r)], [0, 1, 0], [-math.sin(r), 0, math.cos(r)]])
-    return pitch @ roll @ optical_to_level
-
-
 def estimate_room_box_from_depth(
     depth_m: np.ndarray,
     camera: PinholeCamera,
