@@ -17,6 +17,10 @@ setup(
         ('share/' + PACKAGE, ['package.xml']),
         ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.xml')),
         ('share/' + PACKAGE + '/bags', glob('bags/*.mcap') + glob('bags/*.md')),
+        (
+            'share/' + PACKAGE + '/models',
+            glob('models/*.npz') + glob('models/*.json') + glob('models/*.md'),
+        ),
     ],
     python_requires='>=3.11',
     zip_safe=False,
@@ -24,6 +28,7 @@ setup(
         'console_scripts': [
             'scene_flow_node = cog_ros.nodes.scene_flow_node:main',
             'layout_node = cog_ros.nodes.layout_node:main',
+            'cog_detector = cog_ros.nodes.cog_detector:main',
             'cog-ros = cog_ros.tools.cli:main',
         ],
     },

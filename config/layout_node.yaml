@@ -1,6 +1,6 @@
 # Parameters of layout_node (schema: cog_ros/core/layout/node_params.py).
 # Loaded first by the console script; pass your own --params-file to override any of them.
-layout_node:
+/**/layout_node:  # any namespace (a bare node name would only match the root namespace)
   ros__parameters:
     sync:
       queue_size: 10

@@ -1,7 +1,7 @@
 # Parameters of scene_flow_node (schema: cog_ros/core/scene_flow/node_params.py).
 # Loaded first by the console script; pass your own --params-file to override any of them.
 # ROS parameter types are strict: write floats with a decimal point.
-scene_flow_node:
+/**/scene_flow_node:  # any namespace (a bare node name would only match the root namespace)
   ros__parameters:
     sync:
       queue_size: 10          # messages kept per input while waiting for a match

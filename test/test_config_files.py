@@ -33,7 +33,10 @@ def test_config_matches_schema(path: Path) -> None:
             else:
                 flat[prefix + key] = value
 
-    walk('', yaml.safe_load(path.read_text())[path.stem]['ros__parameters'])
+    document = yaml.safe_load(path.read_text())
+    # '/**/<node>' applies in any namespace; a bare '<node>' key would only match the root one.
+    assert list(document) == [f'/**/{path.stem}']
+    walk('', document[f'/**/{path.stem}']['ros__parameters'])
     assert sorted(flat) == sorted(spec.name for spec in iter_param_specs(cls))
 
 

@@ -155,7 +155,8 @@ def to_flat(params: Any, prefix: str = '') -> dict[str, Any]:
 
 
 def read_ros_params_yaml(path: Path, node_name: str) -> dict[str, Any]:
-    """The merged ``ros__parameters`` of ``/**`` and ``node_name`` (node keys win)."""
+    """The merged ``ros__parameters`` of ``/**``, ``/**/node_name`` and ``node_name`` (later keys
+    win), the sections rcl applies to a node of that name in any namespace."""
     try:
         document = yaml.safe_load(Path(path).read_text())
     except (OSError, yaml.YAMLError) as err:
@@ -166,7 +167,7 @@ def read_ros_params_yaml(path: Path, node_name: str) -> dict[str, Any]:
         )
     merged: dict[str, Any] = {}
     found = False
-    for key in ('/**', node_name, '/' + node_name):
+    for key in ('/**', '/**/' + node_name, node_name, '/' + node_name):
         section = document.get(key)
         if section is None:
             continue

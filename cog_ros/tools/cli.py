@@ -66,6 +66,21 @@ def _parser() -> argparse.ArgumentParser:
     sheet.add_argument('--count', type=int, default=16)
     sheet.add_argument('--seed', type=int, default=0)
 
+    train = sub.add_parser('train', help='train detectors')
+    train.add_argument('model_kind', choices=['cog'])
+    train.add_argument('--data', type=Path, required=True, help='SUN RGB-D-layout frames')
+    train.add_argument('--categories', required=True, help='comma-separated, e.g. bed,chair')
+    train.add_argument('-o', '--out', type=Path, required=True, help='folder for cog_<cat>.npz')
+    train.add_argument('--max-frames', type=int)
+    train.add_argument('--epochs', type=int, default=10)
+    train.add_argument('--seed', type=int, default=0)
+
+    detection = sub.add_parser('detect-eval', help='3D detection AP (SUN RGB-D rules)')
+    detection.add_argument('--data', type=Path, required=True, help='SUN RGB-D-layout frames')
+    detection.add_argument('--model', type=Path, required=True, help='a model .npz or a folder')
+    detection.add_argument('--max-frames', type=int)
+    detection.add_argument('--json', type=Path, help='write the APs here')
+
     demo = sub.add_parser('demo', help='the end-to-end demo run by `make demo`')
     demo.add_argument('--out', type=Path, default=Path('out/demo'))
     demo.add_argument(
@@ -142,6 +157,37 @@ def main(argv: Sequence[str] | None = None) -> int:
                 render_command(args)
         elif args.command == 'synth':
             _synth(args)
+        elif args.command == 'train':
+            from cog_ros.tools.train_cog import train_cog_command
+
+            train_cog_command(
+                args.data,
+                _frames(args.categories) or [],
+                args.out,
+                max_frames=args.max_frames,
+                seed=args.seed,
+                progress=True,
+                max_epochs=args.epochs,
+            )
+        elif args.command == 'detect-eval':
+            from cog_ros.tools.train_cog import eval_cog_command
+
+            report = eval_cog_command(
+                args.data,
+                args.model,
+                max_frames=args.max_frames,
+                json_out=args.json,
+                progress=True,
+            )
+            print(f'{"category":14s} {"AP@0.25":>8s} {"#GT":>5s} {"TP":>4s}')
+            for category, row in report['categories'].items():
+                ap = '-' if row['ap'] is None else f'{100 * row["ap"]:.1f}'
+                print(f'{category:14s} {ap:>8s} {row["num_gt"]:5d} {row["true_positives"]:4d}')
+            m_ap = report['mAP']
+            print(
+                f'mAP {"-" if m_ap is None else f"{100 * m_ap:.1f}"} over {report["frames"]} '
+                f'frames, {report["seconds_per_frame"]:.1f} s per frame'
+            )
         elif args.command == 'demo':
             _safe_environment(args.out)
             from cog_ros.tools.demo import run_demo

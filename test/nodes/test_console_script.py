@@ -1,4 +1,5 @@
-"""The installed console scripts start real node processes that read config/<node>.yaml first,
+"""The installed console scripts start real node processes that read config/<node>.yaml first
+(user files with the same key override it, in any namespace),
 take -p overrides, answer parameter services and shut down cleanly on SIGINT."""
 
 from __future__ import annotations
@@ -11,11 +12,13 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
 from ros_harness import ros_context, spin_until
 
 from cog_ros.nodes.dds_env import unsafe_dds_settings
+from cog_ros.nodes.framework import default_params_file
 
 pytestmark = pytest.mark.ros
 BIN = Path(sys.executable).parent
@@ -28,18 +31,38 @@ BIN = Path(sys.executable).parent
             'scene_flow_node',
             '/stereo',
             ('max_frame_gap_s', 0.7),
-            ('algorithm.stereo.num_disparities_px', 192),
+            ('algorithm.stereo.num_disparities_px', 64),  # not the default: from the file
         ),
-        ('layout_node', '/camera', ('gravity.camera_pitch_deg', 12.5), ('room.orientations', 18)),
+        ('layout_node', '/camera', ('gravity.camera_pitch_deg', 12.5), ('room.orientations', 9)),
     ],
 )
-def test_console_script_process(script, namespace, override, from_yaml) -> None:
+def test_console_script_process(script, namespace, override, from_yaml, tmp_path) -> None:
     executable = shutil.which(script, path=str(BIN))
     assert executable, f'{script} is not installed in {BIN}'
     assert unsafe_dds_settings(os.environ) == []  # the child inherits the safe settings
     name, value = override
+    # A user parameter file written like the packaged one (same key) must reach a namespaced
+    # node: the packaged YAML's key is what makes that work.
+    (key,) = yaml.safe_load(default_params_file(script).read_text())
+    section: dict = {}
+    node = section
+    *parents, leaf = from_yaml[0].split('.')
+    for part in parents:
+        node = node.setdefault(part, {})
+    node[leaf] = from_yaml[1]
+    user_file = tmp_path / 'user.yaml'
+    user_file.write_text(yaml.safe_dump({key: {'ros__parameters': section}}))
     process = subprocess.Popen(
-        [executable, '--ros-args', '-r', f'__ns:={namespace}', '-p', f'{name}:={value}'],
+        [
+            executable,
+            '--ros-args',
+            '-r',
+            f'__ns:={namespace}',
+            '--params-file',
+            str(user_file),
+            '-p',
+            f'{name}:={value}',
+        ],
         env=dict(os.environ),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,

@@ -1,0 +1,282 @@
+"""Sliding-window cuboid hypotheses on the floor (thesis Sec. 3.2.2, "Cuboid Hypotheses").
+
+Per category, sizes come from quantiles of the training boxes (:class:`SizeTemplates`); yaws are
+``num_yaws`` evenly spaced angles over [0, 2π) (the view-to-camera feature tells front from back,
+so a full turn is identifiable). For every (yaw, size) one cell volume is binned
+(:func:`cog_ros.core.cog.cell_volume.accumulate_cell_volume`) with cell = size / n, its grid
+covering the points' floor-plane extent (plus ``pad_cells``) and exactly n cells in z starting at
+the floor height, so every window stands on the floor (objects are supported there). Windows step
+one cell; windows holding fewer than ``min_window_points`` points are pruned.
+
+A :class:`WindowGrid` scores all its windows at once: with the z start fixed, the score of the
+window at cell (i, j) is ``sum_{a,b} T[i+a, j+b, a, b]`` with ``T = V.reshape(X*Y, n*35) @ W``
+(``W`` the cell part of ``w`` arranged per (a, b)), plus the view and bias terms — the same
+number as ``window_features(...) @ w`` without building any (M, D) descriptor.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from cog_ros.core.cog.binning import view_to_camera, yaw_axes
+from cog_ros.core.cog.cell_volume import CellVolume, accumulate_cell_volume, window_features
+from cog_ros.core.cog.params import CELL_CHANNELS, CogParams
+from cog_ros.core.cog.scene_features import SceneFeatures
+from cog_ros.core.config import param
+from cog_ros.core.errors import InputError, check_shape
+from cog_ros.core.scene3d import Cuboid
+
+
+@dataclass(frozen=True, slots=True)
+class HypothesisParams:
+    """Tunables of the window placement."""
+
+    num_yaws: int = param(16, 'yaws evenly spaced over [0, 2 pi) (thesis: 16)', (1, 360))
+    floor_quantile: float = param(
+        0.005, 'floor height = this quantile of point heights when no layout is known', (0, 0.5)
+    )
+    min_window_points: float = param(
+        50.0, 'windows with fewer (subsampling-weighted) points are pruned', (0, 1e9)
+    )
+    pad_cells: int = param(1, 'grid margin beyond the point extent, in cells', (0, 32))
+
+    def __post_init__(self) -> None:
+        if self.num_yaws < 1:
+            raise InputError(f'num_yaws: expected >= 1, got {self.num_yaws}')
+        if not 0 <= self.floor_quantile <= 0.5:
+            raise InputError(f'floor_quantile: expected 0..0.5, got {self.floor_quantile}')
+        if self.pad_cells < 0:
+            raise InputError(f'pad_cells: expected >= 0, got {self.pad_cells}')
+
+    def yaws_rad(self) -> np.ndarray:
+        return np.arange(self.num_yaws) * (2 * math.pi / self.num_yaws)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SizeTemplates:
+    """Cuboid sizes of one category.
+
+    Attributes:
+        category: the category name.
+        sizes_m: (K, 3) full extents (depth = heading axis, width = side axis, height).
+    """
+
+    category: str
+    sizes_m: np.ndarray
+
+    def __post_init__(self) -> None:
+        sizes = np.array(self.sizes_m, dtype=np.float64)
+        if sizes.ndim != 2 or sizes.shape[1] != 3 or len(sizes) == 0:
+            raise InputError(f'sizes_m: expected shape (K>=1, 3), got {sizes.shape}')
+        if not np.all(np.isfinite(sizes) & (sizes > 0)):
+            raise InputError(f'sizes_m: expected positive finite sizes, got {sizes.tolist()}')
+        sizes.setflags(write=False)
+        object.__setattr__(self, 'sizes_m', sizes)
+
+    @classmethod
+    def from_boxes(
+        cls,
+        category: str,
+        boxes: Sequence[Cuboid],
+        *,
+        width_quantiles: Sequence[float] = (0.25, 0.5, 0.75),
+        depth_quantiles: Sequence[float] = (0.5,),
+        height_quantiles: Sequence[float] = (0.5,),
+    ) -> SizeTemplates:
+        """Every combination of width (side), depth (heading) and height quantiles of ``boxes``
+        (thesis: widths 0.1..0.9 ×5, depths ×3, heights ×3); duplicates are dropped."""
+        if not boxes:
+            raise InputError(f'boxes: expected at least one {category!r} box, got none')
+        sizes = np.array([b.size_m for b in boxes])
+        for name, qs in (
+            ('width', width_quantiles),
+            ('depth', depth_quantiles),
+            ('height', height_quantiles),
+        ):
+            if not qs or any(not 0 <= q <= 1 for q in qs):
+                raise InputError(f'{name}_quantiles: expected values in [0, 1], got {qs}')
+        widths = np.quantile(sizes[:, 1], width_quantiles)
+        depths = np.quantile(sizes[:, 0], depth_quantiles)
+        heights = np.quantile(sizes[:, 2], height_quantiles)
+        grid = np.array([[d, w, h] for w in widths for d in depths for h in heights])
+        _, first = np.unique(np.round(grid, 6), axis=0, return_index=True)
+        return cls(category, grid[np.sort(first)])
+
+
+def scene_floor_z(
+    scene: SceneFeatures, *, layout_floor_z_m: float | None = None, quantile: float = 0.005
+) -> float:
+    """Floor height: the layout's when known, else a low quantile of the point heights."""
+    if layout_floor_z_m is not None:
+        return float(layout_floor_z_m)
+    if scene.num_points == 0:
+        raise InputError('scene: expected points to estimate the floor height from, got none')
+    return float(np.quantile(scene.points_m[:, 2], quantile))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class WindowGrid:
+    """The kept windows of one (yaw, size template) cell volume.
+
+    Attributes:
+        volume: cell volume with exactly ``n`` cells in z (z start 0 = the floor).
+        template: index into the templates' sizes.
+        size_m: (3,) window size.
+        starts: (M, 3) int64 first cells of the kept windows (z = 0).
+        centers_m: (M, 3) upright-frame window centres.
+        view: (M, 11) float32 view-to-camera RBFs of the windows.
+        points: (M,) weighted point counts of the windows.
+    """
+
+    volume: CellVolume
+    template: int
+    size_m: np.ndarray
+    starts: np.ndarray
+    centers_m: np.ndarray
+    view: np.ndarray
+    points: np.ndarray
+
+    @property
+    def yaw_rad(self) -> float:
+        return self.volume.yaw_rad
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def scores(self, w: np.ndarray, *, params: CogParams) -> np.ndarray:
+        """(M,) float64 ``w · φ`` of every kept window."""
+        if len(self.starts) == 0:
+            return np.zeros(0)
+        n = params.cells_per_axis
+        split = params.cells * CELL_CHANNELS
+        nx, ny, nz = self.volume.shape
+        assert nz == n
+        w_cells = np.asarray(w[:split], np.float32).reshape(n * n, n * CELL_CHANNELS)
+        table = (self.volume.cells.reshape(nx * ny, n * CELL_CHANNELS) @ w_cells.T).reshape(
+            nx, ny, n, n
+        )
+        mx, my = nx - n + 1, ny - n + 1
+        full = np.zeros((mx, my), np.float64)
+        for a in range(n):
+            for b in range(n):
+                full += table[a : a + mx, b : b + my, a, b]
+        view_bias = self.view.astype(np.float64) @ w[split:-1] + w[-1]
+        return full[self.starts[:, 0], self.starts[:, 1]] + view_bias
+
+    def features(self, index: np.ndarray, *, params: CogParams) -> np.ndarray:
+        """(m, D) float32 descriptors of the kept windows ``index``."""
+        return window_features(self.volume, self.starts[np.asarray(index)], params=params)
+
+    def cuboids(self, index: np.ndarray, category: str = '') -> list[Cuboid]:
+        """The kept windows ``index`` as cuboids."""
+        return [
+            Cuboid(category, self.centers_m[i], self.size_m, self.yaw_rad)
+            for i in np.asarray(index).reshape(-1)
+        ]
+
+
+def _window_point_counts(columns: np.ndarray, n: int) -> np.ndarray:
+    """(X-n+1, Y-n+1) sums of n×n blocks of the (X, Y) column counts."""
+    table = np.zeros((columns.shape[0] + 1, columns.shape[1] + 1))
+    table[1:, 1:] = columns.cumsum(0).cumsum(1)
+    return table[n:, n:] - table[:-n, n:] - table[n:, :-n] + table[:-n, :-n]
+
+
+def window_grid(
+    scene: SceneFeatures,
+    yaw_rad: float,
+    size_m: np.ndarray,
+    floor_z_m: float,
+    *,
+    template: int = 0,
+    params: CogParams = CogParams(),
+    hypothesis_params: HypothesisParams = HypothesisParams(),
+) -> WindowGrid:
+    """The floor-standing windows of one yaw and size (module docstring)."""
+    n = params.cells_per_axis
+    size = np.asarray(size_m, np.float64).reshape(-1)
+    check_shape('size_m', size, (3,))
+    cell = size / n
+    q = scene.points_m @ yaw_axes(yaw_rad).T
+    slab = (q[:, 2] >= floor_z_m) & (q[:, 2] < floor_z_m + size[2])
+    pad = hypothesis_params.pad_cells
+    if np.any(slab):
+        lower = np.floor(q[slab, :2].min(axis=0) / cell[:2]) - pad
+        upper = np.floor(q[slab, :2].max(axis=0) / cell[:2]) + 1 + pad
+    else:
+        lower, upper = np.zeros(2), np.zeros(2)
+    extent = np.maximum(upper - lower, n).astype(np.int64)
+    origin = np.array([lower[0] * cell[0], lower[1] * cell[1], floor_z_m])
+    shape = (int(extent[0]), int(extent[1]), n)
+    volume = accumulate_cell_volume(
+        scene, yaw_rad, cell, params=params, origin_q=origin, shape=shape
+    )
+    ij = np.floor((q[slab, :2] - origin[:2]) / cell[:2]).astype(np.int64)
+    inside = np.all((ij >= 0) & (ij < extent), axis=1)
+    columns = np.zeros(shape[:2])
+    np.add.at(columns, (ij[inside, 0], ij[inside, 1]), 1.0)
+    counts = _window_point_counts(columns, n) * scene.point_weight
+    keep = np.argwhere(counts >= max(hypothesis_params.min_window_points, 1e-9))
+    starts = np.column_stack([keep, np.zeros(len(keep), np.int64)]).astype(np.int64)
+    centers = volume.window_centers(starts, n)
+    view = view_to_camera(
+        centers, np.full(len(starts), float(yaw_rad)), sigma=params.view_rbf_sigma
+    ).astype(np.float32)
+    for array in (size, starts, centers, view):
+        array.setflags(write=False)
+    return WindowGrid(
+        volume, template, size, starts, centers, view, counts[keep[:, 0], keep[:, 1]]
+    )
+
+
+def window_grids(
+    scene: SceneFeatures,
+    templates: SizeTemplates,
+    floor_z_m: float,
+    *,
+    params: CogParams = CogParams(),
+    hypothesis_params: HypothesisParams = HypothesisParams(),
+) -> Iterator[WindowGrid]:
+    """One :class:`WindowGrid` per (yaw, size template), yaw-major order."""
+    for yaw in hypothesis_params.yaws_rad():
+        for k, size in enumerate(templates.sizes_m):
+            yield window_grid(
+                scene,
+                float(yaw),
+                size,
+                floor_z_m,
+                template=k,
+                params=params,
+                hypothesis_params=hypothesis_params,
+            )
+
+
+def generate_windows(
+    scene: SceneFeatures,
+    templates: SizeTemplates,
+    *,
+    params: CogParams = CogParams(),
+    hypothesis_params: HypothesisParams = HypothesisParams(),
+    floor_z_m: float | None = None,
+    chunk: int = 4096,
+) -> Iterator[tuple[list[Cuboid], np.ndarray]]:
+    """All kept hypotheses as ``(cuboids, (m, D) features)`` chunks of at most ``chunk``.
+
+    ``floor_z_m`` None: estimated from the points (:func:`scene_floor_z`). Slow path (builds
+    descriptors); scoring should use :meth:`WindowGrid.scores`.
+    """
+    if chunk < 1:
+        raise InputError(f'chunk: expected >= 1, got {chunk}')
+    if floor_z_m is None:
+        floor_z_m = scene_floor_z(scene, quantile=hypothesis_params.floor_quantile)
+    grids = window_grids(
+        scene, templates, floor_z_m, params=params, hypothesis_params=hypothesis_params
+    )
+    for grid in grids:
+        for lo in range(0, len(grid), chunk):
+            index = np.arange(lo, min(lo + chunk, len(grid)))
+            yield grid.cuboids(index, templates.category), grid.features(index, params=params)

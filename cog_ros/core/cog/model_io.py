@@ -1,0 +1,120 @@
+"""COG detector model files: ``<stem>.npz`` (arrays) + ``<stem>.json`` (metadata). Never pickled.
+
+The ``.npz`` holds plain numeric arrays only (``w`` (D,), ``template_sizes_m`` (K, 3)), read with
+``allow_pickle=False``. The ``.json`` holds ``format_version``, ``category``, ``feature_dim``,
+``cog_params``, ``hypothesis_params`` and the model's free-form ``metadata`` (training data,
+date, duality gaps, metrics).
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cog_ros.core.cog.detector import CogModel
+from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates
+from cog_ros.core.cog.params import CogParams
+from cog_ros.core.config import from_mapping, to_flat
+from cog_ros.core.errors import ConfigError, DatasetError, InputError
+
+FORMAT_VERSION = 1
+FORMAT_NAME = 'cog_ros COG cuboid detector'
+
+
+def model_paths(path: Path) -> tuple[Path, Path]:
+    """(``.npz``, ``.json``) paths of a model given either of them or their common stem."""
+    path = Path(path)
+    stem = path.with_suffix('') if path.suffix in ('.npz', '.json') else path
+    return stem.with_name(stem.name + '.npz'), stem.with_name(stem.name + '.json')
+
+
+def save_cog_model(path: Path, model: CogModel) -> tuple[Path, Path]:
+    """Write ``model`` as ``<stem>.npz`` + ``<stem>.json``; returns both paths."""
+    npz_path, json_path = model_paths(path)
+    npz_path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {
+        'format': FORMAT_NAME,
+        'format_version': FORMAT_VERSION,
+        'category': model.category,
+        'feature_dim': model.feature_dim,
+        'num_templates': len(model.templates.sizes_m),
+        'cog_params': to_flat(model.params),
+        'hypothesis_params': to_flat(model.hypothesis_params),
+        'metadata': model.metadata,
+    }
+    try:
+        text = json.dumps(doc, indent=2, allow_nan=True)
+    except TypeError as exc:
+        raise InputError(f'model.metadata: expected JSON-serialisable values ({exc})') from exc
+    with open(npz_path, 'wb') as stream:
+        np.savez(stream, w=model.w, template_sizes_m=model.templates.sizes_m)
+    json_path.write_text(text + '\n')
+    return npz_path, json_path
+
+
+def _field(doc: dict[str, Any], key: str, kind: type, where: Path) -> Any:
+    if key not in doc or not isinstance(doc[key], kind):
+        raise DatasetError(f'{where}: expected a {kind.__name__} {key!r}, got {doc.get(key)!r}')
+    return doc[key]
+
+
+def load_cog_model(path: Path) -> CogModel:
+    """Read a model written by :func:`save_cog_model` (``path``: the ``.npz``, ``.json`` or stem).
+
+    Raises:
+        DatasetError: a file is missing or malformed, the format version is not supported, or
+            the arrays do not match the metadata (feature dimension, template count).
+    """
+    npz_path, json_path = model_paths(path)
+    for p in (npz_path, json_path):
+        if not p.is_file():
+            raise DatasetError(f'{p}: model file not found')
+    try:
+        doc = json.loads(json_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetError(f'{json_path}: not a JSON model description ({exc})') from exc
+    if not isinstance(doc, dict):
+        raise DatasetError(f'{json_path}: expected a JSON object, got {type(doc).__name__}')
+    version = doc.get('format_version')
+    if version != FORMAT_VERSION:
+        raise DatasetError(
+            f'{json_path}: expected format_version {FORMAT_VERSION}, got {version!r}'
+        )
+    category = _field(doc, 'category', str, json_path)
+    feature_dim = _field(doc, 'feature_dim', int, json_path)
+    try:
+        params = from_mapping(CogParams, _field(doc, 'cog_params', dict, json_path))
+        hyp = from_mapping(HypothesisParams, _field(doc, 'hypothesis_params', dict, json_path))
+    except ConfigError as exc:
+        raise DatasetError(f'{json_path}: {exc}') from exc
+    try:
+        with np.load(npz_path, allow_pickle=False) as arrays:
+            w = np.asarray(arrays['w'], dtype=np.float64)
+            sizes = np.asarray(arrays['template_sizes_m'], dtype=np.float64)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise DatasetError(f'{npz_path}: not a COG model array file ({exc})') from exc
+    if feature_dim != params.descriptor_dim:
+        raise DatasetError(
+            f'{json_path}: feature_dim {feature_dim} does not match cells_per_axis '
+            f'{params.cells_per_axis} (expected {params.descriptor_dim})'
+        )
+    if w.shape != (feature_dim,):
+        raise DatasetError(
+            f'{npz_path}: expected w of shape ({feature_dim},), got {tuple(w.shape)}'
+        )
+    if sizes.ndim != 2 or sizes.shape[1] != 3 or len(sizes) != doc.get('num_templates'):
+        raise DatasetError(
+            f'{npz_path}: expected template_sizes_m of shape ({doc.get("num_templates")}, 3), '
+            f'got {tuple(sizes.shape)}'
+        )
+    metadata = doc.get('metadata', {})
+    if not isinstance(metadata, dict):
+        raise DatasetError(f'{json_path}: expected an object "metadata", got {metadata!r}')
+    try:
+        return CogModel(category, w, SizeTemplates(category, sizes), params, hyp, metadata)
+    except InputError as exc:
+        raise DatasetError(f'{npz_path}: {exc}') from exc

@@ -1,0 +1,114 @@
+"""``cog_detector``: oriented 3D cuboids from an RGB-D camera (first-stage COG detectors).
+
+Subscribes (relative, remappable; sensor-data QoS): ``color/image_raw`` (rgb8 / bgr8),
+``depth/image_raw`` (REP 118: 16UC1 mm or 32FC1 m, registered to the colour image: same size),
+``color/camera_info`` — synchronized — and ``imu`` (sensor_msgs/Imu orientation gives gravity;
+or fixed angles with ``gravity.use_imu: false``).
+
+Publishes ``cuboids`` (visualization_msgs/MarkerArray: DELETEALL, a CUBE and a TEXT label
+"category score" per box, ns per category) in the colour image's frame, so RViz needs no extra
+transform. Boxes are gravity-aligned: each CUBE's z axis is "up".
+
+One model per category (``<model_dir>/cog_<category>.npz`` + ``.json``, see
+``cog_ros.core.cog.model_io``), trained with ``cog-ros train cog``; the packaged models were
+trained on synthetic scenes only (``models/README.md``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from sensor_msgs.msg import CameraInfo, Image, Imu
+from visualization_msgs.msg import MarkerArray
+
+from cog_ros.core.cog.detector import CogModel, detect_cuboids
+from cog_ros.core.cog.model_io import load_cog_model
+from cog_ros.core.cog.node_params import CogDetectorNodeParams
+from cog_ros.core.cog.scene_features import prepare_scene
+from cog_ros.core.errors import InputError
+from cog_ros.nodes.framework import CogNode, run_node
+from cog_ros.nodes.gravity import GravityTracker
+from cog_ros.nodes.package_files import find_package_dir
+from msg_adapters.camera_info import camera_info_to_pinhole
+from msg_adapters.header import header_stamp_ns
+from msg_adapters.image import depth_image_to_metres
+from msg_adapters.markers import cuboids_to_marker_array
+from msg_adapters.rgb import image_to_rgb
+
+NODE_NAME = 'cog_detector'
+REPLAY_NAMESPACE = '/camera'
+
+
+def load_models(model_dir: str, categories: tuple[str, ...]) -> list[CogModel]:
+    folder = Path(model_dir) if model_dir else find_package_dir('models')
+    if folder is None or not folder.is_dir():
+        raise InputError(f'model_dir {model_dir!r}: no such folder (and no packaged models/)')
+    return [load_cog_model(folder / f'cog_{category}.npz') for category in categories]
+
+
+class CogDetectorNode(CogNode):
+    def __init__(self, **kwargs: Any) -> None:
+        super().__init__(NODE_NAME, CogDetectorNodeParams, **kwargs)
+        params: CogDetectorNodeParams = self.params
+        self._models = load_models(params.model_dir, params.categories)
+        self._gravity = GravityTracker(params.gravity)
+        self._pub_cuboids = self.advertise(MarkerArray, 'cuboids')
+        self.subscribe_synchronized(
+            params.sync,
+            [
+                (Image, 'color/image_raw'),
+                (Image, 'depth/image_raw'),
+                (CameraInfo, 'color/camera_info'),
+            ],
+            self._on_rgbd,
+        )
+        if params.gravity.use_imu:
+            self.subscribe(Imu, 'imu', self._gravity.on_imu, self.input_qos(params.sync))
+        self.get_logger().info(
+            f'detecting {", ".join(m.category for m in self._models)} '
+            f'({self._models[0].params.descriptor_dim}-dim COG descriptors)'
+        )
+
+    def _on_rgbd(self, color_msg: Image, depth_msg: Image, info: CameraInfo) -> None:
+        params: CogDetectorNodeParams = self.params
+        camera = camera_info_to_pinhole(info)
+        rgb = image_to_rgb(color_msg)
+        depth_m = depth_image_to_metres(depth_msg)
+        size = (camera.height_px, camera.width_px)
+        if rgb.ndim != 3 or rgb.shape[:2] != size or depth_m.shape != size:
+            raise InputError(
+                f'colour {rgb.shape[:2]} and depth {depth_m.shape} images must both be '
+                f'{size} (camera_info), colour must be rgb8/bgr8 and depth registered to it'
+            )
+        r_world_camera = self._gravity.r_world_camera(header_stamp_ns(color_msg))
+        detections = []
+        scenes: dict[Any, Any] = {}
+        for model in self._models:
+            if model.params not in scenes:
+                # Deterministic subsampling: the same frame gives the same boxes.
+                scenes[model.params] = prepare_scene(
+                    rgb,
+                    depth_m,
+                    camera,
+                    r_world_camera,
+                    params=model.params,
+                    rng=np.random.default_rng(0),
+                )
+            detections += detect_cuboids(
+                scenes[model.params],
+                model,
+                max_detections=params.max_detections,
+                nms_iou=params.nms_iou,
+                score_threshold=params.min_score,
+            )
+        self._pub_cuboids.publish(
+            cuboids_to_marker_array(
+                detections, header=color_msg.header, r_frame_box=r_world_camera.T
+            )
+        )
+
+
+def main(args: list[str] | None = None) -> None:
+    run_node(CogDetectorNode, NODE_NAME, args)

@@ -1,0 +1,21 @@
+# Parameters of cog_detector (schema: cog_ros/core/cog/node_params.py).
+# Loaded first by the console script; pass your own --params-file to override any of them.
+/**/cog_detector:  # any namespace (a bare node name would only match the root namespace)
+  ros__parameters:
+    sync:
+      queue_size: 10
+      exact_sync: false
+      slop_s: 0.02            # colour image, depth image and camera_info
+      reliable_inputs: false
+    diagnostics:
+      period_s: 1.0
+    gravity:
+      use_imu: true           # gravity from the imu topic's orientation
+      camera_pitch_deg: 0.0   # used when use_imu is false (positive = looking down)
+      camera_roll_deg: 0.0
+      max_imu_age_s: 1.0
+    model_dir: ''             # '' = the packaged models/ (trained on synthetic scenes only)
+    categories: [bed, chair, bookshelf, dresser, night_stand]
+    max_detections: 5         # per category and frame
+    nms_iou: 0.25
+    min_score: -1000000000.0  # keep every box the NMS keeps (scores are S-SVM margins)

@@ -1,0 +1,292 @@
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cog_ros.core.cog.detector import (
+    AnnotatedScene,
+    CogModel,
+    annotate_frame,
+    detect_cuboids,
+    detect_in_frame,
+    greedy_nms,
+    train_cog_model,
+)
+from cog_ros.core.cog.hypotheses import (
+    HypothesisParams,
+    SizeTemplates,
+    generate_windows,
+    scene_floor_z,
+    window_grids,
+)
+from cog_ros.core.cog.model_io import load_cog_model, model_paths, save_cog_model
+from cog_ros.core.cog.params import CogParams
+from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
+from cog_ros.core.errors import DatasetError, InputError
+from cog_ros.core.metrics.sunrgbd import average_precision, cuboid_iou_matrix, nms_3d
+from cog_ros.core.scene3d import Cuboid
+from cog_ros.core.synthetic.indoor.generate import (
+    synthesize_indoor_frame,
+    write_synthetic_indoor_frame,
+)
+from cog_ros.tools.train_cog import eval_cog_command, train_cog_command
+
+SEED = 11
+TRAIN, TEST = range(6), range(6, 10)
+SCALE = 0.35
+PARAMS = CogParams()
+HYP = HypothesisParams(num_yaws=8)
+
+
+def _bed(boxes: tuple[Cuboid, ...]) -> list[Cuboid]:
+    return [b for b in boxes if b.category == 'bed']
+
+
+@pytest.fixture(scope='module')
+def frames() -> list[SunRgbdFrame]:
+    return [
+        synthesize_indoor_frame(SEED, i, room_type='bedroom', image_scale=SCALE).frame
+        for i in [*TRAIN, *TEST]
+    ]
+
+
+@pytest.fixture(scope='module')
+def scenes(frames: list[SunRgbdFrame]) -> list[AnnotatedScene]:
+    return [annotate_frame(f, params=PARAMS, hypothesis_params=HYP) for f in frames]
+
+
+@pytest.fixture(scope='module')
+def bed_model(scenes: list[AnnotatedScene]) -> CogModel:
+    model, result = train_cog_model(
+        scenes[: len(TRAIN)],
+        'bed',
+        params=PARAMS,
+        hypothesis_params=HYP,
+        lam=1e-2,
+        max_epochs=5,
+        rng=np.random.default_rng(0),
+    )
+    assert result.epochs >= 1 and result.duality_gaps[-1] < result.duality_gaps[0]
+    return model
+
+
+def test_size_templates_are_quantile_combinations() -> None:
+    boxes = [
+        Cuboid('chair', [0, 2, 0], [0.5 + 0.1 * i, 0.4 + 0.1 * i, 0.9], 0.0) for i in range(5)
+    ]
+    templates = SizeTemplates.from_boxes(
+        'chair',
+        boxes,
+        width_quantiles=(0.0, 0.5, 1.0),
+        depth_quantiles=(0.5,),
+        height_quantiles=(0.5,),
+    )
+    np.testing.assert_allclose(
+        templates.sizes_m, [[0.7, 0.4, 0.9], [0.7, 0.6, 0.9], [0.7, 0.8, 0.9]]
+    )
+    with pytest.raises(InputError, match='at least one'):
+        SizeTemplates.from_boxes('chair', [])
+    with pytest.raises(InputError, match='width_quantiles'):
+        SizeTemplates.from_boxes('chair', boxes, width_quantiles=(1.5,))
+    with pytest.raises(InputError, match=r'shape \(K>=1, 3\)'):
+        SizeTemplates('chair', np.zeros((0, 3)))
+
+
+def test_floor_height_from_layout_or_points(
+    scenes: list[AnnotatedScene], frames: list[SunRgbdFrame]
+) -> None:
+    scene = scenes[0].scene
+    layout = frames[0].layout
+    assert layout is not None
+    assert scene_floor_z(scene, layout_floor_z_m=-1.25) == -1.25
+    assert abs(scene_floor_z(scene) - layout.floor_z_m) < 0.05
+
+
+def test_hypotheses_contain_a_window_close_to_each_bed(scenes: list[AnnotatedScene]) -> None:
+    checked = 0
+    for item in scenes:
+        for bed in _bed(item.boxes):
+            templates = SizeTemplates('bed', bed.size_m[None])
+            grids = list(
+                window_grids(
+                    item.scene,
+                    templates,
+                    item.floor_z_m,
+                    params=PARAMS,
+                    hypothesis_params=HypothesisParams(),
+                )
+            )
+            assert len(grids) == 16
+            best = max(
+                cuboid_iou_matrix(g.cuboids(np.arange(len(g))), [bed]).max()
+                for g in grids
+                if len(g)
+            )
+            assert best > 0.5
+            checked += 1
+    assert checked >= 5
+
+
+def test_grid_scores_equal_descriptor_dot_products(scenes: list[AnnotatedScene]) -> None:
+    item = scenes[0]
+    templates = SizeTemplates('night_stand', np.array([[0.45, 0.45, 0.6]]))
+    grid = max(
+        window_grids(item.scene, templates, item.floor_z_m, params=PARAMS, hypothesis_params=HYP),
+        key=len,
+    )
+    assert len(grid) > 20
+    assert np.all(grid.starts[:, 2] == 0)
+    w = np.random.default_rng(4).normal(size=PARAMS.descriptor_dim)
+    direct = grid.features(np.arange(len(grid)), params=PARAMS).astype(np.float64) @ w
+    np.testing.assert_allclose(grid.scores(w, params=PARAMS), direct, rtol=1e-5, atol=1e-4)
+    boxes = grid.cuboids(np.arange(len(grid)))
+    np.testing.assert_allclose([b.z_min_m for b in boxes], item.floor_z_m, atol=1e-9)
+    assert np.all(grid.points >= HYP.min_window_points)
+
+
+def test_generate_windows_chunks(scenes: list[AnnotatedScene]) -> None:
+    item = scenes[0]
+    templates = SizeTemplates('bed', np.array([[2.0, 1.6, 0.6]]))
+    hyp = HypothesisParams(num_yaws=2)
+    total = sum(
+        len(g)
+        for g in window_grids(
+            item.scene, templates, item.floor_z_m, params=PARAMS, hypothesis_params=hyp
+        )
+    )
+    chunks = list(
+        generate_windows(
+            item.scene,
+            templates,
+            params=PARAMS,
+            hypothesis_params=hyp,
+            floor_z_m=item.floor_z_m,
+            chunk=7,
+        )
+    )
+    assert sum(len(c) for c, _ in chunks) == total > 0
+    assert all(len(c) == len(f) <= 7 for c, f in chunks)
+    assert all(f.shape[1] == PARAMS.descriptor_dim for _, f in chunks)
+    assert {c[0].category for c, _ in chunks} == {'bed'}
+    with pytest.raises(InputError, match='chunk'):
+        next(generate_windows(item.scene, templates, chunk=0))
+
+
+def test_greedy_nms_matches_nms_3d() -> None:
+    rng = np.random.default_rng(2)
+    boxes = [
+        Cuboid(
+            'x',
+            [*rng.uniform(0, 3, 2), 0.0],
+            rng.uniform(0.5, 1.5, 3),
+            rng.uniform(0, 6),
+            float(s),
+        )
+        for s in np.sort(rng.uniform(size=60))[::-1]
+    ]
+    reference = nms_3d(boxes, iou_threshold=0.25).tolist()
+    assert greedy_nms(boxes, iou_threshold=0.25, limit=1000) == reference
+    assert greedy_nms(boxes, iou_threshold=0.25, limit=3) == reference[:3]
+
+
+def test_trained_bed_detector_finds_held_out_beds(
+    bed_model: CogModel, scenes: list[AnnotatedScene]
+) -> None:
+    held_out = scenes[len(TRAIN) :]
+    truth = [_bed(s.boxes) for s in held_out]
+    assert sum(map(len, truth)) >= 2
+    detections = [detect_cuboids(s.scene, bed_model, floor_z_m=s.floor_z_m) for s in held_out]
+    assert all(d and all(b.category == 'bed' for b in d) for d in detections)
+    assert all(np.all(np.diff([b.score for b in d]) <= 0) for d in detections)
+    ap = average_precision(detections, truth, category='bed').ap
+    # the same pipeline with random weights: the learned w must do much better
+    rng = np.random.default_rng(1)
+    random_model = CogModel(
+        'bed', rng.normal(size=PARAMS.descriptor_dim), bed_model.templates, PARAMS, HYP
+    )
+    chance = [detect_cuboids(s.scene, random_model, floor_z_m=s.floor_z_m) for s in held_out]
+    chance_ap = average_precision(chance, truth, category='bed').ap
+    assert ap > 0.5 and ap > chance_ap + 0.3
+    top_hits = [cuboid_iou_matrix(d[:1], t).max() > 0.25 for d, t in zip(detections, truth) if t]
+    assert np.mean(top_hits) >= 0.5
+
+
+def test_detect_in_frame_runs_every_model(bed_model: CogModel, frames: list[SunRgbdFrame]) -> None:
+    stand = CogModel(
+        'Night Stand', bed_model.w, SizeTemplates('night_stand', [[0.4, 0.4, 0.6]]), PARAMS, HYP
+    )
+    found = detect_in_frame(frames[-1], [bed_model, stand], max_detections=3)
+    assert [b.category for b in found] == ['bed'] * 3 + ['night_stand'] * 3
+    assert detect_in_frame(frames[-1], [bed_model], max_detections=0) == []
+
+
+def test_model_round_trip_and_errors(
+    bed_model: CogModel, scenes: list[AnnotatedScene], tmp_path: Path
+) -> None:
+    model = CogModel(
+        bed_model.category,
+        bed_model.w,
+        bed_model.templates,
+        PARAMS,
+        HYP,
+        {'note': 'test', 'gaps': [0.5, 0.1]},
+    )
+    npz, meta = save_cog_model(tmp_path / 'bed', model)
+    assert (npz.name, meta.name) == ('bed.npz', 'bed.json')
+    loaded = load_cog_model(npz)
+    np.testing.assert_array_equal(loaded.w, model.w)
+    np.testing.assert_array_equal(loaded.templates.sizes_m, model.templates.sizes_m)
+    assert (loaded.params, loaded.hypothesis_params) == (PARAMS, HYP)
+    assert loaded.metadata == model.metadata and loaded.category == 'bed'
+    item = scenes[-1]
+    a = detect_cuboids(item.scene, model, floor_z_m=item.floor_z_m, max_detections=5)
+    b = detect_cuboids(item.scene, loaded, floor_z_m=item.floor_z_m, max_detections=5)
+    assert [x.score for x in a] == [x.score for x in b]
+    assert model_paths(tmp_path / 'bed.json') == (npz, meta)
+
+    doc = json.loads(meta.read_text())
+    meta.write_text(json.dumps({**doc, 'format_version': 99}))
+    with pytest.raises(DatasetError, match='format_version 1, got 99'):
+        load_cog_model(npz)
+    meta.write_text(json.dumps({**doc, 'feature_dim': 12}))
+    with pytest.raises(DatasetError, match='feature_dim 12 does not match'):
+        load_cog_model(npz)
+    meta.write_text(json.dumps(doc))
+    np.savez(npz, w=np.zeros(5), template_sizes_m=model.templates.sizes_m)
+    with pytest.raises(DatasetError, match=r'expected w of shape \(7572,\), got \(5,\)'):
+        load_cog_model(npz)
+    with pytest.raises(DatasetError, match='model file not found'):
+        load_cog_model(tmp_path / 'missing')
+    with pytest.raises(InputError, match='expected 7572 weights'):
+        CogModel('bed', np.zeros(3), model.templates)
+
+
+def test_train_and_eval_commands(tmp_path: Path) -> None:
+    data = tmp_path / 'data'
+    for i in range(3):
+        result = synthesize_indoor_frame(SEED, i, room_type='bedroom', image_scale=0.25)
+        write_synthetic_indoor_frame(data, result)
+    models = tmp_path / 'models'
+    train_cog_command(
+        data,
+        ['bed'],
+        models,
+        max_frames=2,
+        seed=0,
+        progress=False,
+        max_epochs=2,
+        hypothesis_params=HypothesisParams(num_yaws=4),
+    )
+    meta = json.loads((models / 'cog_bed.json').read_text())
+    assert meta['metadata']['training_data']['frames_read'] == 2
+    assert len(meta['metadata']['duality_gaps']) == meta['metadata']['epochs'] <= 2
+    report = eval_cog_command(data, models, max_frames=None, json_out=tmp_path / 'ap.json')
+    assert report['frames'] == 3 and set(report['categories']) == {'bed'}
+    assert report['categories']['bed']['num_gt'] >= 2
+    assert 0.0 <= report['categories']['bed']['ap'] <= 1.0
+    assert json.loads((tmp_path / 'ap.json').read_text())['frames'] == 3
+    with pytest.raises(DatasetError, match=r'no .* box'):
+        train_cog_command(data, ['toilet'], models, max_frames=1, seed=0, progress=False)

@@ -1,0 +1,75 @@
+"""cog_detector over real DDS on converted SUN RGB-D frames: boxes equal the in-process core."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from cog_ros.core.cog.detector import detect_cuboids
+from cog_ros.core.cog.scene_features import prepare_scene
+from cog_ros.core.metrics.sunrgbd import cuboid_iou_matrix
+from cog_ros.nodes.bagio import read_raw_messages
+from cog_ros.nodes.cog_detector import load_models
+from cog_ros.nodes.replay import replay_bag
+from cog_ros.tools.convert import convert_sunrgbd
+from msg_adapters.camera_info import camera_info_to_pinhole
+from msg_adapters.image import depth_image_to_metres
+from msg_adapters.imu import imu_to_r_world_camera
+from msg_adapters.markers import marker_array_to_cuboids
+from msg_adapters.rgb import image_to_rgb
+
+pytestmark = pytest.mark.ros
+SUN = Path(__file__).resolve().parents[2].parent / 'shared' / 'data' / 'sunrgbd'
+
+
+def test_replayed_detections_equal_core(tmp_path: Path) -> None:
+    bag, results = tmp_path / 'sun.mcap', tmp_path / 'out.mcap'
+    convert_sunrgbd(SUN, bag, frames=['000001'], progress=False)  # a VoteNet frame with a bed
+    params = tmp_path / 'params.yaml'
+    params.write_text(
+        yaml.safe_dump(
+            {'/**/cog_detector': {'ros__parameters': {'categories': ['bed'], 'max_detections': 3}}}
+        )
+    )
+    report = replay_bag(bag, results, ['cog_detector'], params_file=params, progress=False)
+    assert report.rejected == {'cog_detector': {}}
+    topics = [
+        '/camera/imu',
+        '/camera/cuboids',
+        '/camera/color/image_raw',
+        '/camera/depth/image_raw',
+        '/camera/color/camera_info',
+    ]
+    messages = {m.topic: m.decode() for m in read_raw_messages(results, topics)}
+    r_world_camera = imu_to_r_world_camera(messages['/camera/imu'])
+    published = marker_array_to_cuboids(messages['/camera/cuboids'], r_frame_box=r_world_camera.T)
+    assert 1 <= len(published) <= 3 and {b.category for b in published} == {'bed'}
+
+    # The same inputs through the core, decoded from the same bag messages.
+    (model,) = load_models('', ('bed',))
+    scene = prepare_scene(
+        image_to_rgb(messages['/camera/color/image_raw']),
+        depth_image_to_metres(messages['/camera/depth/image_raw']),
+        camera_info_to_pinhole(messages['/camera/color/camera_info']),
+        r_world_camera,
+        params=model.params,
+        rng=np.random.default_rng(0),
+    )
+    core = detect_cuboids(scene, model, max_detections=3, nms_iou=0.25)
+    # Labels carry the score with two decimals.
+    assert [b.score for b in published] == pytest.approx([b.score for b in core], abs=0.0051)
+    for a, b in zip(published, core):
+        np.testing.assert_allclose(a.center_m, b.center_m, atol=1e-5)
+        np.testing.assert_allclose(a.size_m, b.size_m, atol=1e-5)
+
+    # The packaged bed model (synthetic training only) finds this real bed.
+    truth = [box for box in _ground_truth(results) if box.category == 'bed']
+    assert cuboid_iou_matrix(published, truth).max() > 0.25
+
+
+def _ground_truth(results: Path) -> list:
+    (msg,) = [m.decode() for m in read_raw_messages(results, ['/ground_truth/cuboids'])]
+    return marker_array_to_cuboids(msg)
