@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -93,11 +93,8 @@ def annotate_frame(
     rng: np.random.Generator | None = None,
     use_layout_floor: bool = True,
 ) -> AnnotatedScene:
-    """Prepare a SUN RGB-D frame (floor from its layout when known). ``Rtilt`` is replaced by
-    the nearest rotation first: the files store it rounded to 5 decimals."""
-    u, _, vt = np.linalg.svd(np.asarray(frame.r_tilt, np.float64))
-    rotation = u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
-    scene = prepare_sunrgbd_scene(replace(frame, r_tilt=rotation), params=params, rng=rng)
+    """Prepare a SUN RGB-D frame (floor from its layout when known)."""
+    scene = prepare_sunrgbd_scene(frame, params=params, rng=rng)
     layout_z = frame.layout.floor_z_m if use_layout_floor and frame.layout is not None else None
     floor = scene_floor_z(
         scene, layout_floor_z_m=layout_z, quantile=hypothesis_params.floor_quantile

@@ -93,15 +93,18 @@ def image_gradients(rgb: np.ndarray) -> np.ndarray:
 
 
 def _check_rotation(r: np.ndarray) -> np.ndarray:
+    """The nearest proper rotation to ``r``; calibration files store rotations rounded (SUN
+    RGB-D's Rtilt to 5 decimals), so small deviations are snapped, large ones rejected."""
     r = np.asarray(r, dtype=np.float64)
     check_shape('r_upright_optical', r, (3, 3))
     if (
         not np.all(np.isfinite(r))
-        or np.abs(r @ r.T - np.eye(3)).max() > 1e-6
+        or np.abs(r @ r.T - np.eye(3)).max() > 1e-3
         or np.linalg.det(r) < 0
     ):
         raise InputError(f'r_upright_optical: expected a proper rotation matrix, got {r.tolist()}')
-    return r
+    u, _, vt = np.linalg.svd(r)
+    return u @ np.diag([1.0, 1.0, np.linalg.det(u @ vt)]) @ vt
 
 
 def cog_terms(
