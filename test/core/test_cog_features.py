@@ -371,3 +371,22 @@ def test_bad_inputs_raise() -> None:
         cuboid_features(np.zeros(3), [BOX])
     with pytest.raises(InputError, match=r'cell_m: expected 3 positive sizes'):
         accumulate_cell_volume(scene, 0.0, np.array([0.1, 0.0, 0.1]))
+
+
+def test_rounded_rotations_are_snapped_and_bad_ones_rejected() -> None:
+    rgb = np.zeros((40, 60, 3), np.uint8)
+    depth = np.full((40, 60), 2.0)
+    camera = PinholeCamera.from_intrinsics(
+        np.array([[50.0, 0, 30], [0, 50.0, 20], [0, 0, 1]]), 60, 40
+    )
+    level = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
+    rounded = np.round(
+        level @ np.array([[1, 0, 0], [0, 0.97982, 0.19989], [0, -0.19989, 0.97982]]), 5
+    )  # like SUN RGB-D files
+    scene = prepare_scene(rgb, depth, camera, rounded, params=CogParams(normal_method='organized'))
+    r = scene.r_upright_optical
+    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+    with pytest.raises(InputError, match='proper rotation'):
+        prepare_scene(rgb, depth, camera, level * 1.1)
+    with pytest.raises(InputError, match='proper rotation'):
+        prepare_scene(rgb, depth, camera, -level)  # a reflection
