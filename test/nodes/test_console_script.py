@@ -77,8 +77,14 @@ def test_console_script_process(script, namespace, override, from_yaml, tmp_path
             assert spin_until(executor, client.service_is_ready, timeout_s=30.0), (
                 f'{script} did not come up'
             )
-            future = client.call_async(GetParameters.Request(names=[name, from_yaml[0]]))
-            assert spin_until(executor, future.done)
+            # service_is_ready() only covers the request path: a response sent before the
+            # response path has matched is lost (a DDS race), so a call may need repeating.
+            for _ in range(4):
+                future = client.call_async(GetParameters.Request(names=[name, from_yaml[0]]))
+                if spin_until(executor, future.done, timeout_s=5.0):
+                    break
+                client.remove_pending_request(future)
+            assert future.done(), f'{script} did not answer get_parameters'
             got = future.result().values
             assert got[0].double_value == pytest.approx(value)
             assert got[1].integer_value == from_yaml[1]
