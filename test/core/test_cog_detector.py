@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cog_ros.core.cog.cell_volume import accumulate_cell_volume, window_features
 from cog_ros.core.cog.detector import (
     AnnotatedScene,
     CogModel,
@@ -20,7 +21,9 @@ from cog_ros.core.cog.hypotheses import (
     SizeTemplates,
     generate_windows,
     scene_floor_z,
+    window_grid,
     window_grids,
+    yaw_points,
 )
 from cog_ros.core.cog.model_io import load_cog_model, model_paths, save_cog_model
 from cog_ros.core.cog.params import CogParams
@@ -145,6 +148,43 @@ def test_grid_scores_equal_descriptor_dot_products(scenes: list[AnnotatedScene])
     boxes = grid.cuboids(np.arange(len(grid)))
     np.testing.assert_allclose([b.z_min_m for b in boxes], item.floor_z_m, atol=1e-9)
     assert np.all(grid.points >= HYP.min_window_points)
+
+
+def test_shared_yaw_points_give_the_per_size_results(scenes: list[AnnotatedScene]) -> None:
+    item = scenes[1]
+    sizes = SizeTemplates('chair', np.array([[0.5, 0.45, 0.8], [0.6, 0.7, 0.8], [0.4, 0.5, 1.0]]))
+    hyp = HypothesisParams(num_yaws=4)
+    shared = list(
+        window_grids(item.scene, sizes, item.floor_z_m, params=PARAMS, hypothesis_params=hyp)
+    )
+    w = np.random.default_rng(5).normal(size=PARAMS.descriptor_dim)
+    assert len(shared) == 12 and sum(len(g) for g in shared) > 100
+    for g, grid in enumerate(shared):
+        yaw, k = float(hyp.yaws_rad()[g // 3]), g % 3
+        alone = window_grid(
+            item.scene, yaw, sizes.sizes_m[k], item.floor_z_m, params=PARAMS, hypothesis_params=hyp
+        )
+        assert grid.template == k and grid.yaw_rad == yaw
+        np.testing.assert_array_equal(grid.volume.cells, alone.volume.cells)
+        np.testing.assert_array_equal(grid.volume.origin_q, alone.volume.origin_q)
+        np.testing.assert_array_equal(grid.starts, alone.starts)
+        np.testing.assert_array_equal(grid.centers_m, alone.centers_m)
+        np.testing.assert_array_equal(grid.points, alone.points)
+        np.testing.assert_array_equal(
+            grid.scores(w, params=PARAMS), alone.scores(w, params=PARAMS)
+        )
+        if len(grid):
+            direct = window_features(grid.volume, grid.starts, params=PARAMS).astype(np.float64)
+            np.testing.assert_allclose(
+                grid.scores(w, params=PARAMS), direct @ w, rtol=1e-5, atol=1e-4
+            )
+    other = yaw_points(item.scene, 0.3)
+    with pytest.raises(InputError, match=r'points: expected .* at yaw 0.0, got .* at yaw 0.3'):
+        window_grid(item.scene, 0.0, sizes.sizes_m[0], item.floor_z_m, points=other)
+    with pytest.raises(InputError, match=r'bins: expected the bins .* at yaw 0.0, got'):
+        accumulate_cell_volume(item.scene, 0.0, np.full(3, 0.1), bins=other.bins)
+    with pytest.raises(InputError, match=r'points: expected the points of this \d+-point scene'):
+        window_grid(scenes[2].scene, 0.3, sizes.sizes_m[0], item.floor_z_m, points=other)
 
 
 def test_generate_windows_chunks(scenes: list[AnnotatedScene]) -> None:

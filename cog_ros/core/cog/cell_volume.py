@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cog_ros.core.cog.binning import grid_cell_areas, yaw_axes, yaw_bins
+from cog_ros.core.cog.binning import YawBins, grid_cell_areas, yaw_axes, yaw_bins
 from cog_ros.core.cog.descriptor import assemble_cell_features, finish_descriptors
 from cog_ros.core.cog.params import CELL_CHANNELS, COG_BINS, NORMAL_BINS, CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
@@ -78,12 +78,15 @@ def accumulate_cell_volume(
     params: CogParams = CogParams(),
     origin_q: np.ndarray | None = None,
     shape: tuple[int, int, int] | None = None,
+    bins: YawBins | None = None,
 ) -> CellVolume:
     """Bin the whole scene into yaw-frame cells of size ``cell_m`` (3,) (heading, side, z).
 
     By default the grid starts at the points' minimum rounded down to a multiple of ``cell_m``
     and covers every point; pass ``origin_q`` (3,) and ``shape`` to fix it (e.g. to put a cell
     boundary at the floor). Points outside the grid are ignored. Memory: 35 float32 per cell.
+    ``bins``: ``yaw_bins(scene, yaw_rad)`` when the caller already has it (it depends on the yaw
+    only, so the volumes of all cell sizes of one yaw can share it); None: computed here.
     """
     if not isinstance(scene, SceneFeatures):
         raise InputError(f'scene: expected SceneFeatures, got {type(scene).__name__}')
@@ -92,7 +95,13 @@ def accumulate_cell_volume(
         raise InputError(f'cell_m: expected 3 positive sizes, got {cell_m!r}')
     if not math.isfinite(yaw_rad):
         raise InputError(f'yaw_rad: expected a finite angle, got {yaw_rad}')
-    bins = yaw_bins(scene, float(yaw_rad))
+    if bins is None:
+        bins = yaw_bins(scene, float(yaw_rad))
+    elif bins.yaw_rad != float(yaw_rad) or bins.points_q.shape[1] != scene.num_points:
+        raise InputError(
+            f'bins: expected the bins of all {scene.num_points} points at yaw {yaw_rad}, got '
+            f'{bins.points_q.shape[1]} points at yaw {bins.yaw_rad}'
+        )
     q = bins.points_q
     if origin_q is None:
         lower = q.min(axis=1) if q.shape[1] else np.zeros(3)

@@ -7,6 +7,8 @@ so a full turn is identifiable). For every (yaw, size) one cell volume is binned
 covering the points' floor-plane extent (plus ``pad_cells``) and exactly n cells in z starting at
 the floor height, so every window stands on the floor (objects are supported there). Windows step
 one cell; windows holding fewer than ``min_window_points`` points are pruned.
+The per-point work that depends on the yaw only (:class:`YawPoints`: bins, yaw-frame
+coordinates) is done once per yaw and shared by all its sizes.
 
 A :class:`WindowGrid` scores all its windows at once: with the z start fixed, the score of the
 window at cell (i, j) is ``sum_{a,b} T[i+a, j+b, a, b]`` with ``T = V.reshape(X*Y, n*35) @ W``
@@ -22,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cog_ros.core.cog.binning import view_to_camera, yaw_axes
+from cog_ros.core.cog.binning import YawBins, view_to_camera, yaw_axes, yaw_bins
 from cog_ros.core.cog.cell_volume import CellVolume, accumulate_cell_volume, window_features
 from cog_ros.core.cog.params import CELL_CHANNELS, CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
@@ -186,6 +188,32 @@ def _window_point_counts(columns: np.ndarray, n: int) -> np.ndarray:
     return table[n:, n:] - table[:-n, n:] - table[n:, :-n] + table[:-n, :-n]
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class YawPoints:
+    """What the windows of one yaw share across all size templates (computed once per yaw).
+
+    Attributes:
+        yaw_rad: the yaw.
+        bins: ``yaw_bins(scene, yaw_rad)`` of all points, for the cell volumes.
+        rows_q: (3, N) yaw-frame coordinates ``(points_m @ yaw_axes(yaw_rad).T).T``, used to
+            place the windows and count their points. Equal to ``bins.points_q`` up to a few
+            ulps only (different rounding), and kept separately so that both stay bit-exact.
+    """
+
+    yaw_rad: float
+    bins: YawBins
+    rows_q: np.ndarray
+
+
+def yaw_points(scene: SceneFeatures, yaw_rad: float) -> YawPoints:
+    """The per-yaw point data shared by every :func:`window_grid` of ``yaw_rad``."""
+    if not math.isfinite(yaw_rad):
+        raise InputError(f'yaw_rad: expected a finite angle, got {yaw_rad}')
+    rows = np.ascontiguousarray((scene.points_m @ yaw_axes(yaw_rad).T).T)
+    rows.setflags(write=False)
+    return YawPoints(float(yaw_rad), yaw_bins(scene, float(yaw_rad)), rows)
+
+
 def window_grid(
     scene: SceneFeatures,
     yaw_rad: float,
@@ -195,31 +223,44 @@ def window_grid(
     template: int = 0,
     params: CogParams = CogParams(),
     hypothesis_params: HypothesisParams = HypothesisParams(),
+    points: YawPoints | None = None,
 ) -> WindowGrid:
-    """The floor-standing windows of one yaw and size (module docstring)."""
+    """The floor-standing windows of one yaw and size (module docstring).
+
+    ``points``: ``yaw_points(scene, yaw_rad)``, shared by the sizes of one yaw; None: computed.
+    """
     n = params.cells_per_axis
     size = np.asarray(size_m, np.float64).reshape(-1)
     check_shape('size_m', size, (3,))
+    if points is None:
+        points = yaw_points(scene, yaw_rad)
+    elif points.yaw_rad != float(yaw_rad) or points.rows_q.shape[1] != scene.num_points:
+        raise InputError(
+            f'points: expected the points of this {scene.num_points}-point scene at yaw '
+            f'{yaw_rad}, got {points.rows_q.shape[1]} points at yaw {points.yaw_rad}'
+        )
     cell = size / n
-    q = scene.points_m @ yaw_axes(yaw_rad).T
-    slab = (q[:, 2] >= floor_z_m) & (q[:, 2] < floor_z_m + size[2])
+    qx, qy, qz = points.rows_q
+    slab = (qz >= floor_z_m) & (qz < floor_z_m + size[2])
+    x, y = qx[slab], qy[slab]
     pad = hypothesis_params.pad_cells
-    if np.any(slab):
-        lower = np.floor(q[slab, :2].min(axis=0) / cell[:2]) - pad
-        upper = np.floor(q[slab, :2].max(axis=0) / cell[:2]) + 1 + pad
+    if len(x):
+        lower = np.floor(np.array([x.min(), y.min()]) / cell[:2]) - pad
+        upper = np.floor(np.array([x.max(), y.max()]) / cell[:2]) + 1 + pad
     else:
         lower, upper = np.zeros(2), np.zeros(2)
     extent = np.maximum(upper - lower, n).astype(np.int64)
     origin = np.array([lower[0] * cell[0], lower[1] * cell[1], floor_z_m])
     shape = (int(extent[0]), int(extent[1]), n)
     volume = accumulate_cell_volume(
-        scene, yaw_rad, cell, params=params, origin_q=origin, shape=shape
+        scene, yaw_rad, cell, params=params, origin_q=origin, shape=shape, bins=points.bins
     )
-    ij = np.floor((q[slab, :2] - origin[:2]) / cell[:2]).astype(np.int64)
-    inside = np.all((ij >= 0) & (ij < extent), axis=1)
-    columns = np.zeros(shape[:2])
-    np.add.at(columns, (ij[inside, 0], ij[inside, 1]), 1.0)
-    counts = _window_point_counts(columns, n) * scene.point_weight
+    i = np.floor((x - origin[0]) / cell[0]).astype(np.int64)
+    j = np.floor((y - origin[1]) / cell[1]).astype(np.int64)
+    inside = (i >= 0) & (i < extent[0]) & (j >= 0) & (j < extent[1])
+    column_id = i[inside] * shape[1] + j[inside]
+    columns = np.bincount(column_id, minlength=shape[0] * shape[1]).astype(np.float64)
+    counts = _window_point_counts(columns.reshape(shape[:2]), n) * scene.point_weight
     keep = np.argwhere(counts >= max(hypothesis_params.min_window_points, 1e-9))
     starts = np.column_stack([keep, np.zeros(len(keep), np.int64)]).astype(np.int64)
     centers = volume.window_centers(starts, n)
@@ -241,8 +282,10 @@ def window_grids(
     params: CogParams = CogParams(),
     hypothesis_params: HypothesisParams = HypothesisParams(),
 ) -> Iterator[WindowGrid]:
-    """One :class:`WindowGrid` per (yaw, size template), yaw-major order."""
+    """One :class:`WindowGrid` per (yaw, size template), yaw-major order; the per-point work
+    of a yaw (:func:`yaw_points`) is done once and shared by its sizes."""
     for yaw in hypothesis_params.yaws_rad():
+        points = yaw_points(scene, float(yaw))
         for k, size in enumerate(templates.sizes_m):
             yield window_grid(
                 scene,
@@ -252,6 +295,7 @@ def window_grids(
                 template=k,
                 params=params,
                 hypothesis_params=hypothesis_params,
+                points=points,
             )
 
 
