@@ -9,6 +9,11 @@ import numpy as np
 
 from cog_ros.core.config import param
 
+# Optical (x right, y down, z forward) -> level camera frame (x right, y forward, z up): the
+# (x, z, -y) of the SUN RGB-D toolbox, before any tilt.
+LEVEL_FROM_OPTICAL = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+LEVEL_FROM_OPTICAL.setflags(write=False)
+
 
 @dataclass(frozen=True, slots=True)
 class GravityParams:
@@ -27,8 +32,7 @@ class GravityParams:
 def r_world_camera_from_angles(pitch_deg: float, roll_deg: float) -> np.ndarray:
     """(3, 3) optical camera frame -> z-up frame (x right, y forward) for a camera pitched down by
     ``pitch_deg`` and rolled by ``roll_deg`` about its optical axis."""
-    optical_to_level = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
     p, r = math.radians(pitch_deg), math.radians(roll_deg)
     pitch = np.array([[1, 0, 0], [0, math.cos(p), math.sin(p)], [0, -math.sin(p), math.cos(p)]])
     roll = np.array([[math.cos(r), 0, math.sin(r)], [0, 1, 0], [-math.sin(r), 0, math.cos(r)]])
-    return pitch @ roll @ optical_to_level
+    return pitch @ roll @ LEVEL_FROM_OPTICAL

@@ -19,6 +19,7 @@ from tqdm import tqdm
 from cog_ros.core.datasets.kitti import KittiFrame, find_kitti_frames, read_kitti_frame
 from cog_ros.core.datasets.sunrgbd import (
     SunRgbdFrame,
+    r_world_camera_from_r_tilt,
     zero_based_camera,
 )
 from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
@@ -119,13 +120,12 @@ def convert_kitti(
     return selected
 
 
-def _tf_static_raw(r_tilt: np.ndarray, stamp_ns: int) -> bytes:
+def _tf_static_raw(r_world_camera: np.ndarray, stamp_ns: int) -> bytes:
     """A tf2_msgs/TFMessage camera_upright -> camera_color_optical_frame (rosbags types:
     tf2_msgs has no rclpy wheel, but bags and RViz understand it)."""
     store = get_typestore(Stores.ROS2_JAZZY)
     types = store.types
-    rotation = r_tilt @ UPRIGHT_FROM_OPTICAL
-    x, y, z, w = Rotation.from_matrix(rotation).as_quat()
+    x, y, z, w = Rotation.from_matrix(r_world_camera).as_quat()
     stamp = types['builtin_interfaces/msg/Time'](
         sec=stamp_ns // SECOND_NS, nanosec=stamp_ns % SECOND_NS
     )
@@ -141,17 +141,13 @@ def _tf_static_raw(r_tilt: np.ndarray, stamp_ns: int) -> bytes:
     return bytes(store.serialize_cdr(message, 'tf2_msgs/msg/TFMessage'))
 
 
-# Optical (x right, y down, z forward) -> SUN RGB-D upright before tilt: (x, z, -y).
-UPRIGHT_FROM_OPTICAL = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
-
-
 def _write_sunrgbd_frame(
     writer: McapWriter, frame: SunRgbdFrame, name: str, stamp_ns: int
 ) -> None:
     header = make_header(stamp_ns, COLOR_FRAME)
     writer.write('/dataset/frame', string_msg(name), stamp_ns)
     # Gravity first: a node that needs it has it when the images of this stamp arrive.
-    r_world_camera = frame.r_tilt @ UPRIGHT_FROM_OPTICAL
+    r_world_camera = r_world_camera_from_r_tilt(frame.r_tilt)
     writer.write('/camera/imu', gravity_imu(r_world_camera, header=header), stamp_ns)
     writer.write(
         '/camera/color/image_raw', array_to_image(frame.rgb, 'rgb8', header=header), stamp_ns
@@ -164,7 +160,7 @@ def _write_sunrgbd_frame(
     writer.write('/camera/color/camera_info', info, stamp_ns)
     writer.write('/camera/depth/camera_info', info, stamp_ns)
     writer.write_raw(
-        '/tf_static', 'tf2_msgs/msg/TFMessage', stamp_ns, _tf_static_raw(frame.r_tilt, stamp_ns)
+        '/tf_static', 'tf2_msgs/msg/TFMessage', stamp_ns, _tf_static_raw(r_world_camera, stamp_ns)
     )
     upright = make_header(stamp_ns, UPRIGHT_FRAME)
     writer.write(

@@ -13,13 +13,17 @@ from ros_harness import Collector, ros_context, spin_until
 from sensor_msgs.msg import CameraInfo, Image
 from visualization_msgs.msg import MarkerArray
 
-from cog_ros.core.datasets.sunrgbd import read_sunrgbd_frame, zero_based_camera
+from cog_ros.core.datasets.sunrgbd import (
+    r_world_camera_from_r_tilt,
+    read_sunrgbd_frame,
+    zero_based_camera,
+)
 from cog_ros.core.gravity import r_world_camera_from_angles
 from cog_ros.core.layout.room_box import estimate_room_box_from_depth
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.nodes.layout_node import LayoutNode
 from cog_ros.nodes.replay import replay_bag
-from cog_ros.tools.convert import UPRIGHT_FROM_OPTICAL, convert_sunrgbd
+from cog_ros.tools.convert import convert_sunrgbd
 from msg_adapters.camera_info import pinhole_to_camera_info
 from msg_adapters.header import make_header
 from msg_adapters.image import array_to_image
@@ -38,7 +42,7 @@ def test_replayed_room_equals_core(tmp_path: Path) -> None:
     rooms = [m.decode() for m in read_raw_messages(results, ['/camera/room'])]
     assert len(rooms) == 2
     frame = read_sunrgbd_frame(FRAME)
-    r_world_camera = frame.r_tilt @ UPRIGHT_FROM_OPTICAL
+    r_world_camera = r_world_camera_from_r_tilt(frame.r_tilt)
     depth_m = np.where(frame.depth_mm > 0, frame.depth_mm / 1000.0, np.nan)
     core = estimate_room_box_from_depth(depth_m, zero_based_camera(frame.camera), r_world_camera)
     names = [m.decode().data for m in read_raw_messages(results, ['/dataset/frame'])]

@@ -26,7 +26,7 @@ from cog_ros.core.cog.point_index import BucketGridIndex, build_bucket_grid_inde
 from cog_ros.core.datasets.sunrgbd import (
     TOOLBOX_MAX_DEPTH_M,
     SunRgbdFrame,
-    optical_to_upright,
+    r_world_camera_from_r_tilt,
     zero_based_camera,
 )
 from cog_ros.core.errors import InputError, check_dtype, check_shape
@@ -210,7 +210,7 @@ def prepare_scene(
 
 def sunrgbd_upright_rotation(r_tilt: np.ndarray) -> np.ndarray:
     """(3, 3) ``r_upright_optical`` of a SUN RGB-D frame: ``r_tilt @ T``, T: xyz -> (x, z, -y)."""
-    return optical_to_upright(np.eye(3), r_tilt).T
+    return r_world_camera_from_r_tilt(r_tilt)
 
 
 def prepare_sunrgbd_scene(

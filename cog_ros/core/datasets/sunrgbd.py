@@ -30,12 +30,13 @@ import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.errors import DatasetError, InputError, check_dtype, check_shape
+from cog_ros.core.gravity import LEVEL_FROM_OPTICAL
 from cog_ros.core.scene3d import Cuboid, RoomLayout
 
 SENSORS = ('kv1', 'kv2', 'realsense', 'xtion')
 TOOLBOX_MAX_DEPTH_M = 8.0
 # (x, y, z) optical -> (x, z, -y), the toolbox's pre-tilt camera frame.
-_T = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+_T = LEVEL_FROM_OPTICAL
 # readframeSUNRGBD.m drops these "objects".
 _SKIPPED_CATEGORIES = frozenset({'wall', 'floor', 'ceiling'})
 _ROTATION_TOL = 1e-3
@@ -112,6 +113,11 @@ def optical_to_upright(points: np.ndarray, r_tilt: np.ndarray) -> np.ndarray:
     points = np.asarray(points, dtype=np.float64)
     check_shape('points', points, (None, 3))
     return points @ _T.T @ np.asarray(r_tilt).T
+
+
+def r_world_camera_from_r_tilt(r_tilt: np.ndarray) -> np.ndarray:
+    """(3, 3) optical camera frame -> upright (z-up) frame of a SUN RGB-D frame: ``r_tilt @ T``."""
+    return np.asarray(r_tilt, dtype=np.float64) @ _T
 
 
 def upright_to_optical(points: np.ndarray, r_tilt: np.ndarray) -> np.ndarray:

@@ -31,11 +31,12 @@ import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.errors import InputError
+from cog_ros.core.gravity import LEVEL_FROM_OPTICAL
 from cog_ros.core.synthetic.indoor.placement import PlacedObject
 from cog_ros.core.synthetic.indoor.rooms import Room, point_in_polygon
 
 # optical (x, y, z) -> the toolbox's pre-tilt frame (x, z, -y)
-_T = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]])
+_T = LEVEL_FROM_OPTICAL
 
 
 @dataclass(frozen=True, slots=True)
