@@ -2,6 +2,13 @@
 VENV := .venv
 STAMP := $(VENV)/.installed
 PYTHON := $(VENV)/bin/python
+# One BLAS/OpenMP thread for everything make runs (benchmarks included), unless the caller set
+# any of these: the rule cog_ros/_threads.py applies to the console scripts.
+ifeq ($(OPENBLAS_NUM_THREADS)$(OMP_NUM_THREADS)$(MKL_NUM_THREADS),)
+export OPENBLAS_NUM_THREADS := 1
+export OMP_NUM_THREADS := 1
+export MKL_NUM_THREADS := 1
+endif
 
 .PHONY: demo test lint venv bags bench clean
 
@@ -27,6 +34,7 @@ bags: $(STAMP)
 # Timings (medians, ratios vs the default configuration in the same process); not part of test.
 bench: $(STAMP)
 	@$(PYTHON) benchmarks/bench_scene_flow.py
+	@$(PYTHON) benchmarks/bench_markers.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache

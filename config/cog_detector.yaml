@@ -16,6 +16,9 @@
       max_imu_age_s: 1.0
     model_dir: ''             # '' = the packaged models/ (trained on synthetic scenes only)
     categories: [bed, chair, bookshelf, dresser, night_stand]
-    max_detections: 5         # per category and frame
-    nms_iou: 0.25
-    min_score: -1000000000.0  # keep every box the NMS keeps (scores are S-SVM margins)
+    detection:
+      max_detections: 5       # per category and frame
+      nms_iou: 0.25
+      min_confidence: 0.5     # calibrated per category (model JSON 'calibration'); 0 keeps all
+      pre_nms: 500            # best windows per category entering the NMS
+      max_depth_m: 8.0        # depth clamped here, as the SUN RGB-D toolbox does

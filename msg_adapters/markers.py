@@ -19,7 +19,7 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
+from geometry_msgs.msg import Point, Vector3
 from scipy.spatial.transform import Rotation
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
@@ -95,6 +95,9 @@ def cuboids_to_marker_array(
     marker's x axis is the box's heading axis. Colours come from ``category_colour``.
     ``r_frame_box`` (3, 3) rotates the boxes' z-up frame into the header's frame (e.g. a camera
     optical frame, so RViz needs no extra TF); identity when None.
+
+    Positions and orientations of all boxes are computed in one batch (``_cuboid_quaternions``);
+    the per-box work left is filling in the messages.
     """
     _check_alpha('alpha', alpha)
     if not text_height_m > 0:
@@ -102,36 +105,77 @@ def cuboids_to_marker_array(
     hdr = _header_with_frame(header, frame_id, stamp_ns)
     rotation = _rotation('r_frame_box', r_frame_box)
     markers = [_delete_all(hdr, '')]
+    if not cuboids:
+        return MarkerArray(markers=markers)
+    centers = np.array([c.center_m for c in cuboids])  # (N, 3), boxes' z-up frame
+    sizes = np.array([c.size_m for c in cuboids])  # (N, 3)
+    yaws = np.array([c.yaw_rad for c in cuboids], dtype=np.float64)
+    quats = _cuboid_quaternions(yaws, None if r_frame_box is None else rotation).tolist()
+    positions = (centers @ rotation.T).tolist()
+    above = centers.copy()
+    above[:, 2] += sizes[:, 2] / 2 + text_height_m
+    label_positions = (above @ rotation.T).tolist()
+    stamp = (int(hdr.stamp.sec), int(hdr.stamp.nanosec), str(hdr.frame_id))
+    cube_alpha, label_height = float(alpha), float(text_height_m)
     next_id: defaultdict[str, int] = defaultdict(int)
-    for cuboid in cuboids:
+    colours: dict[str, tuple[float, float, float]] = {}
+    for cuboid, position, quat, size, label_position in zip(
+        cuboids, positions, quats, sizes.tolist(), label_positions
+    ):
         category = cuboid.category
         marker_id = next_id[category]
         next_id[category] += 1
-        r, g, b = category_colour(category)
-        x, y, z = (float(c) for c in rotation @ cuboid.center_m)
-        cube = _marker(hdr, CUBOID_NS_PREFIX + category, marker_id, Marker.CUBE, Marker.ADD)
-        qx, qy, qz, qw = (
-            Rotation.from_matrix(rotation) * Rotation.from_euler('z', cuboid.yaw_rad)
-        ).as_quat()
-        cube.pose = Pose(
-            position=Point(x=x, y=y, z=z),
-            orientation=Quaternion(x=float(qx), y=float(qy), z=float(qz), w=float(qw)),
+        colour = colours.get(category)
+        if colour is None:
+            colour = colours[category] = category_colour(category)
+        # Fill in the sub-messages every Marker() already builds instead of building new ones.
+        cube = Marker(
+            ns=CUBOID_NS_PREFIX + category, id=marker_id, type=Marker.CUBE, action=Marker.ADD
         )
-        sx, sy, sz = (float(s) for s in cuboid.size_m)
-        cube.scale = Vector3(x=sx, y=sy, z=sz)
-        cube.color = ColorRGBA(r=r, g=g, b=b, a=float(alpha))
+        stamp_msg, pose, scale, color = cube.header.stamp, cube.pose, cube.scale, cube.color
+        stamp_msg.sec, stamp_msg.nanosec, cube.header.frame_id = stamp
+        point, orientation = pose.position, pose.orientation
+        point.x, point.y, point.z = position
+        orientation.x, orientation.y, orientation.z, orientation.w = quat
+        scale.x, scale.y, scale.z = size
+        color.r, color.g, color.b = colour
+        color.a = cube_alpha
         markers.append(cube)
         if text:
-            label = _marker(
-                hdr, LABEL_NS_PREFIX + category, marker_id, Marker.TEXT_VIEW_FACING, Marker.ADD
+            label = Marker(
+                ns=LABEL_NS_PREFIX + category,
+                id=marker_id,
+                type=Marker.TEXT_VIEW_FACING,
+                action=Marker.ADD,
             )
-            above = rotation @ (cuboid.center_m + np.array([0.0, 0.0, sz / 2 + text_height_m]))
-            label.pose.position = Point(x=float(above[0]), y=float(above[1]), z=float(above[2]))
-            label.scale.z = float(text_height_m)
-            label.color = ColorRGBA(r=r, g=g, b=b, a=1.0)
+            stamp_msg, point, color = label.header.stamp, label.pose.position, label.color
+            stamp_msg.sec, stamp_msg.nanosec, label.header.frame_id = stamp
+            point.x, point.y, point.z = label_position
+            label.scale.z = label_height
+            color.r, color.g, color.b = colour
+            color.a = 1.0
             label.text = f'{category} {cuboid.score:.2f}'
             markers.append(label)
     return MarkerArray(markers=markers)
+
+
+def _cuboid_quaternions(yaw_rad: np.ndarray, r_frame_box: np.ndarray | None) -> np.ndarray:
+    """(N, 4) quaternions (x, y, z, w): ``r_frame_box`` composed with a yaw about +z, batched.
+
+    ``yaw_rad`` (N,) are yaws about the boxes' z (up) axis; ``r_frame_box`` (3, 3) rotates that
+    z-up frame into the target frame (identity when None). The result is the Hamilton product
+    ``q_frame ⊗ q_yaw`` per box: the quaternion, sign included, that
+    ``(Rotation.from_matrix(r_frame_box) * Rotation.from_euler('z', yaw)).as_quat()`` gives.
+    """
+    half = np.asarray(yaw_rad, dtype=np.float64) / 2
+    sz, cz = np.sin(half), np.cos(half)  # q_yaw = (0, 0, sz, cz)
+    if r_frame_box is None:
+        zeros = np.zeros_like(half)
+        return np.column_stack([zeros, zeros, sz, cz])
+    fx, fy, fz, fw = Rotation.from_matrix(r_frame_box).as_quat().tolist()  # one scipy call
+    return np.column_stack(
+        [fx * cz + fy * sz, fy * cz - fx * sz, fz * cz + fw * sz, fw * cz - fz * sz]
+    )
 
 
 def _current_markers(msg: Any) -> list[Any]:

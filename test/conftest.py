@@ -1,4 +1,5 @@
-"""Test setup: the DDS-safe environment is applied before anything can import rclpy."""
+"""Test setup: one BLAS thread (as the console scripts run) and the DDS-safe environment, both
+applied before anything can import numpy or rclpy."""
 
 from __future__ import annotations
 
@@ -6,10 +7,14 @@ import os
 import tempfile
 from pathlib import Path
 
+from cog_ros._threads import limit_blas_threads
 from cog_ros.nodes.dds_env import apply_safe_dds_environment
 
 REPO = Path(__file__).resolve().parents[1]
 DATA = REPO.parent / 'shared' / 'data'
+
+# Importing cog_ros.nodes already did this; stated here so tests visibly run like the nodes.
+limit_blas_threads()
 
 # A domain per test process keeps concurrent runs on one machine (a developer and CI) apart.
 apply_safe_dds_environment(

@@ -19,14 +19,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 from sensor_msgs.msg import CameraInfo, Image, Imu
 from visualization_msgs.msg import MarkerArray
 
-from cog_ros.core.cog.detector import CogModel, detect_cuboids
+from cog_ros.core.cog.detection import detect_rgbd
+from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.model_io import load_cog_model
 from cog_ros.core.cog.node_params import CogDetectorNodeParams
-from cog_ros.core.cog.scene_features import prepare_scene
 from cog_ros.core.errors import InputError
 from cog_ros.nodes.framework import CogNode, run_node
 from cog_ros.nodes.gravity import GravityTracker
@@ -83,26 +82,9 @@ class CogDetectorNode(CogNode):
                 f'{size} (camera_info), colour must be rgb8/bgr8 and depth registered to it'
             )
         r_world_camera = self._gravity.r_world_camera(header_stamp_ns(color_msg))
-        detections = []
-        scenes: dict[Any, Any] = {}
-        for model in self._models:
-            if model.params not in scenes:
-                # Deterministic subsampling: the same frame gives the same boxes.
-                scenes[model.params] = prepare_scene(
-                    rgb,
-                    depth_m,
-                    camera,
-                    r_world_camera,
-                    params=model.params,
-                    rng=np.random.default_rng(0),
-                )
-            detections += detect_cuboids(
-                scenes[model.params],
-                model,
-                max_detections=params.max_detections,
-                nms_iou=params.nms_iou,
-                score_threshold=params.min_score,
-            )
+        detections = detect_rgbd(
+            rgb, depth_m, camera, r_world_camera, self._models, params=params.detection
+        )
         self._pub_cuboids.publish(
             cuboids_to_marker_array(
                 detections, header=color_msg.header, r_frame_box=r_world_camera.T

@@ -1,4 +1,4 @@
-"""The ``cog-ros`` command line: convert, replay, eval, render, synth, demo."""
+"""The ``cog-ros`` command line: convert, replay, eval, render, synth, train, calibrate, demo."""
 
 from __future__ import annotations
 
@@ -36,10 +36,18 @@ def _parser() -> argparse.ArgumentParser:
     replay.add_argument('--params', type=Path, help='extra ROS parameter YAML for the nodes')
     replay.add_argument('--timeout', type=float, default=120.0, help='seconds per message')
 
-    evaluate = sub.add_parser('eval', help='KITTI 2015 scene-flow metrics')
-    evaluate.add_argument('task', choices=['sceneflow'])
-    _add_eval_inputs(evaluate)
-    evaluate.add_argument('--json', type=Path, help='write the metrics here')
+    evaluate = sub.add_parser('eval', help='metrics: KITTI scene flow, SUN RGB-D 3D detection')
+    tasks = evaluate.add_subparsers(dest='task', required=True)
+    sceneflow = tasks.add_parser('sceneflow', help='KITTI 2015 scene-flow metrics')
+    _add_eval_inputs(sceneflow)
+    sceneflow.add_argument('--json', type=Path, help='write the metrics here')
+    detection = tasks.add_parser('detection', help='3D detection AP (SUN RGB-D toolbox rules)')
+    detection.add_argument('--data', type=Path, required=True, help='SUN RGB-D frames (any form)')
+    detection.add_argument(
+        '--model', type=Path, help='a model .npz or a folder (default: the packaged models/)'
+    )
+    detection.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
+    detection.add_argument('--json', type=Path, required=True, help='write the report here')
 
     render = sub.add_parser('render', help='PNG pictures of results with error maps')
     _add_eval_inputs(render)
@@ -66,20 +74,27 @@ def _parser() -> argparse.ArgumentParser:
     sheet.add_argument('--count', type=int, default=16)
     sheet.add_argument('--seed', type=int, default=0)
 
-    train = sub.add_parser('train', help='train detectors')
+    train = sub.add_parser('train', help='train detectors (resumable)')
     train.add_argument('model_kind', choices=['cog'])
     train.add_argument('--data', type=Path, required=True, help='SUN RGB-D-layout frames')
     train.add_argument('--categories', required=True, help='comma-separated, e.g. bed,chair')
     train.add_argument('-o', '--out', type=Path, required=True, help='folder for cog_<cat>.npz')
+    train.add_argument('--work', type=Path, help='feature cache + checkpoints (OUT/.work)')
+    train.add_argument('--resume', action='store_true', help='continue from --work')
     train.add_argument('--max-frames', type=int)
-    train.add_argument('--epochs', type=int, default=10)
+    train.add_argument('--rounds', type=int, help='mining passes (default 4)')
+    train.add_argument('--epochs-per-round', type=int, help='BCFW epochs per round (default 8)')
+    train.add_argument('--lam', type=float, help='regulariser 1/C (default 0.01)')
+    train.add_argument('--negatives-per-positive', type=float, default=1.0)
+    train.add_argument('--workers', type=int, default=2, help='processes preparing features')
     train.add_argument('--seed', type=int, default=0)
 
-    detection = sub.add_parser('detect-eval', help='3D detection AP (SUN RGB-D rules)')
-    detection.add_argument('--data', type=Path, required=True, help='SUN RGB-D-layout frames')
-    detection.add_argument('--model', type=Path, required=True, help='a model .npz or a folder')
-    detection.add_argument('--max-frames', type=int)
-    detection.add_argument('--json', type=Path, help='write the APs here')
+    calibrate = sub.add_parser('calibrate', help='fit score -> confidence maps on held-out frames')
+    calibrate.add_argument('model_kind', choices=['cog'])
+    calibrate.add_argument('--data', type=Path, required=True, help='held-out SUN RGB-D frames')
+    calibrate.add_argument('--model', type=Path, help='model file or folder (packaged models/)')
+    calibrate.add_argument('-o', '--out', type=Path, help='write here (default: in place)')
+    calibrate.add_argument('--max-frames', type=int)
 
     demo = sub.add_parser('demo', help='the end-to-end demo run by `make demo`')
     demo.add_argument('--out', type=Path, default=Path('out/demo'))
@@ -128,6 +143,16 @@ def _synth(args: argparse.Namespace) -> None:
         contact_sheet_command(args.root, args.out, count=args.count, seed=args.seed)
 
 
+def _eval_detection(args: argparse.Namespace) -> None:
+    from cog_ros.tools.eval_detection import eval_cog_command, format_detection_table
+
+    report = eval_cog_command(
+        args.data, args.model, max_frames=args.max_frames, json_out=args.json, progress=True
+    )
+    print(format_detection_table(report))
+    print(f'report: {args.json}')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -148,6 +173,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             replay_command(
                 args.bag, args.out, _frames(args.nodes) or [], args.params, args.timeout
             )
+        elif args.command == 'eval' and args.task == 'detection':
+            _eval_detection(args)
         elif args.command in ('eval', 'render'):
             from cog_ros.tools.run import eval_command, render_command
 
@@ -157,36 +184,43 @@ def main(argv: Sequence[str] | None = None) -> int:
                 render_command(args)
         elif args.command == 'synth':
             _synth(args)
+        elif args.command == 'calibrate':
+            from cog_ros.tools.calibrate_cog import calibrate_cog_command
+
+            fits = calibrate_cog_command(
+                args.data, args.model, out=args.out, max_frames=args.max_frames, progress=True
+            )
+            for category, fit in fits.items():
+                print(
+                    f'{category:14s} slope {fit["slope"]:.3f} offset {fit["offset"]:.3f} '
+                    f'({fit["true_positives"]} TP / {fit["false_positives"]} FP)'
+                )
         elif args.command == 'train':
+            from dataclasses import replace
+
+            from cog_ros.core.cog.training import TrainingParams
             from cog_ros.tools.train_cog import train_cog_command
 
+            given = {
+                'rounds': args.rounds,
+                'epochs_per_round': args.epochs_per_round,
+                'lam': args.lam,
+            }
+            training = replace(
+                TrainingParams(), **{k: v for k, v in given.items() if v is not None}
+            )
             train_cog_command(
                 args.data,
                 _frames(args.categories) or [],
                 args.out,
+                work=args.work,
+                resume=args.resume,
                 max_frames=args.max_frames,
                 seed=args.seed,
+                workers=args.workers,
+                negatives_per_positive=args.negatives_per_positive,
+                training=training,
                 progress=True,
-                max_epochs=args.epochs,
-            )
-        elif args.command == 'detect-eval':
-            from cog_ros.tools.train_cog import eval_cog_command
-
-            report = eval_cog_command(
-                args.data,
-                args.model,
-                max_frames=args.max_frames,
-                json_out=args.json,
-                progress=True,
-            )
-            print(f'{"category":14s} {"AP@0.25":>8s} {"#GT":>5s} {"TP":>4s}')
-            for category, row in report['categories'].items():
-                ap = '-' if row['ap'] is None else f'{100 * row["ap"]:.1f}'
-                print(f'{category:14s} {ap:>8s} {row["num_gt"]:5d} {row["true_positives"]:4d}')
-            m_ap = report['mAP']
-            print(
-                f'mAP {"-" if m_ap is None else f"{100 * m_ap:.1f}"} over {report["frames"]} '
-                f'frames, {report["seconds_per_frame"]:.1f} s per frame'
             )
         elif args.command == 'demo':
             _safe_environment(args.out)

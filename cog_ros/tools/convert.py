@@ -179,12 +179,21 @@ def convert_sunrgbd(
     frames: Sequence[str] | None = None,
     progress: bool = True,
 ) -> list[str]:
-    """Write the SUN RGB-D frames under ``root`` (raw layout and VoteNet-processed, whose points
-    become depth images) to ``out`` (.mcap). ``frames`` may name a frame by its full name or by
-    its last path component."""
+    """Write the SUN RGB-D frames under ``root`` (every form ``sunrgbd_frame_sources`` reads;
+    VoteNet-processed points become depth images) to ``out`` (.mcap). ``frames`` may name a frame
+    by its full name or by its last path component when that is unambiguous."""
     sources = sunrgbd_frame_sources(root)
-    by_name = {name.split('/')[-1]: name for name in sources}
-    wanted = None if not frames else [by_name.get(f, f) for f in frames]
+    by_name: dict[str, list[str]] = {}
+    for name in sources:
+        by_name.setdefault(name.split('/')[-1], []).append(name)
+
+    def full_name(frame: str) -> str:
+        matches = [frame] if frame in sources else by_name.get(frame, [frame])
+        if len(matches) > 1:
+            raise InputError(f'frame {frame!r} is ambiguous: {matches}; give its full name')
+        return matches[0]
+
+    wanted = None if not frames else [full_name(f) for f in frames]
     selected = select_frames(list(sources), wanted)
     with McapWriter(out) as writer:
         for index, name in enumerate(tqdm(selected, desc='sunrgbd', disable=not progress)):

@@ -10,18 +10,14 @@ from pathlib import Path
 import numpy as np
 
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame, find_sunrgbd_frames, read_sunrgbd_frame
-from cog_ros.core.datasets.sunrgbd_processed import (
-    find_processed_frames,
-    processed_to_sunrgbd_frame,
-    read_processed_frame,
-)
+from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.render import save_png
 from cog_ros.core.synthetic.contact_sheet import contact_sheet
 from cog_ros.core.synthetic.indoor_stats import compute_indoor_stats, format_stats_table
 
 REPO = Path(__file__).resolve().parents[2]
-# The real SUN RGB-D samples (raw frames and VoteNet-processed ones): the default reference.
+# The real SUN RGB-D samples (every form sunrgbd_frame_sources reads): the default reference.
 DEFAULT_REFERENCE = REPO.parent / 'shared' / 'data' / 'sunrgbd'
 
 
@@ -33,20 +29,11 @@ def _frame_folders(root: Path) -> list[Path]:
 
 
 def _read_all(root: Path) -> Iterator[SunRgbdFrame]:
-    """Raw-layout frames under ``root``, then VoteNet-processed ones (their points turned back
-    into depth images), so real samples of both forms count."""
-    folders = find_sunrgbd_frames(root)
-    processed = sorted(p for p in Path(root).rglob('sunrgbd_trainval') if p.is_dir())
-    if not folders and not processed:
-        raise DatasetError(
-            f'{root}: no SUN RGB-D frame folder (image/, depth/, intrinsics.txt) and no '
-            'VoteNet sunrgbd_trainval/ folder'
-        )
-    for folder in folders:
-        yield read_sunrgbd_frame(folder)
-    for trainval in processed:
-        for frame_id in find_processed_frames(trainval):
-            yield processed_to_sunrgbd_frame(read_processed_frame(trainval, frame_id))
+    """Every SUN RGB-D frame under ``root`` (``sunrgbd_frame_sources``: raw layout, then
+    VoteNet-processed ones with their points turned back into depth images, then VoteNet RGB-D
+    frames), so real samples of every form count."""
+    for load in sunrgbd_frame_sources(root).values():
+        yield load()
 
 
 def synth_stats_command(root: Path, *, reference: Path | None, out_json: Path | None) -> None:

@@ -1,53 +1,168 @@
-"""``cog-ros train cog`` / ``cog-ros eval detection``: first-stage COG cuboid detectors.
+"""``cog-ros train cog``: first-stage COG detectors trained at dataset scale, resumable.
 
-Training reads every SUN RGB-D frame under ``data`` (raw layout, e.g. ``cog-ros synth indoor``
-output, or VoteNet-processed folders), prepares each frame's features once and trains one
-S-SVM detector per category; models go to ``out/cog_<category>.npz`` + ``.json``. Evaluation
-runs models on the frames under ``data`` and reports per-category AP at 3D IoU 0.25 (SUN RGB-D
-toolbox rules).
+1. *Prepare* (once per frame, shared by all categories and runs): every frame under ``data`` is
+   read, its scene features are computed (in ``workers`` processes) and written to
+   ``<work>/scenes/`` with its boxes in ``<work>/scenes/index.json``. Frames already there are
+   not read again.
+2. *Train* each category (:func:`cog_ros.core.cog.training.train_category`): the frames that
+   contain it, plus ``negatives_per_positive`` times as many frames without it (drawn with the
+   seed), state and checkpoints in ``<work>/<category>/``, a JSON log in
+   ``<work>/<category>/log.json``. ``resume`` continues every step where it stopped.
+3. The model goes to ``out/cog_<category>.npz`` + ``.json`` (metadata: data, timings, gaps).
 """
 
 from __future__ import annotations
 
 import json
-import math
-import time
+import os
+import re
+from concurrent.futures import ProcessPoolExecutor
 from datetime import UTC, datetime
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from tqdm import tqdm
 
-from cog_ros.core.cog.detector import (
-    AnnotatedScene,
-    CogModel,
-    annotate_frame,
-    detect_in_frame,
-    train_cog_model,
-)
-from cog_ros.core.cog.hypotheses import HypothesisParams
-from cog_ros.core.cog.model_io import load_cog_model, save_cog_model
+from cog_ros.core.cog.detector import CogModel
+from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, scene_floor_z
+from cog_ros.core.cog.model_io import save_cog_model
 from cog_ros.core.cog.params import CogParams
-from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
+from cog_ros.core.cog.scene_cache import load_scene_features, save_scene_features
+from cog_ros.core.cog.scene_features import SceneFeatures, prepare_sunrgbd_scene
+from cog_ros.core.cog.training import TrainingFrame, TrainingParams, train_category
+from cog_ros.core.config import to_flat
 from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
-from cog_ros.core.errors import DatasetError, InputError
-from cog_ros.core.metrics.sunrgbd import average_precision, normalize_category
+from cog_ros.core.errors import CogError, DatasetError, InputError
+from cog_ros.core.metrics.sunrgbd import normalize_category
 from cog_ros.core.scene3d import Cuboid
 
+_INDEX = 'index.json'
 
-def _frame_loaders(data: Path, max_frames: int | None) -> list[tuple[str, Any]]:
+
+def _box_doc(box: Cuboid) -> dict[str, Any]:
+    return {
+        'category': normalize_category(box.category),
+        'center_m': [float(v) for v in box.center_m],
+        'size_m': [float(v) for v in box.size_m],
+        'yaw_rad': float(box.yaw_rad),
+    }
+
+
+def _box(doc: dict[str, Any]) -> Cuboid:
+    return Cuboid(doc['category'], doc['center_m'], doc['size_m'], doc['yaw_rad'])
+
+
+def _cache_name(name: str) -> str:
+    return re.sub(r'[^A-Za-z0-9_.-]+', '__', name) + '.npz'
+
+
+def _prepare_one(load, path: Path, params: CogParams, seed: int) -> list[dict[str, Any]]:
+    frame = load()
+    scene = prepare_sunrgbd_scene(frame, params=params, rng=np.random.default_rng(seed))
+    save_scene_features(path, scene, params=params)
+    return [_box_doc(b) for b in frame.objects]
+
+
+def prepare_frames(
+    data: Path,
+    work: Path,
+    *,
+    params: CogParams,
+    max_frames: int | None,
+    workers: int,
+    seed: int,
+    progress: bool,
+) -> dict[str, dict[str, Any]]:
+    """``{frame name: {'file', 'boxes'}}`` of the (first ``max_frames``) frames under ``data``,
+    their features cached under ``work/scenes`` (module docstring)."""
     if max_frames is not None and max_frames < 1:
         raise InputError(f'--max-frames: expected >= 1, got {max_frames}')
+    if workers < 1:
+        raise InputError(f'--workers: expected >= 1, got {workers}')
     sources = sunrgbd_frame_sources(Path(data))
-    names = sorted(sources)
-    if max_frames is not None:
-        names = names[:max_frames]
-    return [(name, sources[name]) for name in names]
+    names = sorted(sources)[:max_frames]
+    folder = Path(work) / 'scenes'
+    folder.mkdir(parents=True, exist_ok=True)
+    index_path = folder / _INDEX
+    index: dict[str, dict[str, Any]] = {}
+    if index_path.exists():
+        try:
+            doc = json.loads(index_path.read_text())
+        except ValueError as exc:
+            raise DatasetError(f'{index_path}: not JSON ({exc})') from exc
+        if doc.get('cog_params') == to_flat(params):
+            index = doc['frames']
+    todo = [n for n in names if n not in index or not (folder / index[n]['file']).exists()]
+
+    def record(name: str, boxes: list[dict[str, Any]]) -> None:
+        index[name] = {'file': _cache_name(name), 'boxes': boxes}
+
+    def flush() -> None:
+        tmp = index_path.with_name(f'.{_INDEX}.tmp')
+        tmp.write_text(json.dumps({'cog_params': to_flat(params), 'frames': index}))
+        os.replace(tmp, index_path)
+
+    bar = tqdm(total=len(todo), desc='prepare features', unit='frame', disable=not progress)
+    jobs = [
+        (n, partial(_prepare_one, sources[n], folder / _cache_name(n), params, seed)) for n in todo
+    ]
+    try:
+        if workers == 1 or len(jobs) < 2:
+            for k, (name, job) in enumerate(jobs):
+                record(name, _run_named(name, job))
+                bar.update()
+                if k % 20 == 19:
+                    flush()
+        else:
+            with ProcessPoolExecutor(workers) as pool:
+                futures = [(name, pool.submit(_run_named, name, job)) for name, job in jobs]
+                for k, (name, future) in enumerate(futures):
+                    record(name, future.result())
+                    bar.update()
+                    if k % 20 == 19:
+                        flush()
+    finally:
+        flush()
+        bar.close()
+    return {n: index[n] for n in names}
 
 
-def _has_category(frame: SunRgbdFrame, categories: set[str]) -> bool:
-    return any(normalize_category(b.category) in categories for b in frame.objects)
+def _run_named(name: str, job) -> list[dict[str, Any]]:
+    try:
+        return job()
+    except CogError as exc:
+        raise DatasetError(f'frame {name}: {exc}') from exc
+
+
+def _load_cached(path: Path, params: CogParams, quantile: float) -> tuple[SceneFeatures, float]:
+    scene = load_scene_features(path, params=params)
+    return scene, scene_floor_z(scene, quantile=quantile)
+
+
+def category_frames(
+    index: dict[str, dict[str, Any]],
+    folder: Path,
+    category: str,
+    *,
+    params: CogParams,
+    hypothesis_params: HypothesisParams,
+    negatives_per_positive: float,
+    seed: int,
+) -> list[TrainingFrame]:
+    """The frames with ``category`` boxes and a seeded draw of frames without."""
+    positives, negatives = [], []
+    for name, entry in index.items():
+        truths = tuple(_box(b) for b in entry['boxes'] if b['category'] == category)
+        load = partial(
+            _load_cached, folder / entry['file'], params, hypothesis_params.floor_quantile
+        )
+        (positives if truths else negatives).append(TrainingFrame(name, truths, load))
+    count = min(len(negatives), round(negatives_per_positive * len(positives)))
+    rng = np.random.default_rng([seed, sum(map(ord, category))])
+    chosen = sorted(rng.choice(len(negatives), size=count, replace=False)) if count else []
+    return positives + [negatives[i] for i in chosen]
 
 
 def train_cog_command(
@@ -55,144 +170,100 @@ def train_cog_command(
     categories: list[str],
     out: Path,
     *,
-    max_frames: int | None,
-    seed: int,
-    progress: bool,
-    lam: float = 1e-2,
-    max_epochs: int = 10,
+    work: Path | None = None,
+    resume: bool = False,
+    max_frames: int | None = None,
+    seed: int = 0,
+    workers: int = 2,
+    negatives_per_positive: float = 1.0,
+    training: TrainingParams = TrainingParams(),
     params: CogParams = CogParams(),
     hypothesis_params: HypothesisParams = HypothesisParams(),
-) -> None:
-    """Train one detector per category on the frames under ``data``; write them to ``out``."""
-    wanted = {normalize_category(c) for c in categories}
+    progress: bool = True,
+) -> dict[str, dict[str, Any]]:
+    """Train one model per category (module docstring); returns each category's log."""
+    wanted = sorted({normalize_category(c) for c in categories})
     if not wanted:
         raise InputError('categories: expected at least one category, got none')
-    rng = np.random.default_rng(seed)
-    loaders = _frame_loaders(data, max_frames)
-    scenes: list[AnnotatedScene] = []
-    names: list[str] = []
-    start = time.perf_counter()
-    for name, load in tqdm(loaders, desc='prepare', unit='frame', disable=not progress):
-        frame = load()
-        if _has_category(frame, wanted):
-            scenes.append(
-                annotate_frame(frame, params=params, hypothesis_params=hypothesis_params, rng=rng)
-            )
-            names.append(name)
-    prepare_s = time.perf_counter() - start
     out = Path(out)
-    for category in sorted(wanted):
-        count = sum(normalize_category(b.category) == category for s in scenes for b in s.boxes)
-        if count == 0:
-            raise DatasetError(f'{data}: no {category!r} box in the {len(loaders)} frames read')
-        bar = tqdm(
-            total=len(scenes), desc=f'{category} windows', unit='frame', disable=not progress
-        )
-
-        def advance(_: int, bar: tqdm = bar) -> None:
-            bar.update()
-
-        def report(epoch: int, gap: float, category: str = category) -> None:
-            tqdm.write(f'{category}: epoch {epoch}: duality gap {gap:.5f}')
-
-        start = time.perf_counter()
-        model, result = train_cog_model(
-            scenes,
+    work = out / '.work' if work is None else Path(work)
+    started = datetime.now(UTC).isoformat(timespec='seconds')
+    index = prepare_frames(
+        data,
+        work,
+        params=params,
+        max_frames=max_frames,
+        workers=workers,
+        seed=seed,
+        progress=progress,
+    )
+    logs = {}
+    for category in wanted:
+        frames = category_frames(
+            index,
+            work / 'scenes',
             category,
             params=params,
             hypothesis_params=hypothesis_params,
-            lam=lam,
-            max_epochs=max_epochs,
-            rng=rng,
-            on_scene=advance,
-            on_epoch=report,
+            negatives_per_positive=negatives_per_positive,
+            seed=seed,
+        )
+        boxes = [b for f in frames for b in f.truths]
+        if not boxes:
+            raise DatasetError(f'{data}: no {category!r} box in the {len(index)} frames read')
+        templates = SizeTemplates.from_boxes(category, boxes)
+        bar = tqdm(desc=f'{category} pass', unit='frame', total=len(frames), disable=not progress)
+
+        def on_frame(r: int, f: int, _s: float, bar: tqdm = bar, category: str = category) -> None:
+            if f == 0:
+                bar.reset()
+                bar.set_description(f'{category} pass {r}')
+            bar.update()
+
+        def on_pass(entry: dict[str, Any], category: str = category) -> None:
+            tqdm.write(
+                f'{category}: pass {entry["round"]}: duality gap {entry["duality_gap"]:.5f} '
+                f'(primal {entry["primal"]:.5f}), {entry["constraints"]} constraints, '
+                f'{entry["seconds"]:.0f} s'
+            )
+
+        def on_epoch(entry: dict[str, Any], bar: tqdm = bar) -> None:
+            bar.set_postfix(epoch=entry['epoch'], ws_gap=f'{entry["working_set_gap"]:.4f}')
+
+        outcome = train_category(
+            frames,
+            category,
+            templates,
+            work / category,
+            params=params,
+            hypothesis_params=hypothesis_params,
+            training=training,
+            seed=seed,
+            resume=resume,
+            on_frame=on_frame,
+            on_pass=on_pass,
+            on_epoch=on_epoch,
         )
         bar.close()
-        metadata = {
-            **model.metadata,
-            'training_data': {
-                'root': str(Path(data).resolve()),
-                'frames_read': len(loaders),
-                'frames_used': len(names),
-                'max_frames': max_frames,
-                'first_frames': names[:20],
-            },
+        log = {
+            **outcome.log,
+            'training_params': to_flat(training),
+            'negatives_per_positive': negatives_per_positive,
+            'data': str(Path(data).resolve()),
+            'frames_read': len(index),
+            'max_frames': max_frames,
             'seed': seed,
-            'trained_utc': datetime.now(UTC).isoformat(timespec='seconds'),
-            'prepare_seconds': round(prepare_s, 2),
-            'train_seconds': round(time.perf_counter() - start, 2),
+            'started_utc': started,
+            'finished_utc': datetime.now(UTC).isoformat(timespec='seconds'),
+            'converged': outcome.converged,
         }
-        model = CogModel(
-            model.category,
-            model.w,
-            model.templates,
-            model.params,
-            model.hypothesis_params,
-            metadata,
-        )
+        (work / category / 'log.json').write_text(json.dumps(log, indent=2) + '\n')
+        summary = {k: v for k, v in log.items() if k != 'epochs'}
+        model = CogModel(category, outcome.w, templates, params, hypothesis_params, summary)
         npz, _ = save_cog_model(out / f'cog_{category}', model)
         tqdm.write(
-            f'{category}: {result.epochs} epochs, gap {result.duality_gaps[-1]:.5f} -> {npz}'
+            f'{category}: gap {outcome.log["duality_gap"]:.5f} after '
+            f'{len(outcome.log["passes"])} passes, {outcome.log["train_seconds"]:.0f} s -> {npz}'
         )
-
-
-def load_models(path: Path) -> list[CogModel]:
-    """One model file (``.npz``/``.json``/stem) or every ``*.npz`` model in a folder."""
-    path = Path(path)
-    if path.is_dir():
-        files = sorted(path.glob('*.npz'))
-        if not files:
-            raise DatasetError(f'{path}: no *.npz model file in this folder')
-        return [load_cog_model(f) for f in files]
-    return [load_cog_model(path)]
-
-
-def _nan_to_none(value: float) -> float | None:
-    return None if math.isnan(value) else value
-
-
-def eval_cog_command(
-    data: Path,
-    model: Path,
-    *,
-    max_frames: int | None,
-    json_out: Path | None,
-    progress: bool = False,
-    iou_threshold: float = 0.25,
-) -> dict[str, Any]:
-    """Per-category AP (IoU ``iou_threshold``, toolbox rules) of the models on ``data``."""
-    models = load_models(model)
-    loaders = _frame_loaders(data, max_frames)
-    detections: dict[str, list[Cuboid]] = {}
-    truth: dict[str, list[Cuboid]] = {}
-    start = time.perf_counter()
-    for name, load in tqdm(loaders, desc='detect', unit='frame', disable=not progress):
-        frame = load()
-        detections[name] = detect_in_frame(frame, models, rng=np.random.default_rng(0))
-        truth[name] = list(frame.objects)
-    seconds = time.perf_counter() - start
-    per_category: dict[str, Any] = {}
-    for m in models:
-        result = average_precision(
-            detections, truth, category=m.category, iou_threshold=iou_threshold
-        )
-        per_category[m.category] = {
-            'ap': _nan_to_none(result.ap),
-            'num_gt': result.num_gt,
-            'num_detections': len(result.scores),
-            'true_positives': int(result.is_tp.sum()),
-        }
-    scored = [v['ap'] for v in per_category.values() if v['ap'] is not None]
-    report = {
-        'data': str(Path(data).resolve()),
-        'model': str(Path(model).resolve()),
-        'frames': len(loaders),
-        'iou_threshold': iou_threshold,
-        'categories': per_category,
-        'mAP': float(np.mean(scored)) if scored else None,
-        'seconds_per_frame': seconds / max(len(loaders), 1),
-    }
-    if json_out is not None:
-        Path(json_out).parent.mkdir(parents=True, exist_ok=True)
-        Path(json_out).write_text(json.dumps(report, indent=2) + '\n')
-    return report
+        logs[category] = log
+    return logs

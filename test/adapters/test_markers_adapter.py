@@ -246,3 +246,42 @@ def test_cuboids_in_a_tilted_camera_frame_round_trip() -> None:
         assert a.score == pytest.approx(b.score)
     with pytest.raises(MessageContentError, match='rotation about z only'):
         marker_array_to_cuboids(msg)  # read without the rotation: the boxes look tilted
+
+
+@pytest.mark.parametrize('tilted', [False, True], ids=['identity', 'tilted'])
+def test_batched_poses_match_per_box_scipy(tilted: bool) -> None:
+    # The builder computes all quaternions at once; each must be the per-box scipy composition
+    # (same sign too), and positions the per-box rotation of the centre / label anchor.
+    rng = np.random.default_rng(20240611)
+    r_frame_box = (
+        Rotation.from_euler('xyz', [-107.0, 4.0, 2.5], degrees=True).as_matrix()
+        if tilted
+        else None
+    )
+    rotation = np.eye(3) if r_frame_box is None else r_frame_box
+    cuboids = [
+        Cuboid(
+            category=CATEGORIES[i % len(CATEGORIES)],
+            center_m=rng.uniform(-4, 4, 3),
+            size_m=rng.uniform(0.1, 2.5, 3),
+            yaw_rad=float(rng.uniform(-4 * np.pi, 4 * np.pi)),
+            score=float(rng.uniform(0, 1)),
+        )
+        for i in range(40)
+    ]
+    msg = cuboids_to_marker_array(cuboids, frame_id='f', r_frame_box=r_frame_box)
+    cubes, labels = msg.markers[1::2], msg.markers[2::2]
+    for cuboid, cube, label in zip(cuboids, cubes, labels):
+        expected = (
+            Rotation.from_matrix(rotation) * Rotation.from_euler('z', cuboid.yaw_rad)
+        ).as_quat()
+        o = cube.pose.orientation
+        np.testing.assert_allclose([o.x, o.y, o.z, o.w], expected, rtol=0, atol=1e-12)
+        p = cube.pose.position
+        np.testing.assert_allclose([p.x, p.y, p.z], rotation @ cuboid.center_m, atol=1e-12)
+        anchor = cuboid.center_m + np.array([0.0, 0.0, cuboid.size_m[2] / 2 + 0.15])
+        lp = label.pose.position
+        np.testing.assert_allclose([lp.x, lp.y, lp.z], rotation @ anchor, atol=1e-12)
+        assert all(isinstance(v, float) for v in (o.x, o.y, o.z, o.w, p.x, lp.z))
+    back = marker_array_to_cuboids(msg, r_frame_box=r_frame_box)
+    assert max(angle_difference(a.yaw_rad, b.yaw_rad) for a, b in zip(cuboids, back)) < 1e-9

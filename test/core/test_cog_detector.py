@@ -7,13 +7,16 @@ import numpy as np
 import pytest
 
 from cog_ros.core.cog.cell_volume import accumulate_cell_volume, window_features
+from cog_ros.core.cog.detection import (
+    DetectionParams,
+    detect_cuboids,
+    detect_sunrgbd_frame,
+    greedy_nms,
+)
 from cog_ros.core.cog.detector import (
     AnnotatedScene,
     CogModel,
     annotate_frame,
-    detect_cuboids,
-    detect_in_frame,
-    greedy_nms,
     train_cog_model,
 )
 from cog_ros.core.cog.hypotheses import (
@@ -27,6 +30,7 @@ from cog_ros.core.cog.hypotheses import (
 )
 from cog_ros.core.cog.model_io import load_cog_model, model_paths, save_cog_model
 from cog_ros.core.cog.params import CogParams
+from cog_ros.core.cog.training import TrainingParams
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.metrics.sunrgbd import average_precision, cuboid_iou_matrix, nms_3d
@@ -35,7 +39,8 @@ from cog_ros.core.synthetic.indoor.generate import (
     synthesize_indoor_frame,
     write_synthetic_indoor_frame,
 )
-from cog_ros.tools.train_cog import eval_cog_command, train_cog_command
+from cog_ros.tools.eval_detection import eval_cog_command
+from cog_ros.tools.train_cog import train_cog_command
 
 SEED = 11
 TRAIN, TEST = range(6), range(6, 10)
@@ -63,16 +68,16 @@ def scenes(frames: list[SunRgbdFrame]) -> list[AnnotatedScene]:
 
 @pytest.fixture(scope='module')
 def bed_model(scenes: list[AnnotatedScene]) -> CogModel:
-    model, result = train_cog_model(
+    model, outcome = train_cog_model(
         scenes[: len(TRAIN)],
         'bed',
         params=PARAMS,
         hypothesis_params=HYP,
-        lam=1e-2,
-        max_epochs=5,
-        rng=np.random.default_rng(0),
+        training=TrainingParams(rounds=4, epochs_per_round=6),
     )
-    assert result.epochs >= 1 and result.duality_gaps[-1] < result.duality_gaps[0]
+    gaps = [p['duality_gap'] for p in outcome.log['passes']]
+    assert len(gaps) == 4 and gaps[0] == pytest.approx(1.0) and gaps[-1] < 0.5 * gaps[0]
+    assert all(g >= -1e-9 for g in gaps)
     return model
 
 
@@ -254,13 +259,18 @@ def test_trained_bed_detector_finds_held_out_beds(
     assert np.mean(top_hits) >= 0.5
 
 
-def test_detect_in_frame_runs_every_model(bed_model: CogModel, frames: list[SunRgbdFrame]) -> None:
+def test_frame_pipeline_runs_every_model(bed_model: CogModel, frames: list[SunRgbdFrame]) -> None:
     stand = CogModel(
         'Night Stand', bed_model.w, SizeTemplates('night_stand', [[0.4, 0.4, 0.6]]), PARAMS, HYP
     )
-    found = detect_in_frame(frames[-1], [bed_model, stand], max_detections=3)
+    found = detect_sunrgbd_frame(
+        frames[-1], [bed_model, stand], params=DetectionParams(max_detections=3)
+    )
     assert [b.category for b in found] == ['bed'] * 3 + ['night_stand'] * 3
-    assert detect_in_frame(frames[-1], [bed_model], max_detections=0) == []
+    alone = detect_sunrgbd_frame(frames[-1], [stand], params=DetectionParams(max_detections=3))
+    assert [(b.score, b.yaw_rad) for b in alone] == [(b.score, b.yaw_rad) for b in found[3:]]
+    none = DetectionParams(max_detections=0)
+    assert detect_sunrgbd_frame(frames[-1], [bed_model], params=none) == []
 
 
 def test_model_round_trip_and_errors(
@@ -289,7 +299,7 @@ def test_model_round_trip_and_errors(
 
     doc = json.loads(meta.read_text())
     meta.write_text(json.dumps({**doc, 'format_version': 99}))
-    with pytest.raises(DatasetError, match='format_version 1, got 99'):
+    with pytest.raises(DatasetError, match=r'format_version 2 \(or 1\), got 99'):
         load_cog_model(npz)
     meta.write_text(json.dumps({**doc, 'feature_dim': 12}))
     with pytest.raises(DatasetError, match='feature_dim 12 does not match'):
@@ -314,19 +324,24 @@ def test_train_and_eval_commands(tmp_path: Path) -> None:
         data,
         ['bed'],
         models,
+        work=tmp_path / 'work',
         max_frames=2,
         seed=0,
+        workers=1,
         progress=False,
-        max_epochs=2,
+        training=TrainingParams(rounds=2, epochs_per_round=2),
         hypothesis_params=HypothesisParams(num_yaws=4),
     )
     meta = json.loads((models / 'cog_bed.json').read_text())
-    assert meta['metadata']['training_data']['frames_read'] == 2
-    assert len(meta['metadata']['duality_gaps']) == meta['metadata']['epochs'] <= 2
+    assert meta['metadata']['frames_read'] == 2 and len(meta['metadata']['passes']) == 2
+    log = json.loads((tmp_path / 'work' / 'bed' / 'log.json').read_text())
+    assert len(log['epochs']) == 2 and log['duality_gap'] == meta['metadata']['duality_gap']
     report = eval_cog_command(data, models, max_frames=None, json_out=tmp_path / 'ap.json')
-    assert report['frames'] == 3 and set(report['categories']) == {'bed'}
+    assert report['frames'] == 3 and set(report['AP']) == set(report['categories']) == {'bed'}
     assert report['categories']['bed']['num_gt'] >= 2
-    assert 0.0 <= report['categories']['bed']['ap'] <= 1.0
+    assert 0.0 <= report['AP']['bed'] <= 100.0 and report['mAP'] == report['AP']['bed']
     assert json.loads((tmp_path / 'ap.json').read_text())['frames'] == 3
     with pytest.raises(DatasetError, match=r'no .* box'):
-        train_cog_command(data, ['toilet'], models, max_frames=1, seed=0, progress=False)
+        train_cog_command(
+            data, ['toilet'], models, max_frames=1, seed=0, workers=1, progress=False
+        )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -15,10 +16,15 @@ from cog_ros.core.datasets.sunrgbd_processed import (
     read_processed_frame,
 )
 from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
+from cog_ros.core.datasets.sunrgbd_votenet_rgbd import find_votenet_rgbd_frames
 from cog_ros.core.errors import DatasetError
 
 SUN = Path(__file__).resolve().parents[2].parent / 'shared' / 'data' / 'sunrgbd'
 PROCESSED = SUN / 'processed_votenet_mmdet3d'
+VOTENET_RGBD = SUN / 'votenet_rgbd'
+needs_votenet_rgbd = pytest.mark.skipif(
+    not VOTENET_RGBD.is_dir(), reason=f'{VOTENET_RGBD} not present'
+)
 
 
 @pytest.mark.parametrize('frame_id', ['000001', '000004'])
@@ -45,4 +51,30 @@ def test_sources_list_raw_and_processed_frames(tmp_path: Path) -> None:
     frame = sunrgbd_frame_sources(SUN)[processed[0]]()
     assert frame.depth_mm.dtype == np.uint16 and frame.objects
     with pytest.raises(DatasetError, match='no SUN RGB-D frame folder'):
+        sunrgbd_frame_sources(tmp_path)
+
+
+@needs_votenet_rgbd
+def test_sources_list_the_votenet_rgbd_frames_by_stable_names() -> None:
+    names = list(sunrgbd_frame_sources(SUN))
+    ours = [n for n in names if n.startswith('votenet_rgbd/')]
+    assert len(ours) == 27 and ours[0] == 'votenet_rgbd/000001'
+    assert ours == [f'votenet_rgbd/{i}' for i in find_votenet_rgbd_frames(VOTENET_RGBD)]
+    assert names == list(sunrgbd_frame_sources(SUN))
+    # The folder as the root keeps the names; the other kinds are still listed before it.
+    assert list(sunrgbd_frame_sources(VOTENET_RGBD)) == ours
+    assert names.index('SUNRGBD/kv1/b3dodata/img_0063') < names.index(ours[0])
+    frame = sunrgbd_frame_sources(SUN)['votenet_rgbd/000002']()
+    assert frame.name == 'votenet_rgbd/000002' and len(frame.objects) == 2
+
+
+@needs_votenet_rgbd
+def test_two_frames_with_one_name_are_refused(tmp_path: Path) -> None:
+    folder = tmp_path / 'v'
+    for relative in ('image/000001.jpg', 'depth/000001.png', 'calib/000001.txt'):
+        (folder / relative).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(VOTENET_RGBD / relative, folder / relative)
+    raw = SUN / 'SUNRGBD' / 'kv2' / 'align_kv2' / '2014-12-18_11-31-54_260595134347'
+    shutil.copytree(raw, folder / '000001')  # a raw frame folder also named v/000001
+    with pytest.raises(DatasetError, match="both named 'v/000001'"):
         sunrgbd_frame_sources(tmp_path)

@@ -1,4 +1,5 @@
-"""The cog-ros command line end to end: convert -> replay -> eval/render, and the demo bag."""
+"""The cog-ros command line end to end: convert -> replay -> eval/render, eval detection, and
+the demo bag."""
 
 from __future__ import annotations
 
@@ -10,6 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cog_ros.core.synthetic.indoor.generate import (
+    synthesize_indoor_frame,
+    write_synthetic_indoor_frame,
+)
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.tools.cli import main
 from cog_ros.tools.synth import write_stereo_demo_bag
@@ -50,6 +55,48 @@ def test_eval_of_replayed_results_equals_in_process_baseline(tmp_path: Path) -> 
     assert (tmp_path / 'png' / '000002.png').stat().st_size > 10_000
 
 
+def test_eval_detection_writes_the_report(tmp_path: Path, capsys) -> None:
+    data, out = tmp_path / 'data', tmp_path / 'detection.json'
+    for index in range(2):
+        frame = synthesize_indoor_frame(5, index, room_type='bedroom', image_scale=0.3)
+        write_synthetic_indoor_frame(data, frame)
+    # --model defaults to the packaged models/, as the cog_detector node's model_dir ''.
+    assert main(['eval', 'detection', '--data', str(data), '--json', str(out)]) == 0
+    assert 'mAP' in capsys.readouterr().out
+    report = json.loads(out.read_text())
+    assert {'mAP', 'AP', 'frames', 'seconds_per_frame', 'categories', 'per_frame'} <= set(report)
+    packaged = sorted(p.stem.removeprefix('cog_') for p in (REPO / 'models').glob('cog_*.npz'))
+    assert sorted(report['AP']) == sorted(report['categories']) == packaged
+    assert report['model'] == str((REPO / 'models').resolve())
+    scored = [ap for ap in report['AP'].values() if ap is not None]
+    assert scored and all(0.0 <= ap <= 100.0 for ap in scored)
+    assert report['mAP'] == pytest.approx(np.mean(scored))
+    assert report['frames'] == len(report['per_frame']) == 2 and report['seconds_per_frame'] > 0
+    for category, details in report['categories'].items():
+        rows = [f['categories'][category] for f in report['per_frame']]
+        assert details['num_gt'] == sum(r['num_gt'] for r in rows)
+        assert details['detections'] == sum(r['detections'] for r in rows)
+        assert (report['AP'][category] is None) == (details['num_gt'] == 0)
+        for row in rows:
+            assert len(row['best_iou']) == row['num_gt']
+            hits = [iou >= report['iou_threshold'] for iou in row['best_iou']]
+            assert row['detected'] == sum(hits)
+    assert report['categories']['bed']['num_gt'] >= 1
+
+    one = tmp_path / 'bed.json'
+    model = REPO / 'models' / 'cog_bed.npz'
+    command = ['eval', 'detection', '--data', str(data), '--model', str(model)]
+    assert main([*command, '--max-frames', '1', '--json', str(one)]) == 0
+    report = json.loads(one.read_text())
+    assert list(report['AP']) == ['bed'] and report['frames'] == 1
+    assert [f['frame'] for f in report['per_frame']] == ['kv2/synthetic/synth_5_000000']
+    missing = ['eval', 'detection', '--data', str(tmp_path / 'nowhere'), '--json', str(one)]
+    assert main(missing) == 2
+    assert 'not found' in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(['detect-eval', '--data', str(data), '--model', str(model)])
+
+
 def test_errors_are_reported_not_raised(tmp_path: Path, capsys) -> None:
     assert main(['convert', 'kitti', str(tmp_path), '-o', str(tmp_path / 'x.mcap')]) == 2
     assert 'expected a KITTI 2015 folder' in capsys.readouterr().err
@@ -70,6 +117,15 @@ def test_shipped_demo_bag_is_what_the_generator_makes(tmp_path: Path) -> None:
         if old.raw == new.raw:
             continue
         a, b = old.decode(), new.decode()
+        if old.msgtype == 'sensor_msgs/msg/CameraInfo':  # e.g. -0.0 vs 0.0 after other imports
+            for field in ('d', 'k', 'r', 'p'):
+                np.testing.assert_allclose(getattr(a, field), getattr(b, field), atol=1e-12)
+            assert (a.width, a.height, a.distortion_model) == (
+                b.width,
+                b.height,
+                b.distortion_model,
+            )
+            continue
         assert old.msgtype == 'sensor_msgs/msg/Image', old.topic
         x, y = image_to_array(a).astype(np.float64), image_to_array(b).astype(np.float64)
         if a.encoding == 'rgb8':

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 import yaml
 
-from cog_ros.core.cog.detector import detect_cuboids
-from cog_ros.core.cog.scene_features import prepare_scene
+from cog_ros.core.cog.detection import DetectionParams, detect_rgbd, detect_sunrgbd_frame
+from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
 from cog_ros.core.metrics.sunrgbd import cuboid_iou_matrix
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.nodes.cog_detector import load_models
@@ -27,11 +27,16 @@ SUN = Path(__file__).resolve().parents[2].parent / 'shared' / 'data' / 'sunrgbd'
 
 def test_replayed_detections_equal_core(tmp_path: Path) -> None:
     bag, results = tmp_path / 'sun.mcap', tmp_path / 'out.mcap'
-    convert_sunrgbd(SUN, bag, frames=['000001'], progress=False)  # a VoteNet frame with a bed
+    frame = 'processed_votenet_mmdet3d/sunrgbd_trainval/000001'  # a VoteNet frame with a bed
+    convert_sunrgbd(SUN, bag, frames=[frame], progress=False)
     params = tmp_path / 'params.yaml'
     params.write_text(
         yaml.safe_dump(
-            {'/**/cog_detector': {'ros__parameters': {'categories': ['bed'], 'max_detections': 3}}}
+            {
+                '/**/cog_detector': {
+                    'ros__parameters': {'categories': ['bed'], 'detection': {'max_detections': 3}}
+                }
+            }
         )
     )
     report = replay_bag(bag, results, ['cog_detector'], params_file=params, progress=False)
@@ -48,22 +53,27 @@ def test_replayed_detections_equal_core(tmp_path: Path) -> None:
     published = marker_array_to_cuboids(messages['/camera/cuboids'], r_frame_box=r_world_camera.T)
     assert 1 <= len(published) <= 3 and {b.category for b in published} == {'bed'}
 
-    # The same inputs through the core, decoded from the same bag messages.
+    # The same inputs through the core pipeline, decoded from the same bag messages.
     (model,) = load_models('', ('bed',))
-    scene = prepare_scene(
+    detection = DetectionParams(max_detections=3)
+    core = detect_rgbd(
         image_to_rgb(messages['/camera/color/image_raw']),
         depth_image_to_metres(messages['/camera/depth/image_raw']),
         camera_info_to_pinhole(messages['/camera/color/camera_info']),
         r_world_camera,
-        params=model.params,
-        rng=np.random.default_rng(0),
+        [model],
+        params=detection,
     )
-    core = detect_cuboids(scene, model, max_detections=3, nms_iou=0.25)
+    # ... and the evaluation's path, straight from the dataset files (cog-ros eval detection).
+    evaluated = detect_sunrgbd_frame(
+        sunrgbd_frame_sources(SUN)[frame](), [model], params=detection
+    )
     # Labels carry the score with two decimals.
-    assert [b.score for b in published] == pytest.approx([b.score for b in core], abs=0.0051)
-    for a, b in zip(published, core):
-        np.testing.assert_allclose(a.center_m, b.center_m, atol=1e-5)
-        np.testing.assert_allclose(a.size_m, b.size_m, atol=1e-5)
+    for other in (core, evaluated):
+        assert [b.score for b in published] == pytest.approx([b.score for b in other], abs=0.0051)
+        for a, b in zip(published, other, strict=True):
+            np.testing.assert_allclose(a.center_m, b.center_m, atol=1e-5)
+            np.testing.assert_allclose(a.size_m, b.size_m, atol=1e-5)
 
     # The packaged bed model (synthetic training only) finds this real bed.
     truth = [box for box in _ground_truth(results) if box.category == 'bed']

@@ -34,7 +34,12 @@ BIN = Path(sys.executable).parent
             ('algorithm.stereo.num_disparities_px', 64),  # not the default: from the file
         ),
         ('layout_node', '/camera', ('gravity.camera_pitch_deg', 12.5), ('room.orientations', 9)),
-        ('cog_detector', '/camera', ('min_score', -5.0), ('max_detections', 2)),
+        (
+            'cog_detector',
+            '/camera',
+            ('detection.min_confidence', 0.25),
+            ('detection.max_detections', 2),
+        ),
     ],
 )
 def test_console_script_process(script, namespace, override, from_yaml, tmp_path) -> None:

@@ -10,8 +10,13 @@ from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 
 from cog_ros.core.datasets.kitti import read_kitti_frame
-from cog_ros.core.datasets.sunrgbd import find_sunrgbd_frames, read_sunrgbd_frame
+from cog_ros.core.datasets.sunrgbd import (
+    find_sunrgbd_frames,
+    read_sunrgbd_frame,
+    zero_based_camera,
+)
 from cog_ros.core.datasets.sunrgbd_processed import read_processed_frame
+from cog_ros.core.datasets.sunrgbd_votenet_rgbd import read_votenet_rgbd_frame
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.tools.convert import convert_kitti, convert_sunrgbd
@@ -141,3 +146,24 @@ def test_processed_sunrgbd_frames_convert_with_their_points(tmp_path: Path) -> N
     boxes = marker_array_to_cuboids(topics['/ground_truth/cuboids'][0])
     assert sorted(b.category for b in boxes) == sorted(o.category for o in frame.objects)
     assert '/ground_truth/layout' not in topics  # the processed form has no room layout
+
+
+def test_votenet_rgbd_frames_convert_with_rescaled_xtion_intrinsics(tmp_path: Path) -> None:
+    root, bag = DATA / 'sunrgbd' / 'votenet_rgbd', tmp_path / 'v.mcap'
+    if not root.is_dir():
+        pytest.skip(f'{root} not present')
+    names = convert_sunrgbd(root, bag, frames=['000001', '002839'], progress=False)
+    assert names == ['votenet_rgbd/000001', 'votenet_rgbd/002839']
+    topics = _by_topic(bag)
+    for index, frame_id in enumerate(['000001', '002839']):
+        frame = read_votenet_rgbd_frame(root, frame_id)
+        info = camera_info_to_pinhole(topics['/camera/color/camera_info'][index])
+        np.testing.assert_allclose(info.k, zero_based_camera(frame.camera).k, atol=1e-9)
+        depth = image_to_array(topics['/camera/depth/image_raw'][index])
+        np.testing.assert_array_equal(depth[..., 0] if depth.ndim == 3 else depth, frame.depth_mm)
+    boxes = marker_array_to_cuboids(topics['/ground_truth/cuboids'][0])
+    assert sorted(b.category for b in boxes) == ['bed', 'dresser', 'night_stand']
+    # A last path component shared by two frames must be spelled out.
+    with pytest.raises(InputError, match="'000001' is ambiguous"):
+        convert_sunrgbd(DATA / 'sunrgbd', tmp_path / 'a.mcap', frames=['000001'], progress=False)
+    assert not (tmp_path / 'a.mcap').exists()

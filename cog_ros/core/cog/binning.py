@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
+from cog_ros.core.cog.fused import cell_silhouette_areas, yaw_frame_bins
 from cog_ros.core.cog.params import COG_BINS, VIEW_RBF_CENTERS, CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
 
@@ -86,40 +87,22 @@ def cog_bin_coordinate(cog_terms: np.ndarray, yaw_rad: float) -> np.ndarray:
 
 
 def yaw_bins(scene: SceneFeatures, yaw_rad: float, ids: np.ndarray | None = None) -> YawBins:
-    """Yaw-frame coordinates and bins of the scene points ``ids`` (None: all) for one yaw."""
+    """Yaw-frame coordinates and bins of the scene points ``ids`` (None: all) for one yaw
+    (one compiled pass, :func:`cog_ros.core.cog.fused.yaw_frame_bins`; the same formulas as
+    :func:`normal_bins` and :func:`cog_bin_coordinate`)."""
 
     def pick(array: np.ndarray) -> np.ndarray:
-        return array if ids is None else np.take(array, ids, axis=0)
+        return np.ascontiguousarray(array if ids is None else np.take(array, ids, axis=0))
 
-    p = pick(scene.points_m)
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    points_q = np.stack([c * p[:, 0] + s * p[:, 1], c * p[:, 1] - s * p[:, 0], p[:, 2]])
-    t = cog_bin_coordinate(pick(scene.cog_terms), yaw_rad)
-    low = np.floor(t).astype(np.int64)
-    frac = t - low
-    magnitude = pick(scene.gradient_magnitude).astype(np.float64)
-    return YawBins(
-        yaw_rad=float(yaw_rad),
-        points_q=points_q,
-        normal_bin=normal_bins(pick(scene.normal_band), pick(scene.normal_azimuth_rad), yaw_rad),
-        cog_low=low % COG_BINS,
-        cog_weight_low=magnitude * (1.0 - frac),
-        cog_weight_high=magnitude * frac,
+    q, normal_bin, low, w_low, w_high = yaw_frame_bins(
+        pick(scene.points_m).astype(np.float64, copy=False),
+        pick(scene.cog_terms),
+        pick(scene.gradient_magnitude),
+        pick(scene.normal_band),
+        pick(scene.normal_azimuth_rad),
+        float(yaw_rad),
     )
-
-
-def _project(
-    points_up: np.ndarray, camera: PinholeCamera, r: np.ndarray, near_m: float
-) -> np.ndarray:
-    optical = points_up @ r
-    z = np.maximum(optical[..., 2], near_m)
-    u = camera.fx * optical[..., 0] / z + camera.cx
-    v = camera.fy * optical[..., 1] / z + camera.cy
-    return np.stack([u, v], axis=-1)
-
-
-def _quad_area(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
-    return 0.5 * np.abs(d1[..., 0] * d2[..., 1] - d1[..., 1] * d2[..., 0])
+    return YawBins(float(yaw_rad), q, normal_bin, low, w_low, w_high)
 
 
 def grid_cell_areas(
@@ -139,44 +122,17 @@ def grid_cell_areas(
     camera-facing faces, so its area is the sum of their projected quadrilateral areas (exact
     for cells in front of the camera; corners nearer than ``near_clip_m`` are clamped).
     """
-    ni, nj, nk = shape
-    steps = [np.arange(n + 1, dtype=np.float64) for n in shape]
-    bounds = [lower_q[:, a, None] + cell_q[:, a, None] * steps[a] for a in range(3)]  # (B, n+1)
-    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
-    zero, one = np.zeros_like(c), np.ones_like(c)
-    axes = np.stack(  # (B, 3, 3) rows h, s, z
-        [np.stack([c, s, zero], -1), np.stack([-s, c, zero], -1), np.stack([zero, zero, one], -1)],
-        axis=1,
-    )
-    nodes = (
-        bounds[0][:, :, None, None, None] * axes[:, None, None, None, 0]
-        + bounds[1][:, None, :, None, None] * axes[:, None, None, None, 1]
-        + bounds[2][:, None, None, :, None] * axes[:, None, None, None, 2]
-    )
-    px = _project(nodes, camera, r_upright_optical, params.near_clip_m)  # (B, I+1, J+1, K+1, 2)
-    # Faces normal to each yaw-frame axis, indexed by the node at their lowest corner.
-    face_i = _quad_area(
-        px[:, :, 1:, 1:] - px[:, :, :-1, :-1], px[:, :, :-1, 1:] - px[:, :, 1:, :-1]
-    )
-    face_j = _quad_area(
-        px[:, 1:, :, 1:] - px[:, :-1, :, :-1], px[:, :-1, :, 1:] - px[:, 1:, :, :-1]
-    )
-    face_k = _quad_area(
-        px[:, 1:, 1:, :] - px[:, :-1, :-1, :], px[:, :-1, 1:, :] - px[:, 1:, :-1, :]
-    )
-    # The camera centre (upright origin) in yaw-frame coordinates is 0 for every yaw.
-    area = np.zeros((len(lower_q), ni, nj, nk))
-    for axis, face in enumerate((face_i, face_j, face_k)):
-        b = bounds[axis]
-        near_low = b[:, :-1] > 0  # camera below the cell's lower face plane: that face shows
-        near_high = b[:, 1:] < 0
-        low = np.take(face, np.arange(shape[axis]), axis=axis + 1)
-        high = np.take(face, np.arange(1, shape[axis] + 1), axis=axis + 1)
-        view = [None, None, None]
-        view[axis] = slice(None)
-        index = (slice(None), *view)
-        area += np.where(near_low[index], low, 0.0) + np.where(near_high[index], high, 0.0)
-    return area
+    r = np.ascontiguousarray(r_upright_optical, np.float64)
+    lower_q = np.asarray(lower_q, np.float64)
+    cell_q = np.asarray(cell_q, np.float64)
+    yaw_rad = np.asarray(yaw_rad, np.float64)
+    out = np.empty((len(lower_q), *shape))
+    for b in range(len(lower_q)):
+        out[b] = cell_silhouette_areas(
+            lower_q[b], cell_q[b], *shape, float(yaw_rad[b]), r,
+            camera.fx, camera.fy, camera.cx, camera.cy, float(params.near_clip_m),
+        )  # fmt: skip
+    return out
 
 
 def view_to_camera(centers_m: np.ndarray, yaw_rad: np.ndarray, *, sigma: float) -> np.ndarray:

@@ -18,8 +18,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from cog_ros.core.cog.binning import YawBins, grid_cell_areas, yaw_axes, yaw_bins
-from cog_ros.core.cog.descriptor import assemble_cell_features, finish_descriptors
-from cog_ros.core.cog.params import CELL_CHANNELS, COG_BINS, NORMAL_BINS, CogParams
+from cog_ros.core.cog.descriptor import finish_descriptors
+from cog_ros.core.cog.fused import accumulate_cells, finish_cells
+from cog_ros.core.cog.params import CELL_CHANNELS, CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.errors import InputError, check_shape
 from cog_ros.core.scene3d import Cuboid
@@ -34,12 +35,14 @@ class CellVolume:
         cell_m: (3,) cell size along heading, side, z.
         origin_q: (3,) yaw-frame coordinates of the lower corner of cell (0, 0, 0).
         cells: (X, Y, Z, 35) float32 cell blocks (layout: :mod:`cog_ros.core.cog.params`).
+        counts: (X, Y, Z) float64 points binned in each cell (not weighted by subsampling).
     """
 
     yaw_rad: float
     cell_m: np.ndarray
     origin_q: np.ndarray
     cells: np.ndarray
+    counts: np.ndarray
 
     @property
     def shape(self) -> tuple[int, int, int]:
@@ -109,28 +112,16 @@ def accumulate_cell_volume(
     else:
         origin = np.asarray(origin_q, dtype=np.float64).reshape(-1)
         check_shape('origin_q', origin, (3,))
-    index = [np.floor((q[a] - origin[a]) / cell[a]) for a in range(3)]
     if shape is None:
-        shape = tuple(int(i.max()) + 1 if len(i) else 1 for i in index)
+        upper = np.floor((q.max(axis=1) - origin) / cell) if q.shape[1] else np.zeros(3)
+        shape = tuple(int(u) + 1 for u in upper)
     if len(shape) != 3 or min(shape) < 1:
         raise InputError(f'shape: expected 3 positive cell counts, got {shape}')
     nx, ny, nz = (int(s) for s in shape)
-    inside = np.ones(q.shape[1], bool)
-    for i, s in zip(index, (nx, ny, nz)):
-        inside &= (i >= 0) & (i < s)
-    cell_id = ((index[0] * ny + index[1]) * nz + index[2])[inside].astype(np.int64)
-    total = nx * ny * nz
-    counts = np.bincount(cell_id, minlength=total).astype(np.float64)
-    normals = np.bincount(
-        cell_id * NORMAL_BINS + bins.normal_bin[inside], minlength=total * NORMAL_BINS
-    ).astype(np.float64)
-    low = bins.cog_low[inside]
-    cog = np.bincount(cell_id * COG_BINS + low, bins.cog_weight_low[inside], total * COG_BINS)
-    cog += np.bincount(
-        cell_id * COG_BINS + (low + 1) % COG_BINS,
-        bins.cog_weight_high[inside],
-        total * COG_BINS,
-    )
+    counts, normals, cog = accumulate_cells(
+        q, bins.normal_bin, bins.cog_low, bins.cog_weight_low, bins.cog_weight_high, origin, cell,
+        nx, ny, nz,
+    )  # fmt: skip
     area = grid_cell_areas(
         origin[None],
         cell[None],
@@ -140,17 +131,18 @@ def accumulate_cell_volume(
         scene.r_upright_optical,
         params=params,
     )[0]
-    cells = assemble_cell_features(
-        counts.reshape(nx, ny, nz),
-        normals.reshape(nx, ny, nz, NORMAL_BINS),
-        cog.reshape(nx, ny, nz, COG_BINS),
+    cells = finish_cells(
+        counts,
+        normals,
+        cog,
         area,
-        point_weight=scene.point_weight,
-        params=params,
+        float(scene.point_weight),
+        float(params.min_cell_area_px),
+        float(params.cog_eps),
     )
-    for array in (cell, origin, cells):
+    for array in (cell, origin, cells, counts):
         array.setflags(write=False)
-    return CellVolume(float(yaw_rad), cell, origin, cells)
+    return CellVolume(float(yaw_rad), cell, origin, cells, counts)
 
 
 def window_features(

@@ -24,8 +24,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cog_ros.core.cog.binning import YawBins, view_to_camera, yaw_axes, yaw_bins
+from cog_ros.core.cog.binning import YawBins, view_to_camera, yaw_bins
 from cog_ros.core.cog.cell_volume import CellVolume, accumulate_cell_volume, window_features
+from cog_ros.core.cog.fused import slab_extent
 from cog_ros.core.cog.params import CELL_CHANNELS, CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.config import param
@@ -190,28 +191,29 @@ def _window_point_counts(columns: np.ndarray, n: int) -> np.ndarray:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class YawPoints:
-    """What the windows of one yaw share across all size templates (computed once per yaw).
+    """What the windows of one yaw share across all size templates and categories (computed
+    once per yaw and frame).
 
     Attributes:
         yaw_rad: the yaw.
-        bins: ``yaw_bins(scene, yaw_rad)`` of all points, for the cell volumes.
-        rows_q: (3, N) yaw-frame coordinates ``(points_m @ yaw_axes(yaw_rad).T).T``, used to
-            place the windows and count their points. Equal to ``bins.points_q`` up to a few
-            ulps only (different rounding), and kept separately so that both stay bit-exact.
+        bins: ``yaw_bins(scene, yaw_rad)`` of all points: yaw-frame coordinates and bins.
     """
 
     yaw_rad: float
     bins: YawBins
-    rows_q: np.ndarray
+
+    @property
+    def num_points(self) -> int:
+        return self.bins.points_q.shape[1]
 
 
 def yaw_points(scene: SceneFeatures, yaw_rad: float) -> YawPoints:
     """The per-yaw point data shared by every :func:`window_grid` of ``yaw_rad``."""
     if not math.isfinite(yaw_rad):
         raise InputError(f'yaw_rad: expected a finite angle, got {yaw_rad}')
-    rows = np.ascontiguousarray((scene.points_m @ yaw_axes(yaw_rad).T).T)
-    rows.setflags(write=False)
-    return YawPoints(float(yaw_rad), yaw_bins(scene, float(yaw_rad)), rows)
+    bins = yaw_bins(scene, float(yaw_rad))
+    bins.points_q.setflags(write=False)
+    return YawPoints(float(yaw_rad), bins)
 
 
 def window_grid(
@@ -234,19 +236,19 @@ def window_grid(
     check_shape('size_m', size, (3,))
     if points is None:
         points = yaw_points(scene, yaw_rad)
-    elif points.yaw_rad != float(yaw_rad) or points.rows_q.shape[1] != scene.num_points:
+    elif points.yaw_rad != float(yaw_rad) or points.num_points != scene.num_points:
         raise InputError(
             f'points: expected the points of this {scene.num_points}-point scene at yaw '
-            f'{yaw_rad}, got {points.rows_q.shape[1]} points at yaw {points.yaw_rad}'
+            f'{yaw_rad}, got {points.num_points} points at yaw {points.yaw_rad}'
         )
     cell = size / n
-    qx, qy, qz = points.rows_q
-    slab = (qz >= floor_z_m) & (qz < floor_z_m + size[2])
-    x, y = qx[slab], qy[slab]
+    lo_x, lo_y, hi_x, hi_y, count = slab_extent(
+        points.bins.points_q, float(floor_z_m), float(floor_z_m + size[2])
+    )
     pad = hypothesis_params.pad_cells
-    if len(x):
-        lower = np.floor(np.array([x.min(), y.min()]) / cell[:2]) - pad
-        upper = np.floor(np.array([x.max(), y.max()]) / cell[:2]) + 1 + pad
+    if count:
+        lower = np.floor(np.array([lo_x, lo_y]) / cell[:2]) - pad
+        upper = np.floor(np.array([hi_x, hi_y]) / cell[:2]) + 1 + pad
     else:
         lower, upper = np.zeros(2), np.zeros(2)
     extent = np.maximum(upper - lower, n).astype(np.int64)
@@ -255,12 +257,8 @@ def window_grid(
     volume = accumulate_cell_volume(
         scene, yaw_rad, cell, params=params, origin_q=origin, shape=shape, bins=points.bins
     )
-    i = np.floor((x - origin[0]) / cell[0]).astype(np.int64)
-    j = np.floor((y - origin[1]) / cell[1]).astype(np.int64)
-    inside = (i >= 0) & (i < extent[0]) & (j >= 0) & (j < extent[1])
-    column_id = i[inside] * shape[1] + j[inside]
-    columns = np.bincount(column_id, minlength=shape[0] * shape[1]).astype(np.float64)
-    counts = _window_point_counts(columns.reshape(shape[:2]), n) * scene.point_weight
+    columns = volume.counts.sum(axis=2)
+    counts = _window_point_counts(columns, n) * scene.point_weight
     keep = np.argwhere(counts >= max(hypothesis_params.min_window_points, 1e-9))
     starts = np.column_stack([keep, np.zeros(len(keep), np.int64)]).astype(np.int64)
     centers = volume.window_centers(starts, n)

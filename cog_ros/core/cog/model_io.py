@@ -2,8 +2,10 @@
 
 The ``.npz`` holds plain numeric arrays only (``w`` (D,), ``template_sizes_m`` (K, 3)), read with
 ``allow_pickle=False``. The ``.json`` holds ``format_version``, ``category``, ``feature_dim``,
-``cog_params``, ``hypothesis_params`` and the model's free-form ``metadata`` (training data,
-date, duality gaps, metrics).
+``cog_params``, ``hypothesis_params``, ``calibration`` (slope, offset, source: the score ->
+confidence map, :mod:`cog_ros.core.cog.calibration`; format 2, absent in format 1 files, which
+get the default map) and the model's free-form ``metadata`` (training data, date, duality gaps,
+metrics).
 """
 
 from __future__ import annotations
@@ -15,13 +17,15 @@ from typing import Any
 
 import numpy as np
 
+from cog_ros.core.cog.calibration import ScoreCalibration
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.config import from_mapping, to_flat
 from cog_ros.core.errors import ConfigError, DatasetError, InputError
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+_READABLE_VERSIONS = (1, 2)  # 1: no calibration (the default one applies)
 FORMAT_NAME = 'cog_ros COG cuboid detector'
 
 
@@ -44,6 +48,11 @@ def save_cog_model(path: Path, model: CogModel) -> tuple[Path, Path]:
         'num_templates': len(model.templates.sizes_m),
         'cog_params': to_flat(model.params),
         'hypothesis_params': to_flat(model.hypothesis_params),
+        'calibration': {
+            'slope': model.calibration.slope,
+            'offset': model.calibration.offset,
+            'source': model.calibration.source,
+        },
         'metadata': model.metadata,
     }
     try:
@@ -80,9 +89,9 @@ def load_cog_model(path: Path) -> CogModel:
     if not isinstance(doc, dict):
         raise DatasetError(f'{json_path}: expected a JSON object, got {type(doc).__name__}')
     version = doc.get('format_version')
-    if version != FORMAT_VERSION:
+    if version not in _READABLE_VERSIONS:
         raise DatasetError(
-            f'{json_path}: expected format_version {FORMAT_VERSION}, got {version!r}'
+            f'{json_path}: expected format_version {FORMAT_VERSION} (or 1), got {version!r}'
         )
     category = _field(doc, 'category', str, json_path)
     feature_dim = _field(doc, 'feature_dim', int, json_path)
@@ -115,6 +124,16 @@ def load_cog_model(path: Path) -> CogModel:
     if not isinstance(metadata, dict):
         raise DatasetError(f'{json_path}: expected an object "metadata", got {metadata!r}')
     try:
-        return CogModel(category, w, SizeTemplates(category, sizes), params, hyp, metadata)
-    except InputError as exc:
+        calibration = ScoreCalibration()
+        if 'calibration' in doc:
+            fit = _field(doc, 'calibration', dict, json_path)
+            calibration = ScoreCalibration(
+                float(fit.get('slope', np.nan)),
+                float(fit.get('offset', np.nan)),
+                str(fit.get('source', '')),
+            )
+        return CogModel(
+            category, w, SizeTemplates(category, sizes), params, hyp, metadata, calibration
+        )
+    except (InputError, TypeError, ValueError) as exc:
         raise DatasetError(f'{npz_path}: {exc}') from exc

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.config import DiagnosticsParams, SyncParams, param
 from cog_ros.core.errors import InputError
 from cog_ros.core.gravity import GravityParams
@@ -21,13 +22,7 @@ class CogDetectorNodeParams:
         ('bed', 'chair', 'bookshelf', 'dresser', 'night_stand'),
         'categories to detect, one model file each',
     )
-    max_detections: int = param(5, 'at most this many boxes per category and frame', (1, 1000))
-    nms_iou: float = param(
-        0.25, 'boxes of one category overlapping more than this are merged', (0, 1)
-    )
-    min_score: float = param(
-        -1e9, 'drop boxes scoring below this (S-SVM scores are not probabilities)', (-1e12, 1e12)
-    )
+    detection: DetectionParams = DetectionParams()
 
     def __post_init__(self) -> None:
         if not self.categories:

@@ -49,7 +49,10 @@ class CogParams:
     normal_neighbors: int = param(15, 'k of the knn plane fit (thesis: 15)', (3, 200))
     normal_window_px: int = param(5, 'odd window side of the organized plane fit', (3, 31))
     max_points: int = param(
-        250_000, 'valid points are subsampled (rng) to at most this many', (100, 100_000_000)
+        60_000,
+        'valid points are subsampled (rng) to at most this many: the per-frame cost is linear '
+        'in it (60k: about 4x faster than 250k, AP within noise on held-out synthetic beds)',
+        (100, 100_000_000),
     )
     cog_eps: float = param(
         1e-2, 'eps of phi / sqrt(|phi|^2 + eps); gradients in intensity/255 units', (1e-12, 1e6)

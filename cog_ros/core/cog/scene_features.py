@@ -213,6 +213,16 @@ def sunrgbd_upright_rotation(r_tilt: np.ndarray) -> np.ndarray:
     return r_world_camera_from_r_tilt(r_tilt)
 
 
+def toolbox_depth_m(
+    depth_m: np.ndarray, *, max_depth_m: float = TOOLBOX_MAX_DEPTH_M
+) -> np.ndarray:
+    """Float64 depth with NaN for invalid (NaN, inf, <= 0) and the rest clamped to
+    ``max_depth_m``, as the SUN RGB-D toolbox reads depth (``read3dPoints``)."""
+    depth = np.asarray(depth_m, np.float64)
+    valid = np.isfinite(depth) & (depth > 0)
+    return np.where(valid, np.minimum(depth, max_depth_m), np.nan)
+
+
 def prepare_sunrgbd_scene(
     frame: SunRgbdFrame,
     *,
@@ -220,13 +230,12 @@ def prepare_sunrgbd_scene(
     rng: np.random.Generator | None = None,
     max_depth_m: float = TOOLBOX_MAX_DEPTH_M,
 ) -> SceneFeatures:
-    """:func:`prepare_scene` for a SUN RGB-D frame: toolbox points (1-based K, depth clamped to
-    ``max_depth_m``) in the toolbox upright frame, so the frame's annotated cuboids apply."""
-    depth = frame.depth_mm.astype(np.float64) / 1000.0
-    depth = np.where(frame.depth_mm > 0, np.minimum(depth, max_depth_m), np.nan)
+    """:func:`prepare_scene` for a SUN RGB-D frame: toolbox points (0-based camera, depth clamped
+    to ``max_depth_m``) in the toolbox upright frame, so the frame's annotated cuboids apply."""
+    depth = np.where(frame.depth_mm > 0, frame.depth_mm / 1000.0, np.nan)
     return prepare_scene(
         frame.rgb,
-        depth,
+        toolbox_depth_m(depth, max_depth_m=max_depth_m),
         zero_based_camera(frame.camera),
         sunrgbd_upright_rotation(frame.r_tilt),
         params=params,

@@ -164,6 +164,35 @@ def depth_mm_to_upright_points(
     return UprightPoints(points_m=points, pixel_index=index.astype(np.int64))
 
 
+def read_rgbd_images(rgb_path: Path, depth_path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """A colour image and its registered SUN RGB-D depth PNG.
+
+    Returns:
+        (H, W, 3) uint8 RGB and (H, W) uint16 depth in millimetres (0 = missing), decoded from
+        the bit-rotated PNG (:func:`decode_sunrgbd_depth`).
+
+    Raises:
+        DatasetError: a file is missing or undecodable, the depth is not single-channel uint16,
+            or the two sizes differ.
+    """
+    for path in (rgb_path, depth_path):
+        if not Path(path).is_file():
+            raise DatasetError(f'{path}: file not found')
+    bgr = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise DatasetError(f'{rgb_path}: cannot decode as an image')
+    raw = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.dtype != np.uint16 or raw.ndim != 2:
+        found = 'undecodable' if raw is None else f'{raw.dtype.name} {raw.shape}'
+        raise DatasetError(f'{depth_path}: expected a single-channel uint16 PNG, got {found}')
+    if raw.shape != bgr.shape[:2]:
+        raise DatasetError(
+            f'{depth_path}: depth size {raw.shape[::-1]} differs from image size '
+            f'{bgr.shape[1::-1]} of {rgb_path}'
+        )
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), decode_sunrgbd_depth(raw)
+
+
 def _is_frame_folder(path: Path) -> bool:
     return (
         (path / 'image').is_dir()
@@ -308,20 +337,9 @@ def read_sunrgbd_frame(folder: Path, *, depth: str = 'raw') -> SunRgbdFrame:
     k = _read_numbers(k_path, 'a 3x3 intrinsic matrix K')
     if k.size != 9:
         raise DatasetError(f'{k_path}: expected 9 numbers (3x3 K), got {k.size}')
-    bgr = cv2.imread(str(rgb_path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise DatasetError(f'{rgb_path}: cannot decode as an image')
-    raw = cv2.imread(str(depth_path), cv2.IMREAD_UNCHANGED)
-    if raw is None or raw.dtype != np.uint16 or raw.ndim != 2:
-        found = 'undecodable' if raw is None else f'{raw.dtype.name} {raw.shape}'
-        raise DatasetError(f'{depth_path}: expected a single-channel uint16 PNG, got {found}')
-    if raw.shape != bgr.shape[:2]:
-        raise DatasetError(
-            f'{depth_path}: depth size {raw.shape[::-1]} differs from image size '
-            f'{bgr.shape[1::-1]} of {rgb_path}'
-        )
+    rgb, depth_mm = read_rgbd_images(rgb_path, depth_path)
     try:
-        camera = PinholeCamera.from_intrinsics(k.reshape(3, 3), raw.shape[1], raw.shape[0])
+        camera = PinholeCamera.from_intrinsics(k.reshape(3, 3), rgb.shape[1], rgb.shape[0])
     except InputError as exc:
         raise DatasetError(f'{k_path}: {exc}') from exc
     boxes_path = folder / 'annotation3Dfinal' / 'index.json'
@@ -334,8 +352,8 @@ def read_sunrgbd_frame(folder: Path, *, depth: str = 'raw') -> SunRgbdFrame:
     return SunRgbdFrame(
         name=name,
         sensor=sensor,
-        rgb=cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB),
-        depth_mm=decode_sunrgbd_depth(raw),
+        rgb=rgb,
+        depth_mm=depth_mm,
         camera=camera,
         r_tilt=r_tilt,
         scene=scene_path.read_text().strip() if scene_path.is_file() else '',
@@ -434,6 +452,18 @@ def write_sunrgbd_frame(
         }
         doc = _annotation_doc(frame.name, [room], extrinsics_name, image_name)
         _write_text(folder / 'annotation3Dlayout' / 'index.json', json.dumps(doc, indent=4))
+
+
+def resized_camera(camera: PinholeCamera, width_px: int, height_px: int) -> PinholeCamera:
+    """The camera of the image resized (stretched) to ``width_px`` x ``height_px``.
+
+    Pixel areas scale, so with SUN RGB-D's 1-based pixel centres ``c' = (c - 0.5) s + 0.5``
+    and ``f' = f s`` per axis (``s`` = new size / old size), as ``cv2.resize`` maps pixels;
+    plain ``c s`` would be off by ``(s - 1) / 2`` pixels.
+    """
+    sx, sy = width_px / camera.width_px, height_px / camera.height_px
+    scale = np.array([[sx, 0.0, 0.5 - 0.5 * sx], [0.0, sy, 0.5 - 0.5 * sy], [0.0, 0.0, 1.0]])
+    return PinholeCamera.from_intrinsics(scale @ camera.k, width_px, height_px)
 
 
 def zero_based_camera(camera: PinholeCamera) -> PinholeCamera:

@@ -22,6 +22,7 @@ box in its clockwise-angle convention.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -98,7 +99,13 @@ def _read_points(path: Path) -> np.ndarray:
     return instance.astype(np.float32, copy=False)
 
 
-def _read_calib(path: Path) -> tuple[np.ndarray, np.ndarray]:
+def read_votenet_calib(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """``calib/NNNNNN.txt``: (3, 3) Rtilt and (3, 3) K (1-based pixel grid), both stored as 9
+    column-major values on one line each.
+
+    Raises:
+        DatasetError: missing file, not 2 lines of 9 numbers, or line 1 not a rotation.
+    """
     if not path.is_file():
         raise DatasetError(f'{path}: file not found')
     lines = [line for line in path.read_text().splitlines() if line.strip()]
@@ -117,6 +124,38 @@ def _read_calib(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return r_tilt, k
 
 
+def cuboid_from_votenet(
+    category: str,
+    center_m: np.ndarray | Sequence[float],
+    half_size_m: np.ndarray | Sequence[float],
+    heading_rad: float,
+) -> Cuboid:
+    """A box in VoteNet's convention as a :class:`Cuboid` (the raw reader's convention).
+
+    VoteNet (``sunrgbd_utils.my_compute_box_3d``): corners = ``rotz(-heading) @ (±l, ±w, ±h) +
+    centre`` with ``half_size_m = (l, w, h)``, i.e. half size l along the direction at angle
+    ``-heading`` and w perpendicular to it. For a toolbox box ``l, w, h = sy, sx, sz`` and
+    ``heading = -atan2(oy, ox)``. The same box as a ``Cuboid``: heading axis at ``pi/2 - heading``
+    (the annotation polygon's first edge) with size ``2 (w, l, h)``, as the raw reader gives it.
+
+    Raises:
+        InputError: not 3 half sizes, a non-finite value or a non-positive size.
+    """
+    half = np.asarray(half_size_m, dtype=np.float64).reshape(-1)
+    if half.size != 3:
+        raise InputError(f'half_size_m: expected 3 values (l, w, h), got {half.size}')
+    half_l, half_w, half_h = half
+    if not math.isfinite(heading_rad):
+        raise InputError(f'heading_rad: expected a finite angle, got {heading_rad}')
+    yaw = math.pi / 2 - float(heading_rad)
+    return Cuboid(
+        category=category,
+        center_m=center_m,
+        size_m=2 * np.array([half_w, half_l, half_h]),
+        yaw_rad=math.atan2(math.sin(yaw), math.cos(yaw)),
+    )
+
+
 def _parse_label_line(line: str, path: Path, number: int) -> Cuboid:
     tokens = line.split()
     if len(tokens) != _LABEL_FIELDS:
@@ -128,17 +167,11 @@ def _parse_label_line(line: str, path: Path, number: int) -> Cuboid:
         values = np.array([float(t) for t in tokens[1:]])
     except ValueError as exc:
         raise DatasetError(f'{path}:{number}: expected numbers after the class ({exc})') from exc
-    center, half, (ox, oy) = values[4:7], values[7:10], values[10:12]
+    center, (sx, sy, sz), (ox, oy) = values[4:7], values[7:10], values[10:12]
     if math.hypot(ox, oy) == 0:
         raise DatasetError(f'{path}:{number}: orientation vector (ox, oy) is zero')
-    yaw = math.atan2(oy, ox) + math.pi / 2
     try:
-        return Cuboid(
-            category=tokens[0],
-            center_m=center,
-            size_m=2 * half,
-            yaw_rad=math.atan2(math.sin(yaw), math.cos(yaw)),
-        )
+        return cuboid_from_votenet(tokens[0], center, (sy, sx, sz), -math.atan2(oy, ox))
     except InputError as exc:
         raise DatasetError(f'{path}:{number}: {exc}') from exc
 
@@ -172,7 +205,7 @@ def read_processed_frame(
     if bgr is None:
         raise DatasetError(f'{image_path}: cannot decode as an image')
     calib_path = base / 'calib' / f'{frame_id}.txt'
-    r_tilt, k = _read_calib(calib_path)
+    r_tilt, k = read_votenet_calib(calib_path)
     try:
         camera = PinholeCamera.from_intrinsics(k, bgr.shape[1], bgr.shape[0])
     except InputError as exc:

@@ -22,6 +22,7 @@ _PAIRS_PER_BATCH = 1 << 16
 _CORNER_SIGNS = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
 
 __all__ = [
+    'box_array_iou_matrix',
     'cuboid_iou_3d',
     'cuboid_iou_matrix',
     'cuboid_overlap_volume',
@@ -51,6 +52,10 @@ class _BoxArrays:
         center = np.array([b.center_m for b in boxes], dtype=np.float64).reshape(n, 3)
         size = np.array([b.size_m for b in boxes], dtype=np.float64).reshape(n, 3)
         yaw = np.array([b.yaw_rad for b in boxes], dtype=np.float64)
+        return cls.from_arrays(center, size, yaw)
+
+    @classmethod
+    def from_arrays(cls, center: np.ndarray, size: np.ndarray, yaw: np.ndarray) -> _BoxArrays:
         cos, sin = np.cos(yaw), np.sin(yaw)
         heading = np.stack([cos, sin], axis=1)
         side = np.stack([-sin, cos], axis=1)
@@ -104,6 +109,36 @@ def cuboid_iou_matrix(boxes_a: Sequence[Cuboid], boxes_b: Sequence[Cuboid]) -> n
     overlap = cuboid_overlap_volume_matrix(boxes_a, boxes_b)
     vol_a, vol_b = cuboid_volumes(boxes_a), cuboid_volumes(boxes_b)
     return _iou_from_overlap(overlap, vol_a[:, None], vol_b[None, :])
+
+
+def box_array_iou_matrix(
+    centers_a_m: np.ndarray,
+    sizes_a_m: np.ndarray,
+    yaws_a_rad: np.ndarray,
+    centers_b_m: np.ndarray,
+    sizes_b_m: np.ndarray,
+    yaws_b_rad: np.ndarray,
+) -> np.ndarray:
+    """(Na, Nb) 3D IoU of boxes given as arrays: (N, 3) centres, (N, 3) sizes, (N,) yaws
+    (same conventions as :class:`Cuboid`, no per-box objects; for many sliding windows)."""
+    sides = []
+    for name, center, size, yaw in (
+        ('a', centers_a_m, sizes_a_m, yaws_a_rad),
+        ('b', centers_b_m, sizes_b_m, yaws_b_rad),
+    ):
+        center = np.asarray(center, np.float64)
+        n = len(center)
+        size = np.broadcast_to(np.asarray(size, np.float64), (n, 3))
+        yaw = np.broadcast_to(np.asarray(yaw, np.float64), (n,))
+        if center.shape != (n, 3) or not np.all(size > 0):
+            raise InputError(
+                f'boxes {name}: expected (N, 3) centres and positive sizes, got {center.shape}'
+            )
+        sides.append(_BoxArrays.from_arrays(center, size, yaw))
+    a, b = sides
+    ia, ib = np.meshgrid(np.arange(len(a.volume)), np.arange(len(b.volume)), indexing='ij')
+    overlap = _pair_overlaps(a, ia.ravel(), b, ib.ravel()).reshape(ia.shape)
+    return _iou_from_overlap(overlap, a.volume[:, None], b.volume[None, :])
 
 
 def cuboid_overlap_volume(a: Cuboid, b: Cuboid) -> float:

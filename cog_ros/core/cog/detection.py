@@ -1,0 +1,240 @@
+"""Detection with first-stage COG models: the one pipeline of ``cog_detector`` and evaluation.
+
+:func:`detect_rgbd` is what the node runs on every RGB-D frame and what ``cog-ros eval
+detection`` runs on every dataset frame (:func:`detect_sunrgbd_frame` only converts the frame
+the way ``cog-ros convert sunrgbd`` does): depth clamped as the SUN RGB-D toolbox does, the
+floor estimated from the points (never from annotations), every model scored on every
+floor-standing window, per-category NMS, the box count and score threshold of
+:class:`DetectionParams`.
+
+Models that share feature and window parameters are run yaw-major: the per-point yaw work
+(:func:`cog_ros.core.cog.hypotheses.yaw_points`) is done once per yaw for all of them.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from cog_ros.core.camera import PinholeCamera
+from cog_ros.core.cog.detector import CogModel
+from cog_ros.core.cog.hypotheses import scene_floor_z, window_grid, yaw_points
+from cog_ros.core.cog.scene_features import (
+    SceneFeatures,
+    prepare_scene,
+    sunrgbd_upright_rotation,
+    toolbox_depth_m,
+)
+from cog_ros.core.config import param
+from cog_ros.core.datasets.sunrgbd import TOOLBOX_MAX_DEPTH_M, SunRgbdFrame, zero_based_camera
+from cog_ros.core.errors import InputError
+from cog_ros.core.metrics.sunrgbd import cuboid_iou_matrix
+from cog_ros.core.scene3d import Cuboid
+
+
+@dataclass(frozen=True, slots=True)
+class DetectionParams:
+    """What is kept of the scored windows (shared by the node and the evaluation)."""
+
+    max_detections: int = param(5, 'at most this many boxes per category and frame', (0, 1000))
+    nms_iou: float = param(
+        0.25, 'boxes of one category overlapping more than this are merged', (0, 1)
+    )
+    min_confidence: float = param(
+        0.5,
+        "drop boxes less confident than this (each model's calibrated score -> confidence map)",
+        (0, 1),
+    )
+    pre_nms: int = param(500, 'best windows per category entering the NMS', (1, 100000))
+    max_depth_m: float = param(
+        TOOLBOX_MAX_DEPTH_M, 'depth beyond this is clamped to it (SUN RGB-D toolbox)', (0.1, 100)
+    )
+
+
+def greedy_nms(boxes: Sequence[Cuboid], *, iou_threshold: float, limit: int) -> list[int]:
+    """The first ``limit`` indices :func:`nms_3d` keeps for ``boxes`` sorted by descending
+    score, computing only the IoUs of kept boxes (cheap when ``limit`` << len(boxes))."""
+    alive = np.ones(len(boxes), bool)
+    kept: list[int] = []
+    while len(kept) < limit:
+        rest = np.flatnonzero(alive)
+        if not len(rest):
+            break
+        best = int(rest[0])
+        kept.append(best)
+        alive[best] = False
+        others = rest[1:]
+        if len(others):
+            iou = cuboid_iou_matrix([boxes[best]], [boxes[i] for i in others])[0]
+            alive[others[iou > iou_threshold]] = False
+    return kept
+
+
+class _Best:
+    """The ``limit`` best windows of one model seen so far, as arrays (no box objects)."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self.scores = np.zeros(0)
+        self.centers = np.zeros((0, 3))
+        self.sizes = np.zeros((0, 3))
+        self.yaws = np.zeros(0)
+
+    def offer(self, scores: np.ndarray, centers: np.ndarray, size: np.ndarray, yaw: float) -> None:
+        if len(scores) > self.limit:
+            top = np.argpartition(-scores, self.limit - 1)[: self.limit]
+            scores, centers = scores[top], centers[top]
+        self.scores = np.concatenate([self.scores, scores])
+        self.centers = np.concatenate([self.centers, centers])
+        self.sizes = np.concatenate([self.sizes, np.broadcast_to(size, (len(scores), 3))])
+        self.yaws = np.concatenate([self.yaws, np.full(len(scores), yaw)])
+        if len(self.scores) > 4 * self.limit:
+            self._trim()
+
+    def _trim(self) -> None:
+        order = np.argsort(-self.scores, kind='stable')[: self.limit]
+        self.scores, self.centers = self.scores[order], self.centers[order]
+        self.sizes, self.yaws = self.sizes[order], self.yaws[order]
+
+    def boxes(self, category: str) -> list[Cuboid]:
+        self._trim()
+        return [
+            Cuboid(category, c, s, y, float(v))
+            for c, s, y, v in zip(self.centers, self.sizes, self.yaws, self.scores)
+        ]
+
+
+def detect_models(
+    scene: SceneFeatures,
+    models: Sequence[CogModel],
+    *,
+    floor_z_m: float | None = None,
+    max_detections: int = 20,
+    nms_iou: float = 0.25,
+    score_threshold: float | Sequence[float] = -math.inf,
+    pre_nms: int = 500,
+) -> list[Cuboid]:
+    """Detections of every model (model order, highest score first within a model;
+    ``Cuboid.score = w · φ``; windows scoring at most ``score_threshold``, one for all models or
+    one per model, are dropped).
+    ``floor_z_m`` None: a low quantile of the point heights. The models must share ``params``
+    and ``hypothesis_params`` (the scene was prepared with them).
+    """
+    if max_detections < 0 or pre_nms < 1:
+        raise InputError(
+            f'expected max_detections >= 0, pre_nms >= 1, got {max_detections}, {pre_nms}'
+        )
+    if not models or max_detections == 0:
+        return []
+    first = models[0]
+    for model in models[1:]:
+        if (model.params, model.hypothesis_params) != (first.params, first.hypothesis_params):
+            raise InputError(
+                f'models: {model.category!r} was trained with other feature or window '
+                f'parameters than {first.category!r}; run them separately'
+            )
+    params, hyp = first.params, first.hypothesis_params
+    if floor_z_m is None:
+        floor_z_m = scene_floor_z(scene, quantile=hyp.floor_quantile)
+    thresholds = np.broadcast_to(np.asarray(score_threshold, np.float64), (len(models),))
+    best = [_Best(pre_nms) for _ in models]
+    for yaw in hyp.yaws_rad():
+        points = yaw_points(scene, float(yaw))
+        for model, keep, threshold in zip(models, best, thresholds):
+            for k, size in enumerate(model.templates.sizes_m):
+                grid = window_grid(
+                    scene,
+                    float(yaw),
+                    size,
+                    floor_z_m,
+                    template=k,
+                    params=params,
+                    hypothesis_params=hyp,
+                    points=points,
+                )
+                if not len(grid):
+                    continue
+                s = grid.scores(model.w, params=params)
+                above = s > threshold
+                keep.offer(s[above], grid.centers_m[above], grid.size_m, grid.yaw_rad)
+    out: list[Cuboid] = []
+    for model, keep in zip(models, best):
+        boxes = keep.boxes(model.category)
+        out += [boxes[i] for i in greedy_nms(boxes, iou_threshold=nms_iou, limit=max_detections)]
+    return out
+
+
+def detect_cuboids(scene: SceneFeatures, model: CogModel, **kwargs) -> list[Cuboid]:
+    """:func:`detect_models` with one model."""
+    return detect_models(scene, [model], **kwargs)
+
+
+def detect_rgbd(
+    rgb: np.ndarray,
+    depth_m: np.ndarray,
+    camera: PinholeCamera,
+    r_upright_optical: np.ndarray,
+    models: Sequence[CogModel],
+    *,
+    params: DetectionParams = DetectionParams(),
+    confidence: bool = True,
+) -> list[Cuboid]:
+    """The detector pipeline on one registered RGB-D frame (module docstring); box scores are
+    confidences in [0, 1] (``confidence`` False: raw S-SVM scores, for calibrating).
+
+    ``depth_m``: metres, NaN / <= 0 invalid; ``camera``: 0-based; ``r_upright_optical``:
+    optical -> gravity-aligned upright frame. Deterministic (fixed subsampling seed).
+    """
+    depth = toolbox_depth_m(depth_m, max_depth_m=params.max_depth_m)
+    groups: dict[tuple, list[CogModel]] = {}
+    for model in models:
+        groups.setdefault((model.params, model.hypothesis_params), []).append(model)
+    found: dict[str, list[Cuboid]] = {}
+    for (feature_params, _), members in groups.items():
+        scene = prepare_scene(
+            rgb,
+            depth,
+            camera,
+            r_upright_optical,
+            params=feature_params,
+            rng=np.random.default_rng(0),
+        )
+        if scene.num_points == 0:
+            continue
+        boxes = detect_models(
+            scene,
+            members,
+            max_detections=params.max_detections,
+            nms_iou=params.nms_iou,
+            score_threshold=[m.calibration.score_at(params.min_confidence) for m in members],
+            pre_nms=params.pre_nms,
+        )
+        calibration = {m.category: m.calibration for m in members}
+        for b in boxes:
+            if confidence:
+                b = replace(b, score=float(calibration[b.category].confidence(b.score)))
+            found.setdefault(b.category, []).append(b)
+    return [b for m in models for b in found.pop(m.category, [])]
+
+
+def detect_sunrgbd_frame(
+    frame: SunRgbdFrame,
+    models: Sequence[CogModel],
+    *,
+    params: DetectionParams = DetectionParams(),
+    confidence: bool = True,
+) -> list[Cuboid]:
+    """:func:`detect_rgbd` on a SUN RGB-D frame, converted as ``cog-ros convert`` does
+    (millimetre depth, 0-based camera, camera rotation from Rtilt)."""
+    return detect_rgbd(
+        frame.rgb,
+        np.where(frame.depth_mm > 0, frame.depth_mm / 1000.0, np.nan),
+        zero_based_camera(frame.camera),
+        sunrgbd_upright_rotation(frame.r_tilt),
+        models,
+        params=params,
+        confidence=confidence,
+    )

@@ -1,0 +1,198 @@
+"""Loss-augmented inference of one frame's training examples over every sliding window.
+
+The label space of an example is the ground truth, every floor-standing window of the
+category's (yaw, size) grids, and the *empty* output (no detection, φ = 0):
+
+* positive example (one per ground-truth instance ``B_i`` of the category in the frame, as in
+  thesis Eq. 3.1): Δ(B_i, window) is Eq. 3.2 and Δ(B_i, empty) = 1, so the ground truth must
+  score at least 1;
+* negative example (a frame without the category): the truth is the empty output, every
+  window has Δ = 1, so every window must score at most −1.
+
+With both kinds the bias and the scale of ``w · φ`` are identified across frames (plain Eq. 3.1
+compares windows of one image only, where the bias cancels), so 0 is a meaningful score
+threshold. Windows that overlap another instance of the category more than this one (IoU) are
+left out of this example's label set, so a correct detection of a neighbour is never a violated
+constraint (instead of removing the neighbour's points, as the thesis does).
+
+One frame's grids are built once and shared by all its examples; the IoU of windows against
+instances is one (near windows × instances) array per grid (no per-window objects). For each
+example the result is the exact hinge ``H_i(w)`` (for the duality gap) and the ``top_k`` most
+violating windows — the best of each grid, then the best ``top_k`` of those — as constraint
+vectors ``ψ = φ_true − φ(window)`` for a cutting-plane working set.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from cog_ros.core.cog.descriptor import cuboid_features
+from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, WindowGrid, window_grids
+from cog_ros.core.cog.params import CogParams
+from cog_ros.core.cog.scene_features import SceneFeatures
+from cog_ros.core.errors import InputError
+from cog_ros.core.geometry.cuboid_overlap import box_array_iou_matrix
+from cog_ros.core.scene3d import Cuboid
+
+EMPTY_KEY = -1
+_GRID_KEY = 1 << 40
+_ROW_KEY = 1 << 20
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class MinedExample:
+    """Loss-augmented inference of one example under ``w``.
+
+    Attributes:
+        phi_true: (D,) float32 features of the truth (zeros for a negative example).
+        positive: whether the truth is a box (else the empty output).
+        hinge: exact ``H_i(w) = max_y Δ(y_i, y) − w · (φ_true − φ(y))`` over the whole label
+            space (>= 0: the truth itself is in it).
+        psi: (m, D) float32 ``φ_true − φ(window)`` of the most violating windows, worst first.
+        losses: (m,) Δ of those windows.
+        keys: (m,) int64 identities of those windows (grid, start cell), stable across rounds.
+    """
+
+    phi_true: np.ndarray
+    positive: bool
+    hinge: float
+    psi: np.ndarray
+    losses: np.ndarray
+    keys: np.ndarray
+
+
+def window_losses(
+    grid: WindowGrid, truths: Sequence[Cuboid], floor_z_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(M, k) Δ of every window against each of k truths, and (M, k) whether the window
+    belongs to truth j's label set (module docstring)."""
+    m, k = len(grid), len(truths)
+    loss = np.ones((m, k))
+    allowed = np.ones((m, k), bool)
+    if m == 0 or k == 0:
+        return loss, allowed
+    centers = np.array([t.center_m for t in truths])
+    sizes = np.array([t.size_m for t in truths])
+    yaws = np.array([t.yaw_rad for t in truths])
+    reach = (math.hypot(*grid.size_m[:2]) + np.hypot(sizes[:, 0], sizes[:, 1])) / 2
+    gap = np.hypot(
+        grid.centers_m[:, None, 0] - centers[None, :, 0],
+        grid.centers_m[:, None, 1] - centers[None, :, 1],
+    )
+    z_ok = (floor_z_m < centers[:, 2] + sizes[:, 2] / 2) & (
+        floor_z_m + grid.size_m[2] > centers[:, 2] - sizes[:, 2] / 2
+    )
+    near = np.flatnonzero(np.any((gap < reach) & z_ok, axis=1))
+    if len(near) == 0:
+        return loss, allowed
+    iou = box_array_iou_matrix(
+        grid.centers_m[near], grid.size_m, grid.yaw_rad, centers, sizes, yaws
+    )
+    loss[near] = 1.0 - iou * (1.0 + np.cos(grid.yaw_rad - yaws)) / 2.0
+    if k > 1:
+        for j in range(k):
+            others = np.delete(iou, j, axis=1).max(axis=1)
+            allowed[near, j] = others <= iou[:, j]
+    return loss, allowed
+
+
+class _TopK:
+    """The ``k`` largest (value, loss, key, features) seen, features extracted lazily."""
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+        self.items: list[tuple[float, float, int, np.ndarray]] = []
+
+    def threshold(self) -> float:
+        return -math.inf if len(self.items) < self.k else self.items[-1][0]
+
+    def offer(self, value: float, loss: float, key: int, features) -> None:
+        if value <= self.threshold():
+            return
+        self.items.append((value, loss, key, features()))
+        self.items.sort(key=lambda item: -item[0])
+        del self.items[self.k :]
+
+
+def mine_frame(
+    scene: SceneFeatures,
+    floor_z_m: float,
+    truths: Sequence[Cuboid],
+    templates: SizeTemplates,
+    w: np.ndarray,
+    *,
+    params: CogParams = CogParams(),
+    hypothesis_params: HypothesisParams = HypothesisParams(),
+    top_k: int = 4,
+) -> list[MinedExample]:
+    """Loss-augmented inference of the examples of one frame (module docstring).
+
+    ``truths``: the frame's boxes of the category (one positive example each), or none (one
+    negative example). Returns the examples in the order of ``truths``.
+    """
+    if top_k < 1:
+        raise InputError(f'top_k: expected >= 1, got {top_k}')
+    w = np.asarray(w, np.float64)
+    if w.shape != (params.descriptor_dim,):
+        raise InputError(f'w: expected shape ({params.descriptor_dim},), got {w.shape}')
+    truths = list(truths)
+    positive = bool(truths)
+    if positive:
+        phis = cuboid_features(scene, truths, params=params)
+    else:
+        phis = np.zeros((1, params.descriptor_dim), np.float32)
+    count = len(phis)
+    best_window = np.full(count, -math.inf)  # max over windows of Δ + w·φ
+    tops = [_TopK(top_k) for _ in range(count)]
+    grids = window_grids(
+        scene, templates, floor_z_m, params=params, hypothesis_params=hypothesis_params
+    )
+    for g, grid in enumerate(grids):
+        if not len(grid):
+            continue
+        scores = grid.scores(w, params=params)
+        if positive:
+            loss, allowed = window_losses(grid, truths, floor_z_m)
+        else:
+            loss, allowed = np.ones((len(grid), 1)), np.ones((len(grid), 1), bool)
+        value = np.where(allowed, scores[:, None] + loss, -np.inf)
+        best = np.argmax(value, axis=0)
+        for j in range(count):
+            b = int(best[j])
+            v = float(value[b, j])
+            if not math.isfinite(v):
+                continue
+            best_window[j] = max(best_window[j], v)
+            start = grid.starts[b]
+            key = g * _GRID_KEY + int(start[0]) * _ROW_KEY + int(start[1])
+            tops[j].offer(
+                v,
+                float(loss[b, j]),
+                key,
+                lambda grid=grid, b=b: grid.features(np.array([b]), params=params)[0],
+            )
+    out = []
+    for j in range(count):
+        true_score = float(phis[j].astype(np.float64) @ w)
+        candidates = [0.0, best_window[j] - true_score]
+        if positive:
+            candidates.append(1.0 - true_score)  # the empty output
+        items = tops[j].items
+        psi = np.array([phis[j] - f for _, _, _, f in items], np.float32).reshape(
+            len(items), params.descriptor_dim
+        )
+        out.append(
+            MinedExample(
+                phi_true=phis[j],
+                positive=positive,
+                hinge=max(candidates),
+                psi=psi,
+                losses=np.array([it[1] for it in items]),
+                keys=np.array([it[2] for it in items], np.int64),
+            )
+        )
+    return out

@@ -1,0 +1,256 @@
+"""Training one category's first-stage detector at dataset scale: mining rounds + working sets.
+
+Each round is one exact pass over the frames (:func:`cog_ros.core.cog.mining.mine_frame` under
+the current ``w``: every example's exact hinge, so the round reports the true duality gap of
+``w``, and its most violating windows join the on-disk working sets), followed — unless the gap
+is small enough or it was the last round — by BCFW epochs over the working sets
+(:class:`cog_ros.core.cog.working_set.WorkingSetSsvm`). The model returned is the ``w`` of the
+last pass, whose gap is reported.
+
+Memory holds one frame's grids at a time plus the solver's small tables; frames come from a
+loader (typically a scene-feature cache on disk). The state is checkpointed every
+``checkpoint_every_frames`` frames and after every epoch, so ``resume=True`` continues a run
+killed anywhere; a finished run resumed returns its model without recomputing.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates
+from cog_ros.core.cog.mining import EMPTY_KEY, mine_frame
+from cog_ros.core.cog.params import CogParams
+from cog_ros.core.cog.scene_features import SceneFeatures
+from cog_ros.core.cog.working_set import WorkingSetSsvm
+from cog_ros.core.config import param, to_flat
+from cog_ros.core.errors import DatasetError, InputError
+from cog_ros.core.scene3d import Cuboid
+
+TRAINING_LOG_VERSION = 1
+
+
+@dataclass(frozen=True, slots=True)
+class TrainingParams:
+    """Tunables of the scalable S-SVM training."""
+
+    lam: float = param(1e-2, 'S-SVM regulariser lambda = 1 / C', (1e-9, 1e6))
+    rounds: int = param(4, 'mining passes over the frames (the last one only measures)', (1, 1000))
+    epochs_per_round: int = param(8, 'BCFW epochs over the working sets per round', (1, 10000))
+    steps_per_visit: int = param(3, 'BCFW steps on one working set per visit', (1, 100))
+    top_k: int = param(8, 'most violating windows added per example and pass', (1, 1000))
+    max_constraints: int = param(24, 'working-set size per example', (2, 10000))
+    gap_tolerance: float = param(1e-3, 'stop when the exact duality gap falls below', (0, 1e9))
+    checkpoint_every_frames: int = param(50, 'checkpoint period of a mining pass', (1, 10**9))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TrainingFrame:
+    """One training frame: its name, its boxes of the category (none: a negative frame) and a
+    loader of its prepared features and floor height."""
+
+    name: str
+    truths: tuple[Cuboid, ...]
+    load: Callable[[], tuple[SceneFeatures, float]]
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class TrainingOutcome:
+    """Result of :func:`train_category`: weights and the JSON-serialisable training log."""
+
+    w: np.ndarray
+    log: dict[str, Any]
+    converged: bool
+
+
+def _example_starts(frames: Sequence[TrainingFrame]) -> np.ndarray:
+    sizes = [max(len(f.truths), 1) for f in frames]
+    return np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+
+
+def _fingerprint(
+    frames: Sequence[TrainingFrame],
+    category: str,
+    templates: SizeTemplates,
+    params: CogParams,
+    hypothesis_params: HypothesisParams,
+    training: TrainingParams,
+) -> dict[str, Any]:
+    return {
+        'category': category,
+        'frames': [f.name for f in frames],
+        'positives': [len(f.truths) for f in frames],
+        'templates_m': np.round(templates.sizes_m, 6).tolist(),
+        'cog_params': to_flat(params),
+        'hypothesis_params': to_flat(hypothesis_params),
+        'lam': training.lam,
+        'max_constraints': training.max_constraints,
+    }
+
+
+def _start(
+    directory: Path,
+    fingerprint: dict[str, Any],
+    n: int,
+    dim: int,
+    training: TrainingParams,
+    resume: bool,
+) -> WorkingSetSsvm:
+    if resume and (directory / 'solver.npz').exists():
+        solver = WorkingSetSsvm.open(directory)
+        if solver.info.get('fingerprint') != fingerprint:
+            raise InputError(
+                f'{directory}: the checkpoint there was made for other frames, category or '
+                'parameters; use another work folder or start without --resume'
+            )
+        return solver
+    solver = WorkingSetSsvm.create(
+        directory,
+        num_examples=n,
+        dim=dim,
+        lam=training.lam,
+        max_constraints=training.max_constraints,
+    )
+    solver.info = {
+        'format_version': TRAINING_LOG_VERSION,
+        'fingerprint': fingerprint,
+        'round': 0,
+        'phase': 'mine',
+        'next_frame': 0,
+        'epoch': 0,
+        'hinges': [0.0] * n,
+        'passes': [],
+        'epochs': [],
+        'seconds': 0.0,
+    }
+    return solver
+
+
+def train_category(
+    frames: Sequence[TrainingFrame],
+    category: str,
+    templates: SizeTemplates,
+    directory: Path,
+    *,
+    params: CogParams = CogParams(),
+    hypothesis_params: HypothesisParams = HypothesisParams(),
+    training: TrainingParams = TrainingParams(),
+    seed: int = 0,
+    resume: bool = False,
+    on_frame: Callable[[int, int, float], None] | None = None,
+    on_pass: Callable[[dict[str, Any]], None] | None = None,
+    on_epoch: Callable[[dict[str, Any]], None] | None = None,
+) -> TrainingOutcome:
+    """Train ``category`` on ``frames`` with its state in ``directory`` (module docstring).
+
+    Callbacks: ``on_frame(round, frame_index, seconds)`` after each frame of a pass,
+    ``on_pass(entry)`` / ``on_epoch(entry)`` with the log entry of each pass / epoch.
+    """
+    if not frames:
+        raise InputError('frames: expected at least one training frame, got none')
+    if not any(f.truths for f in frames):
+        raise InputError(f'frames: expected at least one frame with a {category!r} box')
+    directory = Path(directory)
+    starts = _example_starts(frames)
+    n = int(starts[-1])
+    fingerprint = _fingerprint(frames, category, templates, params, hypothesis_params, training)
+    solver = _start(directory, fingerprint, n, params.descriptor_dim, training, resume)
+    info = solver.info
+    clock = time.perf_counter()
+
+    def checkpoint() -> None:
+        nonlocal clock
+        now = time.perf_counter()
+        info['seconds'] = info['seconds'] + now - clock
+        clock = now
+        solver.save()
+
+    while info['phase'] != 'done':
+        r = info['round']
+        if info['phase'] == 'mine':
+            hinges = np.array(info['hinges'])
+            pass_start = time.perf_counter()
+            for f in range(info['next_frame'], len(frames)):
+                t0 = time.perf_counter()
+                frame = frames[f]
+                try:
+                    scene, floor_z = frame.load()
+                except DatasetError as exc:
+                    raise DatasetError(f'{frame.name}: {exc}') from exc
+                mined = mine_frame(
+                    scene,
+                    floor_z,
+                    frame.truths,
+                    templates,
+                    solver.w,
+                    params=params,
+                    hypothesis_params=hypothesis_params,
+                    top_k=training.top_k,
+                )
+                for j, example in enumerate(mined):
+                    i = int(starts[f]) + j
+                    hinges[i] = example.hinge
+                    if example.positive and r == 0:
+                        solver.add(i, example.phi_true[None], np.ones(1), np.array([EMPTY_KEY]))
+                    solver.add(i, example.psi, example.losses, example.keys)
+                if on_frame is not None:
+                    on_frame(r, f, time.perf_counter() - t0)
+                if (f + 1) % training.checkpoint_every_frames == 0 or f + 1 == len(frames):
+                    info['hinges'] = hinges.tolist()
+                    info['next_frame'] = f + 1
+                    checkpoint()
+            primal, dual = solver.primal(hinges), solver.dual()
+            entry = {
+                'round': r,
+                'primal': primal,
+                'dual': dual,
+                'duality_gap': primal - dual,
+                'constraints': int(solver.count.sum()),
+                'seconds': time.perf_counter() - pass_start,
+            }
+            info['passes'].append(entry)
+            if on_pass is not None:
+                on_pass(entry)
+            last = r + 1 >= training.rounds
+            info['phase'] = 'done' if last or primal - dual <= training.gap_tolerance else 'solve'
+            info['epoch'] = 0
+            checkpoint()
+        else:
+            for e in range(info['epoch'], training.epochs_per_round):
+                t0 = time.perf_counter()
+                block_gap = solver.solve_epoch(
+                    np.random.default_rng([seed, r, e]), steps_per_visit=training.steps_per_visit
+                )
+                entry = {
+                    'round': r,
+                    'epoch': e,
+                    'working_set_gap': block_gap,
+                    'dual': solver.dual(),
+                    'seconds': time.perf_counter() - t0,
+                }
+                info['epochs'].append(entry)
+                info['epoch'] = e + 1
+                if on_epoch is not None:
+                    on_epoch(entry)
+                checkpoint()
+            solver.recompute()
+            info.update(round=r + 1, phase='mine', next_frame=0, epoch=0)
+            checkpoint()
+    final = info['passes'][-1]
+    log = {
+        'format_version': TRAINING_LOG_VERSION,
+        'category': category,
+        'frames': len(frames),
+        'positive_frames': int(sum(bool(f.truths) for f in frames)),
+        'examples': n,
+        'passes': info['passes'],
+        'epochs': info['epochs'],
+        'duality_gap': final['duality_gap'],
+        'train_seconds': info['seconds'],
+    }
+    return TrainingOutcome(solver.w.copy(), log, final['duality_gap'] <= training.gap_tolerance)

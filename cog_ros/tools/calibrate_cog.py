@@ -1,0 +1,81 @@
+"""``cog-ros calibrate cog``: fit each model's score -> confidence map on held-out frames.
+
+Runs exactly the node's pipeline (``cog-ros eval detection``'s runner) with every box the NMS
+keeps (``min_confidence`` 0, the node's box count), labels each box true / false positive with
+the SUN RGB-D matching at IoU 0.25, fits the logistic map of
+:mod:`cog_ros.core.cog.calibration` per category and writes the models back (format 2 JSON,
+``calibration`` plus a ``calibration_fit`` entry in the metadata). Use frames that were not used
+for training (another synthesis seed).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from cog_ros.core.cog.calibration import fit_platt
+from cog_ros.core.cog.model_io import model_paths, save_cog_model
+from cog_ros.core.errors import DatasetError
+from cog_ros.core.metrics.sunrgbd import average_precision
+from cog_ros.tools.eval_detection import (
+    frame_loaders,
+    load_models,
+    node_detection_params,
+    packaged_model_dir,
+    run_detection,
+)
+
+
+def calibrate_cog_command(
+    data: Path,
+    model: Path | None = None,
+    *,
+    out: Path | None = None,
+    max_frames: int | None = None,
+    progress: bool = False,
+    iou_threshold: float = 0.25,
+) -> dict[str, dict[str, Any]]:
+    """Calibrate the models (a file or folder; None = packaged) on the frames under ``data``;
+    write them to ``out`` (None: in place). Returns the fit per category."""
+    source = packaged_model_dir() if model is None else Path(model)
+    models = load_models(source)
+    detection = replace(node_detection_params(), min_confidence=0.0)
+    loaders = frame_loaders(data, max_frames)
+    detections, truth, _ = run_detection(
+        loaders, models, detection=detection, progress=progress, confidence=False
+    )
+    fits = {}
+    for m in models:
+        result = average_precision(
+            detections, truth, category=m.category, iou_threshold=iou_threshold
+        )
+        true, false = int(result.is_tp.sum()), int((~result.is_tp).sum())
+        if not true or not false:
+            raise DatasetError(
+                f'{data}: {m.category}: {true} true and {false} false detections in '
+                f'{len(loaders)} frames; calibration needs both'
+            )
+        where = f'{Path(data).resolve()} ({len(loaders)} frames)'
+        calibration = fit_platt(result.scores, result.is_tp, source=f'Platt fit on {where}')
+        fit = {
+            'slope': calibration.slope,
+            'offset': calibration.offset,
+            'data': str(Path(data).resolve()),
+            'frames': len(loaders),
+            'true_positives': true,
+            'false_positives': false,
+            'iou_threshold': iou_threshold,
+            'score_at_confidence_0.5': calibration.score_at(0.5),
+            'fitted_utc': datetime.now(UTC).isoformat(timespec='seconds'),
+        }
+        calibrated = replace(
+            m, calibration=calibration, metadata={**m.metadata, 'calibration_fit': fit}
+        )
+        target = Path(out) / f'cog_{m.category}' if out is not None else None
+        if target is None:
+            target = model_paths(source / f'cog_{m.category}' if source.is_dir() else source)[0]
+        save_cog_model(target, calibrated)
+        fits[m.category] = fit
+    return fits

@@ -1,0 +1,229 @@
+"""``cog-ros eval detection``: 3D detection AP of COG models on SUN RGB-D frames.
+
+Runs the models on every frame ``sunrgbd_frame_sources`` finds under ``data`` and scores them
+at 3D IoU 0.25 with the SUN RGB-D toolbox rules (:mod:`cog_ros.core.metrics.sunrgbd`). Frames
+without boxes count as frames without objects: every detection there is a false positive.
+
+The JSON report::
+
+    {"mAP": 12.3,                    # percent; mean over the models' categories with GT
+     "AP": {"bed": 32.7, ...},       # percent per model category; null without GT boxes
+     "frames": 6, "seconds_per_frame": 5.6, "iou_threshold": 0.25, "data": ..., "model": ...,
+     "categories": {"bed": {"num_gt": 4, "detections": 120, "true_positives": 4}, ...},
+     "per_frame": [{"frame": "votenet_rgbd/000001", "seconds": 5.1,
+                    "categories": {"bed": {"num_gt": 1, "detections": 20, "detected": 1,
+                                           "best_iou": [0.61]}, ...}}, ...]}
+
+``detected`` counts the frame's GT boxes of the category that some detection of it overlaps
+with IoU >= the threshold; ``best_iou`` is each GT box's highest IoU with those detections.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from cog_ros.core.cog.detection import DetectionParams, detect_sunrgbd_frame
+from cog_ros.core.cog.detector import CogModel
+from cog_ros.core.cog.model_io import load_cog_model
+from cog_ros.core.cog.node_params import CogDetectorNodeParams
+from cog_ros.core.config import load_ros_yaml, to_flat
+from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
+from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
+from cog_ros.core.errors import DatasetError, InputError
+from cog_ros.core.metrics.sunrgbd import average_precision, cuboid_iou_matrix, normalize_category
+from cog_ros.core.scene3d import Cuboid
+from cog_ros.nodes.package_files import find_config_file, find_package_dir
+
+
+def packaged_model_dir() -> Path:
+    """The packaged ``models/`` folder, found as the ``cog_detector`` node finds it
+    (``model_dir: ''``): the work tree's, else ``share/cog_ros/models``.
+
+    Raises:
+        DatasetError: neither exists.
+    """
+    folder = find_package_dir('models')
+    if folder is None:
+        raise DatasetError('no packaged models/ folder (work tree or share/cog_ros); use --model')
+    return folder
+
+
+def node_detection_params() -> DetectionParams:
+    """The ``detection.*`` parameters ``cog_detector`` starts with (its packaged
+    ``config/cog_detector.yaml``), so the evaluation keeps exactly the boxes the node publishes."""
+    path = find_config_file('cog_detector.yaml')
+    if path is None:
+        return DetectionParams()
+    return load_ros_yaml(path, 'cog_detector', CogDetectorNodeParams).detection
+
+
+def load_models(path: Path) -> list[CogModel]:
+    """One model file (``.npz``/``.json``/stem) or every ``*.npz`` model in a folder.
+
+    Raises:
+        DatasetError: no model file, a malformed one, or two models of one category.
+    """
+    path = Path(path)
+    if path.is_dir():
+        files = sorted(path.glob('*.npz'))
+        if not files:
+            raise DatasetError(f'{path}: no *.npz model file in this folder')
+        models = [load_cog_model(f) for f in files]
+    else:
+        models = [load_cog_model(path)]
+    categories = [normalize_category(m.category) for m in models]
+    repeated = sorted({c for c in categories if categories.count(c) > 1})
+    if repeated:
+        raise DatasetError(f'{path}: more than one model for {", ".join(repeated)}')
+    return models
+
+
+def frame_loaders(
+    data: Path, max_frames: int | None
+) -> list[tuple[str, Callable[[], SunRgbdFrame]]]:
+    if max_frames is not None and max_frames < 1:
+        raise InputError(f'--max-frames: expected >= 1, got {max_frames}')
+    sources = sunrgbd_frame_sources(Path(data))
+    names = sorted(sources)[:max_frames]
+    return [(name, sources[name]) for name in names]
+
+
+def run_detection(
+    loaders: list[tuple[str, Callable[[], SunRgbdFrame]]],
+    models: list[CogModel],
+    *,
+    detection: DetectionParams,
+    progress: bool,
+    confidence: bool = True,
+) -> tuple[dict[str, list[Cuboid]], dict[str, list[Cuboid]], dict[str, float]]:
+    """The node's pipeline on every frame: detections, ground truth and seconds per frame
+    (read + detect), keyed by frame name; ``confidence`` False keeps raw S-SVM scores."""
+    detections: dict[str, list[Cuboid]] = {}
+    truth: dict[str, list[Cuboid]] = {}
+    seconds: dict[str, float] = {}
+    for name, load in tqdm(loaders, desc='detect', unit='frame', disable=not progress):
+        start = time.perf_counter()
+        frame = load()
+        detections[name] = detect_sunrgbd_frame(
+            frame, models, params=detection, confidence=confidence
+        )
+        truth[name] = list(frame.objects)
+        seconds[name] = time.perf_counter() - start
+    return detections, truth, seconds
+
+
+def _percent(ap: float) -> float | None:
+    return None if math.isnan(ap) else 100.0 * ap
+
+
+def _frame_row(
+    detections: list[Cuboid], truth: list[Cuboid], categories: list[str], iou_threshold: float
+) -> dict[str, Any]:
+    """Per category: GT count, detection count, GT boxes found at the threshold, best IoUs."""
+    row: dict[str, Any] = {}
+    for category in categories:
+        dets = [d for d in detections if normalize_category(d.category) == category]
+        gts = [g for g in truth if normalize_category(g.category) == category]
+        best = cuboid_iou_matrix(dets, gts).max(axis=0) if dets and gts else np.zeros(len(gts))
+        row[category] = {
+            'num_gt': len(gts),
+            'detections': len(dets),
+            'detected': int(np.sum(best >= iou_threshold)),
+            'best_iou': [round(float(v), 4) for v in best],
+        }
+    return row
+
+
+def eval_cog_command(
+    data: Path,
+    model: Path | None = None,
+    *,
+    max_frames: int | None = None,
+    json_out: Path | None = None,
+    progress: bool = False,
+    iou_threshold: float = 0.25,
+    detection: DetectionParams | None = None,
+) -> dict[str, Any]:
+    """AP (percent, IoU ``iou_threshold``, toolbox rules) of the models on the frames under
+    ``data`` (sorted by name, the first ``max_frames``); the report of the module docstring.
+
+    Args:
+        data: folder of SUN RGB-D frames in any form ``sunrgbd_frame_sources`` reads.
+        model: a model file or a folder of them; None = the packaged ``models/``.
+        max_frames: evaluate only the first N frames (by name).
+        json_out: write the report there as JSON.
+        progress: show a progress bar.
+        iou_threshold: 3D IoU a detection needs to match a GT box.
+        detection: what the pipeline keeps; None = the node's defaults
+            (:func:`node_detection_params`).
+    """
+    detection = node_detection_params() if detection is None else detection
+    model = packaged_model_dir() if model is None else Path(model)
+    models = load_models(model)
+    categories = [normalize_category(m.category) for m in models]
+    loaders = frame_loaders(data, max_frames)
+    detections, truth, seconds_per_frame = run_detection(
+        loaders, models, detection=detection, progress=progress
+    )
+    per_frame = [
+        {
+            'frame': name,
+            'seconds': round(seconds_per_frame[name], 3),
+            'categories': _frame_row(detections[name], truth[name], categories, iou_threshold),
+        }
+        for name in detections
+    ]
+    seconds = sum(seconds_per_frame.values())
+    aps: dict[str, float | None] = {}
+    details: dict[str, dict[str, int]] = {}
+    for category in categories:
+        result = average_precision(
+            detections, truth, category=category, iou_threshold=iou_threshold
+        )
+        aps[category] = _percent(result.ap)
+        details[category] = {
+            'num_gt': result.num_gt,
+            'detections': len(result.scores),
+            'true_positives': int(result.is_tp.sum()),
+        }
+    scored = [ap for ap in aps.values() if ap is not None]
+    report = {
+        'mAP': float(np.mean(scored)) if scored else None,
+        'AP': aps,
+        'frames': len(loaders),
+        'seconds_per_frame': seconds / max(len(loaders), 1),
+        'iou_threshold': iou_threshold,
+        'data': str(Path(data).resolve()),
+        'model': str(model.resolve()),
+        'categories': details,
+        'detection_params': to_flat(detection),
+        'per_frame': per_frame,
+    }
+    if json_out is not None:
+        json_out = Path(json_out)
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(report, indent=2, allow_nan=False) + '\n')
+    return report
+
+
+def format_detection_table(report: dict[str, Any]) -> str:
+    """The report as a text table: AP (percent), #GT and TP per category, then the mAP."""
+    lines = [f'{"category":14s} {"AP@" + str(report["iou_threshold"]):>8s} {"#GT":>5s} {"TP":>4s}']
+    for category, ap in report['AP'].items():
+        row = report['categories'][category]
+        text = '-' if ap is None else f'{ap:.1f}'
+        lines.append(f'{category:14s} {text:>8s} {row["num_gt"]:5d} {row["true_positives"]:4d}')
+    m_ap = report['mAP']
+    lines.append(
+        f'mAP {"-" if m_ap is None else f"{m_ap:.1f}"} over {report["frames"]} frames, '
+        f'{report["seconds_per_frame"]:.1f} s per frame'
+    )
+    return '\n'.join(lines)
