@@ -27,14 +27,16 @@ lint: $(STAMP)
 test: lint
 	@$(PYTHON) -m pytest
 
-# Regenerate the small procedural demo bag shipped in bags/ (deterministic).
+# Regenerate the small procedural demo bags shipped in bags/ (deterministic).
 bags: $(STAMP)
 	@$(VENV)/bin/cog-ros synth stereo-demo -o bags/demo_stereo.mcap
+	@$(VENV)/bin/cog-ros synth indoor-demo -o bags/demo_indoor.mcap
 
 # Timings (medians, ratios vs the default configuration in the same process); not part of test.
 bench: $(STAMP)
 	@$(PYTHON) benchmarks/bench_scene_flow.py
 	@$(PYTHON) benchmarks/bench_markers.py
+	@$(PYTHON) benchmarks/bench_detection.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache

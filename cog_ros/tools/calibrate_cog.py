@@ -55,15 +55,15 @@ def calibrate_cog_command(
         if not true or not false:
             raise DatasetError(
                 f'{data}: {m.category}: {true} true and {false} false detections in '
-                f'{len(loaders)} frames; calibration needs both'
+                f'{len(detections)} annotated frames; calibration needs both'
             )
-        where = f'{Path(data).resolve()} ({len(loaders)} frames)'
+        where = f'{Path(data).resolve()} ({len(detections)} frames)'
         calibration = fit_platt(result.scores, result.is_tp, source=f'Platt fit on {where}')
         fit = {
             'slope': calibration.slope,
             'offset': calibration.offset,
             'data': str(Path(data).resolve()),
-            'frames': len(loaders),
+            'frames': len(detections),
             'true_positives': true,
             'false_positives': false,
             'iou_threshold': iou_threshold,

@@ -49,9 +49,26 @@ def _parser() -> argparse.ArgumentParser:
     detection.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
     detection.add_argument('--json', type=Path, required=True, help='write the report here')
 
-    render = sub.add_parser('render', help='PNG pictures of results with error maps')
-    _add_eval_inputs(render)
-    render.add_argument('-o', '--out', type=Path, required=True, help='output folder')
+    render = sub.add_parser('render', help='PNG pictures of results next to ground truth')
+    pictures = render.add_subparsers(dest='task', required=True)
+    render_flow = pictures.add_parser('sceneflow', help='disparity/flow colours and error maps')
+    _add_eval_inputs(render_flow)
+    render_flow.add_argument('-o', '--out', type=Path, required=True, help='output folder')
+    render_boxes = pictures.add_parser(
+        'detection', help='3D boxes in the image and from above, PR curves per category'
+    )
+    boxes_source = render_boxes.add_mutually_exclusive_group(required=True)
+    boxes_source.add_argument(
+        '--data', type=Path, help='SUN RGB-D frames (any form): run the detector in process'
+    )
+    boxes_source.add_argument(
+        '--results', type=Path, help='results bag of `cog-ros replay --nodes cog_detector`'
+    )
+    render_boxes.add_argument(
+        '--model', type=Path, help='with --data: a model .npz or a folder (packaged models/)'
+    )
+    render_boxes.add_argument('--max-frames', type=int, help='with --data: the first N frames')
+    render_boxes.add_argument('-o', '--out', type=Path, required=True, help='output folder')
 
     synth = sub.add_parser('synth', help='procedural data with exact ground truth')
     kinds = synth.add_subparsers(dest='kind', required=True)
@@ -59,6 +76,11 @@ def _parser() -> argparse.ArgumentParser:
     stereo.add_argument('-o', '--out', type=Path, required=True, help='output .mcap')
     stereo.add_argument('--frames', type=int, default=3)
     stereo.add_argument('--seed', type=int, default=20181205)
+    indoor_demo = kinds.add_parser('indoor-demo', help='the synthetic indoor RGB-D bag of bags/')
+    indoor_demo.add_argument('-o', '--out', type=Path, required=True, help='output .mcap')
+    indoor_demo.add_argument('--frames', type=int, default=6)
+    indoor_demo.add_argument('--seed', type=int, default=20181205)
+    indoor_demo.add_argument('--image-scale', type=float, default=0.5)
     indoor = kinds.add_parser('indoor', help='indoor RGB-D scenes in the SUN RGB-D layout')
     indoor.add_argument('-o', '--out', type=Path, required=True, help='output folder')
     indoor.add_argument('--scenes', type=int, required=True)
@@ -102,7 +124,7 @@ def _parser() -> argparse.ArgumentParser:
         '--data',
         type=Path,
         default=REPO.parent / 'shared' / 'data',
-        help='folder with kitti_scene_flow_2015/ (used when present)',
+        help='folder with kitti_scene_flow_2015/ and sunrgbd/ (each used when present)',
     )
     return parser
 
@@ -129,6 +151,13 @@ def _synth(args: argparse.Namespace) -> None:
 
         write_stereo_demo_bag(args.out, n_frames=args.frames, seed=args.seed)
         print(f'wrote {args.frames} procedural stereo frame(s) to {args.out}')
+    elif args.kind == 'indoor-demo':
+        from cog_ros.tools.synth import write_indoor_demo_bag
+
+        names = write_indoor_demo_bag(
+            args.out, n_frames=args.frames, seed=args.seed, image_scale=args.image_scale
+        )
+        print(f'wrote {len(names)} synthetic indoor RGB-D frame(s) to {args.out}')
     elif args.kind == 'indoor':
         from cog_ros.tools.synth_indoor import synth_indoor_command
 
@@ -153,6 +182,22 @@ def _eval_detection(args: argparse.Namespace) -> None:
     print(f'report: {args.json}')
 
 
+def _render_detection(args: argparse.Namespace) -> None:
+    from cog_ros.tools.eval_detection import format_detection_table
+    from cog_ros.tools.render_detection import render_detection_command
+
+    report = render_detection_command(
+        args.out,
+        data=args.data,
+        results=args.results,
+        model=args.model,
+        max_frames=args.max_frames,
+        progress=True,
+    )
+    print(format_detection_table(report))
+    print(f'pictures: {args.out}')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -175,6 +220,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         elif args.command == 'eval' and args.task == 'detection':
             _eval_detection(args)
+        elif args.command == 'render' and args.task == 'detection':
+            _render_detection(args)
         elif args.command in ('eval', 'render'):
             from cog_ros.tools.run import eval_command, render_command
 

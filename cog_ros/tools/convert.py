@@ -141,9 +141,11 @@ def _tf_static_raw(r_world_camera: np.ndarray, stamp_ns: int) -> bytes:
     return bytes(store.serialize_cdr(message, 'tf2_msgs/msg/TFMessage'))
 
 
-def _write_sunrgbd_frame(
+def write_sunrgbd_frame_messages(
     writer: McapWriter, frame: SunRgbdFrame, name: str, stamp_ns: int
 ) -> None:
+    """One RGB-D frame in the SUN RGB-D bag layout (module docstring of ``cog-ros convert``):
+    frame name, IMU, images, camera infos, ``/tf_static``, ground-truth boxes and layout."""
     header = make_header(stamp_ns, COLOR_FRAME)
     writer.write('/dataset/frame', string_msg(name), stamp_ns)
     # Gravity first: a node that needs it has it when the images of this stamp arrive.
@@ -197,5 +199,5 @@ def convert_sunrgbd(
     selected = select_frames(list(sources), wanted)
     with McapWriter(out) as writer:
         for index, name in enumerate(tqdm(selected, desc='sunrgbd', disable=not progress)):
-            _write_sunrgbd_frame(writer, sources[name](), name, frame_stamp_ns(index))
+            write_sunrgbd_frame_messages(writer, sources[name](), name, frame_stamp_ns(index))
     return selected

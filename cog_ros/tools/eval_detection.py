@@ -2,7 +2,8 @@
 
 Runs the models on every frame ``sunrgbd_frame_sources`` finds under ``data`` and scores them
 at 3D IoU 0.25 with the SUN RGB-D toolbox rules (:mod:`cog_ros.core.metrics.sunrgbd`). Frames
-without boxes count as frames without objects: every detection there is a false positive.
+annotated with no box count as empty (every detection there is a false positive); frames with
+no box annotation at all (such as ``votenet_rgbd/000011``) are skipped and listed.
 
 The JSON report::
 
@@ -38,7 +39,12 @@ from cog_ros.core.config import load_ros_yaml, to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
 from cog_ros.core.errors import DatasetError, InputError
-from cog_ros.core.metrics.sunrgbd import average_precision, cuboid_iou_matrix, normalize_category
+from cog_ros.core.metrics.sunrgbd import (
+    APResult,
+    average_precision,
+    cuboid_iou_matrix,
+    normalize_category,
+)
 from cog_ros.core.scene3d import Cuboid
 from cog_ros.nodes.package_files import find_config_file, find_package_dir
 
@@ -104,14 +110,18 @@ def run_detection(
     progress: bool,
     confidence: bool = True,
 ) -> tuple[dict[str, list[Cuboid]], dict[str, list[Cuboid]], dict[str, float]]:
-    """The node's pipeline on every frame: detections, ground truth and seconds per frame
-    (read + detect), keyed by frame name; ``confidence`` False keeps raw S-SVM scores."""
+    """The node's pipeline on every annotated frame: detections, ground truth and seconds per
+    frame (read + detect), keyed by frame name; ``confidence`` False keeps raw S-SVM scores.
+    Frames without any box annotation (``SunRgbdFrame.annotated`` False: unlabelled, not
+    empty) are left out, since every detection there would wrongly count as false."""
     detections: dict[str, list[Cuboid]] = {}
     truth: dict[str, list[Cuboid]] = {}
     seconds: dict[str, float] = {}
     for name, load in tqdm(loaders, desc='detect', unit='frame', disable=not progress):
         start = time.perf_counter()
         frame = load()
+        if not frame.annotated:
+            continue
         detections[name] = detect_sunrgbd_frame(
             frame, models, params=detection, confidence=confidence
         )
@@ -140,6 +150,31 @@ def _frame_row(
             'best_iou': [round(float(v), 4) for v in best],
         }
     return row
+
+
+def ap_summary(
+    detections: dict[str, list[Cuboid]],
+    truth: dict[str, list[Cuboid]],
+    categories: list[str],
+    iou_threshold: float,
+) -> tuple[dict[str, float | None], dict[str, dict[str, int]], dict[str, APResult]]:
+    """Per category: AP in percent (None without GT), the report's ``num_gt`` /
+    ``detections`` / ``true_positives`` counts, and the full :class:`APResult`."""
+    aps: dict[str, float | None] = {}
+    details: dict[str, dict[str, int]] = {}
+    results: dict[str, APResult] = {}
+    for category in categories:
+        result = average_precision(
+            detections, truth, category=category, iou_threshold=iou_threshold
+        )
+        aps[category] = _percent(result.ap)
+        details[category] = {
+            'num_gt': result.num_gt,
+            'detections': len(result.scores),
+            'true_positives': int(result.is_tp.sum()),
+        }
+        results[category] = result
+    return aps, details, results
 
 
 def eval_cog_command(
@@ -182,24 +217,14 @@ def eval_cog_command(
         for name in detections
     ]
     seconds = sum(seconds_per_frame.values())
-    aps: dict[str, float | None] = {}
-    details: dict[str, dict[str, int]] = {}
-    for category in categories:
-        result = average_precision(
-            detections, truth, category=category, iou_threshold=iou_threshold
-        )
-        aps[category] = _percent(result.ap)
-        details[category] = {
-            'num_gt': result.num_gt,
-            'detections': len(result.scores),
-            'true_positives': int(result.is_tp.sum()),
-        }
+    aps, details, _ = ap_summary(detections, truth, categories, iou_threshold)
     scored = [ap for ap in aps.values() if ap is not None]
     report = {
         'mAP': float(np.mean(scored)) if scored else None,
         'AP': aps,
-        'frames': len(loaders),
-        'seconds_per_frame': seconds / max(len(loaders), 1),
+        'frames': len(detections),
+        'skipped_unannotated': [name for name, _ in loaders if name not in detections],
+        'seconds_per_frame': seconds / max(len(detections), 1),
         'iou_threshold': iou_threshold,
         'data': str(Path(data).resolve()),
         'model': str(model.resolve()),
@@ -222,8 +247,9 @@ def format_detection_table(report: dict[str, Any]) -> str:
         text = '-' if ap is None else f'{ap:.1f}'
         lines.append(f'{category:14s} {text:>8s} {row["num_gt"]:5d} {row["true_positives"]:4d}')
     m_ap = report['mAP']
+    seconds = report.get('seconds_per_frame')
     lines.append(
-        f'mAP {"-" if m_ap is None else f"{m_ap:.1f}"} over {report["frames"]} frames, '
-        f'{report["seconds_per_frame"]:.1f} s per frame'
+        f'mAP {"-" if m_ap is None else f"{m_ap:.1f}"} over {report["frames"]} frames'
+        + ('' if seconds is None else f', {seconds:.1f} s per frame')
     )
     return '\n'.join(lines)

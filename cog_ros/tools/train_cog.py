@@ -58,11 +58,11 @@ def _cache_name(name: str) -> str:
     return re.sub(r'[^A-Za-z0-9_.-]+', '__', name) + '.npz'
 
 
-def _prepare_one(load, path: Path, params: CogParams, seed: int) -> list[dict[str, Any]]:
+def _prepare_one(load, path: Path, params: CogParams, seed: int) -> dict[str, Any]:
     frame = load()
     scene = prepare_sunrgbd_scene(frame, params=params, rng=np.random.default_rng(seed))
     save_scene_features(path, scene, params=params)
-    return [_box_doc(b) for b in frame.objects]
+    return {'boxes': [_box_doc(b) for b in frame.objects], 'annotated': frame.annotated}
 
 
 def prepare_frames(
@@ -96,8 +96,8 @@ def prepare_frames(
             index = doc['frames']
     todo = [n for n in names if n not in index or not (folder / index[n]['file']).exists()]
 
-    def record(name: str, boxes: list[dict[str, Any]]) -> None:
-        index[name] = {'file': _cache_name(name), 'boxes': boxes}
+    def record(name: str, entry: dict[str, Any]) -> None:
+        index[name] = {'file': _cache_name(name), **entry}
 
     def flush() -> None:
         tmp = index_path.with_name(f'.{_INDEX}.tmp')
@@ -129,7 +129,7 @@ def prepare_frames(
     return {n: index[n] for n in names}
 
 
-def _run_named(name: str, job) -> list[dict[str, Any]]:
+def _run_named(name: str, job) -> dict[str, Any]:
     try:
         return job()
     except CogError as exc:
@@ -151,9 +151,12 @@ def category_frames(
     negatives_per_positive: float,
     seed: int,
 ) -> list[TrainingFrame]:
-    """The frames with ``category`` boxes and a seeded draw of frames without."""
+    """The frames with ``category`` boxes and a seeded draw of annotated frames without (a
+    frame with no annotation at all is never a negative)."""
     positives, negatives = [], []
     for name, entry in index.items():
+        if not entry.get('annotated', True) and not entry['boxes']:
+            continue
         truths = tuple(_box(b) for b in entry['boxes'] if b['category'] == category)
         load = partial(
             _load_cached, folder / entry['file'], params, hypothesis_params.floor_quantile
@@ -215,10 +218,10 @@ def train_cog_command(
         bar = tqdm(desc=f'{category} pass', unit='frame', total=len(frames), disable=not progress)
 
         def on_frame(r: int, f: int, _s: float, bar: tqdm = bar, category: str = category) -> None:
-            if f == 0:
+            if f == 0 or bar.n > f:
                 bar.reset()
-                bar.set_description(f'{category} pass {r}')
-            bar.update()
+            bar.set_description(f'{category} pass {r}', refresh=False)
+            bar.update(f + 1 - bar.n)  # a resumed pass starts at its checkpoint
 
         def on_pass(entry: dict[str, Any], category: str = category) -> None:
             tqdm.write(

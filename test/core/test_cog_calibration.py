@@ -1,4 +1,4 @@
-"""Score calibration: the logistic fit, its inverse, model files, and the calibrate command."""
+"""Score calibration (fit, inverse, model files, calibrate command) and what is evaluated."""
 
 from __future__ import annotations
 
@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from cog_ros.core.cog.calibration import ScoreCalibration, fit_platt
+from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates
 from cog_ros.core.cog.model_io import load_cog_model, save_cog_model
@@ -20,6 +21,7 @@ from cog_ros.core.synthetic.indoor.generate import (
     write_synthetic_indoor_frame,
 )
 from cog_ros.tools.calibrate_cog import calibrate_cog_command
+from cog_ros.tools.eval_detection import frame_loaders, run_detection
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -82,3 +84,18 @@ def test_calibrate_command_writes_fitted_models(tmp_path: Path) -> None:
     assert model.metadata['calibration_fit']['frames'] == 3
     assert 'Platt fit on' in model.calibration.source
     np.testing.assert_array_equal(model.w, small.w)
+
+
+def test_unannotated_frames_are_left_out_of_the_evaluation() -> None:
+    votenet = REPO.parent / 'shared' / 'data' / 'sunrgbd' / 'votenet_rgbd'
+    if not votenet.is_dir():
+        pytest.skip(f'{votenet} not present')
+    loaders = [(n, f) for n, f in frame_loaders(votenet, None) if n.endswith(('05', '11'))]
+    assert [n for n, _ in loaders] == ['votenet_rgbd/000005', 'votenet_rgbd/000011']
+    packaged = load_cog_model(REPO / 'models' / 'cog_bed.npz')
+    model = replace(packaged, hypothesis_params=HypothesisParams(num_yaws=2))
+    detections, truth, seconds = run_detection(
+        loaders, [model], detection=DetectionParams(), progress=False
+    )
+    assert list(detections) == list(truth) == list(seconds) == ['votenet_rgbd/000005']
+    assert [b.category for b in truth['votenet_rgbd/000005']] == ['bed']

@@ -72,6 +72,7 @@ def test_frames_are_listed_with_their_box_counts() -> None:
         assert frame.name == f'votenet_rgbd/{frame_id}'
         assert frame.rgb.shape == (530, 730, 3) and frame.depth_mm.shape == (530, 730)
         assert len(frame.objects) == BOX_COUNTS.get(frame_id, 0), frame_id
+        assert frame.annotated == (frame_id in BOX_COUNTS)  # no box file: unlabelled, not empty
         assert frame.sensor == ('xtion' if frame_id in XTION else 'kv2')
         assert {c.category for c in frame.objects} <= {'bed', 'night_stand', 'dresser'}
         if frame.objects:
@@ -203,8 +204,9 @@ def test_malformed_boxes_and_a_frame_without_boxes(tmp_path: Path) -> None:
         read_votenet_boxes(path)
     np.save(path, np.zeros((0, 8)))
     assert read_votenet_boxes(path) == ()
+    assert read_votenet_rgbd_frame(folder, '000001').annotated  # annotated, with no box
     path.unlink()
     frame = read_votenet_rgbd_frame(folder, '000001')
-    assert frame.objects == () and frame.name == 'votenet_rgbd/000001'
+    assert frame.objects == () and frame.name == 'votenet_rgbd/000001' and not frame.annotated
     with pytest.raises(DatasetError, match='expected image/, depth/'):
         find_votenet_rgbd_frames(tmp_path)

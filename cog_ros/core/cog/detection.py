@@ -14,6 +14,7 @@ Models that share feature and window parameters are run yaw-major: the per-point
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
@@ -73,6 +74,23 @@ def greedy_nms(boxes: Sequence[Cuboid], *, iou_threshold: float, limit: int) -> 
     return kept
 
 
+class _StageClock:
+    """Adds the seconds since the last mark to ``timings[stage]`` (no-op without a dict)."""
+
+    def __init__(self, timings: dict[str, float] | None) -> None:
+        self.timings = timings
+        self.last = time.perf_counter()
+
+    def start(self) -> None:
+        self.last = time.perf_counter()
+
+    def stop(self, stage: str) -> None:
+        if self.timings is not None:
+            now = time.perf_counter()
+            self.timings[stage] = self.timings.get(stage, 0.0) + now - self.last
+            self.last = now
+
+
 class _Best:
     """The ``limit`` best windows of one model seen so far, as arrays (no box objects)."""
 
@@ -116,13 +134,16 @@ def detect_models(
     nms_iou: float = 0.25,
     score_threshold: float | Sequence[float] = -math.inf,
     pre_nms: int = 500,
+    timings: dict[str, float] | None = None,
 ) -> list[Cuboid]:
     """Detections of every model (model order, highest score first within a model;
     ``Cuboid.score = w · φ``; windows scoring at most ``score_threshold``, one for all models or
     one per model, are dropped).
     ``floor_z_m`` None: a low quantile of the point heights. The models must share ``params``
-    and ``hypothesis_params`` (the scene was prepared with them).
+    and ``hypothesis_params`` (the scene was prepared with them). ``timings``: seconds per
+    stage (``yaw_bins``, ``grids``, ``scores``, ``nms``) are added to it (for benchmarks).
     """
+    clock = _StageClock(timings)
     if max_detections < 0 or pre_nms < 1:
         raise InputError(
             f'expected max_detections >= 0, pre_nms >= 1, got {max_detections}, {pre_nms}'
@@ -142,7 +163,9 @@ def detect_models(
     thresholds = np.broadcast_to(np.asarray(score_threshold, np.float64), (len(models),))
     best = [_Best(pre_nms) for _ in models]
     for yaw in hyp.yaws_rad():
+        clock.start()
         points = yaw_points(scene, float(yaw))
+        clock.stop('yaw_bins')
         for model, keep, threshold in zip(models, best, thresholds):
             for k, size in enumerate(model.templates.sizes_m):
                 grid = window_grid(
@@ -155,15 +178,18 @@ def detect_models(
                     hypothesis_params=hyp,
                     points=points,
                 )
+                clock.stop('grids')
                 if not len(grid):
                     continue
                 s = grid.scores(model.w, params=params)
                 above = s > threshold
                 keep.offer(s[above], grid.centers_m[above], grid.size_m, grid.yaw_rad)
+                clock.stop('scores')
     out: list[Cuboid] = []
     for model, keep in zip(models, best):
         boxes = keep.boxes(model.category)
         out += [boxes[i] for i in greedy_nms(boxes, iou_threshold=nms_iou, limit=max_detections)]
+    clock.stop('nms')
     return out
 
 
@@ -181,9 +207,11 @@ def detect_rgbd(
     *,
     params: DetectionParams = DetectionParams(),
     confidence: bool = True,
+    timings: dict[str, float] | None = None,
 ) -> list[Cuboid]:
     """The detector pipeline on one registered RGB-D frame (module docstring); box scores are
     confidences in [0, 1] (``confidence`` False: raw S-SVM scores, for calibrating).
+    ``timings``: seconds per stage are added to it (``prepare`` and :func:`detect_models`').
 
     ``depth_m``: metres, NaN / <= 0 invalid; ``camera``: 0-based; ``r_upright_optical``:
     optical -> gravity-aligned upright frame. Deterministic (fixed subsampling seed).
@@ -194,6 +222,7 @@ def detect_rgbd(
         groups.setdefault((model.params, model.hypothesis_params), []).append(model)
     found: dict[str, list[Cuboid]] = {}
     for (feature_params, _), members in groups.items():
+        clock = _StageClock(timings)
         scene = prepare_scene(
             rgb,
             depth,
@@ -202,6 +231,7 @@ def detect_rgbd(
             params=feature_params,
             rng=np.random.default_rng(0),
         )
+        clock.stop('prepare')
         if scene.num_points == 0:
             continue
         boxes = detect_models(
@@ -211,6 +241,7 @@ def detect_rgbd(
             nms_iou=params.nms_iou,
             score_threshold=[m.calibration.score_at(params.min_confidence) for m in members],
             pre_nms=params.pre_nms,
+            timings=timings,
         )
         calibration = {m.category: m.calibration for m in members}
         for b in boxes:

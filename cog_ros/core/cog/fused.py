@@ -178,3 +178,45 @@ def cell_silhouette_areas(
                         total += _quad(px, i, j, f, i + 1, j + 1, f, i, j + 1, f, i + 1, j, f)
                 area[i, j, k] = total
     return area
+
+
+@numba.njit(cache=True, nogil=True)
+def box_quad_overlap_areas(lo, hi, quad):  # pragma: no cover
+    """(M,) areas of the intersection of M axis-aligned rectangles ``[lo[m], hi[m]]`` (M, 2)
+    with one convex quadrilateral ``quad`` (4, 2), counter-clockwise (Sutherland-Hodgman)."""
+    m = lo.shape[0]
+    out = np.zeros(m)
+    buf_a = np.empty((12, 2))
+    buf_b = np.empty((12, 2))
+    for w in range(m):
+        count = 4
+        for v in range(4):
+            buf_a[v, 0], buf_a[v, 1] = quad[v, 0], quad[v, 1]
+        src, dst = buf_a, buf_b
+        for edge in range(4):  # keep x >= lo, x <= hi, y >= lo, y <= hi
+            axis = edge // 2
+            sign = 1.0 if edge % 2 == 0 else -1.0
+            bound = lo[w, axis] if edge % 2 == 0 else hi[w, axis]
+            n_out = 0
+            for v in range(count):
+                p0, p1 = src[v], src[(v + 1) % count]
+                d0 = sign * (p0[axis] - bound)
+                d1 = sign * (p1[axis] - bound)
+                if d0 >= 0:
+                    dst[n_out, 0], dst[n_out, 1] = p0[0], p0[1]
+                    n_out += 1
+                if (d0 >= 0) != (d1 >= 0):
+                    t = d0 / (d0 - d1)
+                    dst[n_out, 0] = p0[0] + t * (p1[0] - p0[0])
+                    dst[n_out, 1] = p0[1] + t * (p1[1] - p0[1])
+                    n_out += 1
+            count = n_out
+            src, dst = dst, src
+            if count == 0:
+                break
+        area = 0.0
+        for v in range(count):
+            a, b = src[v], src[(v + 1) % count]
+            area += a[0] * b[1] - a[1] * b[0]
+        out[w] = 0.5 * abs(area)
+    return out

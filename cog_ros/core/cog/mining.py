@@ -31,11 +31,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from cog_ros.core.cog.descriptor import cuboid_features
+from cog_ros.core.cog.fused import box_quad_overlap_areas
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, WindowGrid, window_grids
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.errors import InputError
-from cog_ros.core.geometry.cuboid_overlap import box_array_iou_matrix
 from cog_ros.core.scene3d import Cuboid
 
 EMPTY_KEY = -1
@@ -86,18 +86,54 @@ def window_losses(
     z_ok = (floor_z_m < centers[:, 2] + sizes[:, 2] / 2) & (
         floor_z_m + grid.size_m[2] > centers[:, 2] - sizes[:, 2] / 2
     )
-    near = np.flatnonzero(np.any((gap < reach) & z_ok, axis=1))
+    close = (gap < reach) & z_ok
+    near = np.flatnonzero(np.any(close, axis=1))
     if len(near) == 0:
         return loss, allowed
-    iou = box_array_iou_matrix(
-        grid.centers_m[near], grid.size_m, grid.yaw_rad, centers, sizes, yaws
-    )
+    iou = _window_truth_iou(grid, near, close[near], centers, sizes, yaws, floor_z_m)
     loss[near] = 1.0 - iou * (1.0 + np.cos(grid.yaw_rad - yaws)) / 2.0
     if k > 1:
         for j in range(k):
             others = np.delete(iou, j, axis=1).max(axis=1)
             allowed[near, j] = others <= iou[:, j]
     return loss, allowed
+
+
+def _window_truth_iou(
+    grid: WindowGrid,
+    near: np.ndarray,
+    close: np.ndarray,
+    centers: np.ndarray,
+    sizes: np.ndarray,
+    yaws: np.ndarray,
+    floor_z_m: float,
+) -> np.ndarray:
+    """(len(near), k) 3D IoU of the windows ``near`` with each truth, as the SUN RGB-D toolbox
+    defines it (floor-rectangle intersection × vertical overlap), computed in the grid's yaw
+    frame where every window is an axis-aligned rectangle; pairs not ``close`` are 0."""
+    c, s = math.cos(grid.yaw_rad), math.sin(grid.yaw_rad)
+    to_yaw = np.array([[c, s], [-s, c]])
+    window_xy = grid.centers_m[near, :2] @ to_yaw.T
+    half = grid.size_m[:2] / 2
+    lo, hi = window_xy - half, window_xy + half
+    window_volume = float(np.prod(grid.size_m))
+    iou = np.zeros((len(near), len(centers)))
+    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float64)
+    for j in range(len(centers)):
+        rows = np.flatnonzero(close[:, j])
+        if not len(rows):
+            continue
+        cj, sj = math.cos(yaws[j]), math.sin(yaws[j])
+        axes = np.array([[cj, sj], [-sj, cj]])  # heading, side (rows)
+        corners = centers[j, :2] + (signs * sizes[j, :2] / 2) @ axes
+        area = box_quad_overlap_areas(
+            np.ascontiguousarray(lo[rows]), np.ascontiguousarray(hi[rows]), corners @ to_yaw.T
+        )
+        z_low = max(floor_z_m, centers[j, 2] - sizes[j, 2] / 2)
+        z_high = min(floor_z_m + grid.size_m[2], centers[j, 2] + sizes[j, 2] / 2)
+        overlap = area * max(z_high - z_low, 0.0)
+        iou[rows, j] = overlap / (window_volume + float(np.prod(sizes[j])) - overlap)
+    return iou
 
 
 class _TopK:

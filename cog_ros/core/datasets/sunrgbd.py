@@ -57,6 +57,8 @@ class SunRgbdFrame:
         scene: scene label (``office``); empty when ``scene.txt`` is absent.
         objects: 3D boxes of ``annotation3Dfinal`` in the upright frame.
         layout: room of ``annotation3Dlayout`` (upright frame) or None.
+        annotated: whether the frame has a 3D box annotation at all (False: ``objects`` is
+            empty because nothing was annotated, not because the scene is empty).
     """
 
     name: str
@@ -68,6 +70,7 @@ class SunRgbdFrame:
     scene: str = ''
     objects: tuple[Cuboid, ...] = ()
     layout: RoomLayout | None = None
+    annotated: bool = True
 
     def __post_init__(self) -> None:
         h, w = self.camera.height_px, self.camera.width_px
@@ -358,6 +361,7 @@ def read_sunrgbd_frame(folder: Path, *, depth: str = 'raw') -> SunRgbdFrame:
         r_tilt=r_tilt,
         scene=scene_path.read_text().strip() if scene_path.is_file() else '',
         objects=_parse_objects(boxes_doc, boxes_path) if boxes_doc is not None else (),
+        annotated=boxes_doc is not None,
         layout=_parse_layout(layout_doc, layout_path) if layout_doc is not None else None,
     )
 

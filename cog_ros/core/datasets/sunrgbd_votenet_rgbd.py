@@ -162,4 +162,5 @@ def read_votenet_rgbd_frame(folder: Path, frame_id: str, *, depth: str = 'raw') 
         camera=camera,
         r_tilt=r_tilt,
         objects=read_votenet_boxes(boxes_path) if boxes_path.is_file() else (),
+        annotated=boxes_path.is_file(),
     )

@@ -1,0 +1,81 @@
+"""Benchmark of the COG detector pipeline (not a test: prints numbers).
+
+Runs ``detect_rgbd`` (what ``cog_detector`` runs per frame) on a 561×427 synthetic Kinect v1
+frame with every model of ``--models`` (default the packaged ones), and prints per stage the
+median seconds over repeats (wall and process CPU), next to the same pipeline with 250,000
+points per frame (the subsampling used before 60,000 became the default) as the baseline,
+measured in the same process, and the ratio.
+
+    .venv/bin/python benchmarks/bench_detection.py [--repeats 5] [--models models/]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+from dataclasses import replace
+from pathlib import Path
+
+from cog_ros.core.cog.detection import DetectionParams, detect_rgbd
+from cog_ros.core.cog.scene_features import sunrgbd_upright_rotation
+from cog_ros.core.datasets.sunrgbd import zero_based_camera
+from cog_ros.core.synthetic.indoor.generate import synthesize_indoor_frame
+from cog_ros.tools.eval_detection import load_models, packaged_model_dir
+
+STAGES = ('prepare', 'yaw_bins', 'grids', 'scores', 'nms')
+
+
+def _kinect_v1_frame(seed: int = 7):
+    for index in range(200):
+        frame = synthesize_indoor_frame(seed, index).frame
+        if frame.rgb.shape[:2] == (427, 561):
+            return frame
+    raise RuntimeError('no 561x427 frame among the first 200 synthetic frames')
+
+
+def _run(frame, models, repeats: int) -> dict[str, float]:
+    depth = frame.depth_mm / 1000.0
+    depth[frame.depth_mm == 0] = float('nan')
+    camera = zero_based_camera(frame.camera)
+    r = sunrgbd_upright_rotation(frame.r_tilt)
+    params = DetectionParams(min_confidence=0.0)
+    rows: dict[str, list[float]] = {s: [] for s in (*STAGES, 'total', 'cpu')}
+    detect_rgbd(frame.rgb, depth, camera, r, models, params=params)  # compile + warm caches
+    for _ in range(repeats):
+        timings: dict[str, float] = {}
+        wall, cpu = time.perf_counter(), time.process_time()
+        detect_rgbd(frame.rgb, depth, camera, r, models, params=params, timings=timings)
+        rows['total'].append(time.perf_counter() - wall)
+        rows['cpu'].append(time.process_time() - cpu)
+        for stage in STAGES:
+            rows[stage].append(timings.get(stage, 0.0))
+    return {k: statistics.median(v) for k, v in rows.items()}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument('--repeats', type=int, default=5)
+    parser.add_argument('--models', type=Path, default=None)
+    args = parser.parse_args()
+    models = load_models(args.models or packaged_model_dir())
+    frame = _kinect_v1_frame()
+    baseline = [replace(m, params=replace(m.params, max_points=250_000)) for m in models]
+    current = [replace(m, params=replace(m.params, max_points=60_000)) for m in models]
+    templates = sum(len(m.templates.sizes_m) for m in models)
+    print(
+        f'{len(models)} categories ({", ".join(m.category for m in models)}), {templates} size '
+        f'templates, {models[0].hypothesis_params.num_yaws} yaws, frame {frame.rgb.shape[1]}x'
+        f'{frame.rgb.shape[0]}; median of {args.repeats}'
+    )
+    base = _run(frame, baseline, args.repeats)
+    now = _run(frame, current, args.repeats)
+    print(f'{"stage":10s} {"60k pts s":>10s} {"250k pts s":>11s} {"ratio":>6s}')
+    for stage in (*STAGES, 'total', 'cpu'):
+        ratio = now[stage] / base[stage] if base[stage] > 0 else float('nan')
+        print(f'{stage:10s} {now[stage]:10.3f} {base[stage]:11.3f} {ratio:6.2f}')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
