@@ -10,7 +10,7 @@ export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 endif
 
-.PHONY: demo test lint venv bags bench clean
+.PHONY: demo test lint venv bags bench bench-accuracy clean
 
 $(STAMP): requirements.txt setup.py scripts/bootstrap.sh
 	@bash scripts/bootstrap.sh
@@ -37,6 +37,10 @@ bench: $(STAMP)
 	@$(PYTHON) benchmarks/bench_scene_flow.py
 	@$(PYTHON) benchmarks/bench_markers.py
 	@$(PYTHON) benchmarks/bench_detection.py
+
+# Accuracy guard of the packaged detectors against benchmarks/detection_accuracy.json (minutes).
+bench-accuracy: $(STAMP)
+	@$(PYTHON) benchmarks/bench_detection_accuracy.py
 
 clean:
 	rm -rf $(VENV) out .pytest_cache .ruff_cache

@@ -15,10 +15,10 @@
       camera_roll_deg: 0.0
       max_imu_age_s: 1.0
     model_dir: ''             # '' = the packaged models/ (trained on synthetic scenes only)
-    categories: [bed, chair, bookshelf, dresser, night_stand]
+    categories: [bathtub, bed, bookshelf, chair, desk, dresser, night_stand, sofa, table, toilet]
     detection:
       max_detections: 5       # per category and frame
       nms_iou: 0.25
-      min_confidence: 0.5     # calibrated per category (model JSON 'calibration'); 0 keeps all
+      min_confidence: 0.2     # calibrated per category (model JSON 'calibration'); 0 keeps all
       pre_nms: 500            # best windows per category entering the NMS
       max_depth_m: 8.0        # depth clamped here, as the SUN RGB-D toolbox does

@@ -48,6 +48,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     detection.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
     detection.add_argument('--json', type=Path, required=True, help='write the report here')
+    detection.add_argument(
+        '--min-confidence', type=float, help="override the node's detection.min_confidence"
+    )
+    detection.add_argument(
+        '--max-detections', type=int, help="override the node's detection.max_detections"
+    )
 
     render = sub.add_parser('render', help='PNG pictures of results next to ground truth')
     pictures = render.add_subparsers(dest='task', required=True)
@@ -173,10 +179,25 @@ def _synth(args: argparse.Namespace) -> None:
 
 
 def _eval_detection(args: argparse.Namespace) -> None:
-    from cog_ros.tools.eval_detection import eval_cog_command, format_detection_table
+    from dataclasses import replace
 
+    from cog_ros.tools.eval_detection import (
+        eval_cog_command,
+        format_detection_table,
+        node_detection_params,
+    )
+
+    overrides = {'min_confidence': args.min_confidence, 'max_detections': args.max_detections}
+    detection = replace(
+        node_detection_params(), **{k: v for k, v in overrides.items() if v is not None}
+    )
     report = eval_cog_command(
-        args.data, args.model, max_frames=args.max_frames, json_out=args.json, progress=True
+        args.data,
+        args.model,
+        max_frames=args.max_frames,
+        json_out=args.json,
+        progress=True,
+        detection=detection,
     )
     print(format_detection_table(report))
     print(f'report: {args.json}')

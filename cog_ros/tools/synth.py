@@ -17,8 +17,8 @@ DEMO_FRAMES = 3
 INDOOR_DEMO_SEED = 20181205
 INDOOR_DEMO_FRAMES = 6
 INDOOR_DEMO_IMAGE_SCALE = 0.5
-# Alternating, so that every category of the packaged models is in the bag.
-INDOOR_DEMO_ROOMS = ('bedroom', 'office')
+# Cycled, so that every category of the packaged models is in the bag.
+INDOOR_DEMO_ROOMS = ('bedroom', 'office', 'bedroom', 'living_room', 'dining_room', 'bathroom')
 
 
 def write_stereo_demo_bag(

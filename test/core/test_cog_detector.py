@@ -9,6 +9,7 @@ import pytest
 from cog_ros.core.cog.cell_volume import accumulate_cell_volume, window_features
 from cog_ros.core.cog.detection import (
     DetectionParams,
+    _Best,
     detect_cuboids,
     detect_sunrgbd_frame,
     greedy_nms,
@@ -235,6 +236,11 @@ def test_greedy_nms_matches_nms_3d() -> None:
     reference = nms_3d(boxes, iou_threshold=0.25).tolist()
     assert greedy_nms(boxes, iou_threshold=0.25, limit=1000) == reference
     assert greedy_nms(boxes, iou_threshold=0.25, limit=3) == reference[:3]
+    best = _Best(1000)  # the array path detection uses
+    for b in boxes:
+        best.offer(np.array([b.score]), b.center_m[None], b.size_m, b.yaw_rad)
+    kept = best.kept('x', iou_threshold=0.25, limit=1000)
+    assert [b.score for b in kept] == [boxes[i].score for i in reference]
 
 
 def test_trained_bed_detector_finds_held_out_beds(

@@ -97,6 +97,12 @@ def test_eval_detection_writes_the_report(tmp_path: Path, capsys) -> None:
     report = json.loads(one.read_text())
     assert list(report['AP']) == ['bed'] and report['frames'] == 1
     assert [f['frame'] for f in report['per_frame']] == ['kv2/synthetic/synth_5_000000']
+    assert report['detection_params']['max_detections'] == 5  # the node's default
+    overrides = ['--min-confidence', '0', '--max-detections', '1', '--json', str(one)]
+    assert main([*command, '--max-frames', '1', *overrides]) == 0
+    report = json.loads(one.read_text())
+    assert report['detection_params']['min_confidence'] == 0.0
+    assert report['per_frame'][0]['categories']['bed']['detections'] == 1
     missing = ['eval', 'detection', '--data', str(tmp_path / 'nowhere'), '--json', str(one)]
     assert main(missing) == 2
     assert 'not found' in capsys.readouterr().err

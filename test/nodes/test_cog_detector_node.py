@@ -27,7 +27,7 @@ SUN = Path(__file__).resolve().parents[2].parent / 'shared' / 'data' / 'sunrgbd'
 
 def test_replayed_detections_equal_core(tmp_path: Path) -> None:
     bag, results = tmp_path / 'sun.mcap', tmp_path / 'out.mcap'
-    frame = 'processed_votenet_mmdet3d/sunrgbd_trainval/000001'  # a VoteNet frame with a bed
+    frame = 'processed_votenet_mmdet3d/sunrgbd_trainval/000003'  # a VoteNet frame with a bed
     convert_sunrgbd(SUN, bag, frames=[frame], progress=False)
     params = tmp_path / 'params.yaml'
     params.write_text(

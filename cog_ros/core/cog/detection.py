@@ -32,7 +32,7 @@ from cog_ros.core.cog.scene_features import (
 from cog_ros.core.config import param
 from cog_ros.core.datasets.sunrgbd import TOOLBOX_MAX_DEPTH_M, SunRgbdFrame, zero_based_camera
 from cog_ros.core.errors import InputError
-from cog_ros.core.metrics.sunrgbd import cuboid_iou_matrix
+from cog_ros.core.geometry.cuboid_overlap import box_array_iou_matrix
 from cog_ros.core.scene3d import Cuboid
 
 
@@ -45,7 +45,7 @@ class DetectionParams:
         0.25, 'boxes of one category overlapping more than this are merged', (0, 1)
     )
     min_confidence: float = param(
-        0.5,
+        0.2,
         "drop boxes less confident than this (each model's calibrated score -> confidence map)",
         (0, 1),
     )
@@ -55,10 +55,17 @@ class DetectionParams:
     )
 
 
-def greedy_nms(boxes: Sequence[Cuboid], *, iou_threshold: float, limit: int) -> list[int]:
-    """The first ``limit`` indices :func:`nms_3d` keeps for ``boxes`` sorted by descending
-    score, computing only the IoUs of kept boxes (cheap when ``limit`` << len(boxes))."""
-    alive = np.ones(len(boxes), bool)
+def greedy_nms_arrays(
+    centers_m: np.ndarray,
+    sizes_m: np.ndarray,
+    yaws_rad: np.ndarray,
+    *,
+    iou_threshold: float,
+    limit: int,
+) -> list[int]:
+    """The first ``limit`` indices :func:`nms_3d` keeps for boxes given as arrays, sorted by
+    descending score, computing only the IoUs of kept boxes (cheap when ``limit`` is small)."""
+    alive = np.ones(len(centers_m), bool)
     kept: list[int] = []
     while len(kept) < limit:
         rest = np.flatnonzero(alive)
@@ -69,9 +76,24 @@ def greedy_nms(boxes: Sequence[Cuboid], *, iou_threshold: float, limit: int) -> 
         alive[best] = False
         others = rest[1:]
         if len(others):
-            iou = cuboid_iou_matrix([boxes[best]], [boxes[i] for i in others])[0]
+            pick = slice(best, best + 1)
+            iou = box_array_iou_matrix(
+                centers_m[pick], sizes_m[pick], yaws_rad[pick],
+                centers_m[others], sizes_m[others], yaws_rad[others],
+            )[0]  # fmt: skip
             alive[others[iou > iou_threshold]] = False
     return kept
+
+
+def greedy_nms(boxes: Sequence[Cuboid], *, iou_threshold: float, limit: int) -> list[int]:
+    """:func:`greedy_nms_arrays` of cuboids sorted by descending score."""
+    return greedy_nms_arrays(
+        np.array([b.center_m for b in boxes]).reshape(-1, 3),
+        np.array([b.size_m for b in boxes]).reshape(-1, 3),
+        np.array([b.yaw_rad for b in boxes]),
+        iou_threshold=iou_threshold,
+        limit=limit,
+    )
 
 
 class _StageClock:
@@ -117,11 +139,15 @@ class _Best:
         self.scores, self.centers = self.scores[order], self.centers[order]
         self.sizes, self.yaws = self.sizes[order], self.yaws[order]
 
-    def boxes(self, category: str) -> list[Cuboid]:
+    def kept(self, category: str, *, iou_threshold: float, limit: int) -> list[Cuboid]:
+        """Greedy NMS (:func:`greedy_nms_arrays`); only the kept become boxes."""
         self._trim()
+        kept = greedy_nms_arrays(
+            self.centers, self.sizes, self.yaws, iou_threshold=iou_threshold, limit=limit
+        )
         return [
-            Cuboid(category, c, s, y, float(v))
-            for c, s, y, v in zip(self.centers, self.sizes, self.yaws, self.scores)
+            Cuboid(category, self.centers[k], self.sizes[k], self.yaws[k], float(self.scores[k]))
+            for k in kept
         ]
 
 
@@ -187,8 +213,7 @@ def detect_models(
                 clock.stop('scores')
     out: list[Cuboid] = []
     for model, keep in zip(models, best):
-        boxes = keep.boxes(model.category)
-        out += [boxes[i] for i in greedy_nms(boxes, iou_threshold=nms_iou, limit=max_detections)]
+        out += keep.kept(model.category, iou_threshold=nms_iou, limit=max_detections)
     clock.stop('nms')
     return out
 

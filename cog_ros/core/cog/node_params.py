@@ -9,6 +9,19 @@ from cog_ros.core.config import DiagnosticsParams, SyncParams, param
 from cog_ros.core.errors import InputError
 from cog_ros.core.gravity import GravityParams
 
+TEN_CATEGORIES = (
+    'bathtub',
+    'bed',
+    'bookshelf',
+    'chair',
+    'desk',
+    'dresser',
+    'night_stand',
+    'sofa',
+    'table',
+    'toilet',
+)  # the SUN RGB-D 10-category (mAP(10)) benchmark set; one packaged model each
+
 
 @dataclass(frozen=True, slots=True)
 class CogDetectorNodeParams:
@@ -19,7 +32,7 @@ class CogDetectorNodeParams:
         '', "folder of cog_<category>.npz + .json models; '' = the packaged models/"
     )
     categories: tuple[str, ...] = param(
-        ('bed', 'chair', 'bookshelf', 'dresser', 'night_stand'),
+        TEN_CATEGORIES,
         'categories to detect, one model file each',
     )
     detection: DetectionParams = DetectionParams()
