@@ -21,4 +21,5 @@
       nms_iou: 0.25
       min_confidence: 0.2     # calibrated per category (model JSON 'calibration'); 0 keeps all
       pre_nms: 500            # best windows per category entering the NMS
+      threads: 2              # yaws scored in parallel (the boxes do not depend on it)
       max_depth_m: 8.0        # depth clamped here, as the SUN RGB-D toolbox does

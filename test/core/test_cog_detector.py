@@ -275,6 +275,12 @@ def test_frame_pipeline_runs_every_model(bed_model: CogModel, frames: list[SunRg
     assert [b.category for b in found] == ['bed'] * 3 + ['night_stand'] * 3
     alone = detect_sunrgbd_frame(frames[-1], [stand], params=DetectionParams(max_detections=3))
     assert [(b.score, b.yaw_rad) for b in alone] == [(b.score, b.yaw_rad) for b in found[3:]]
+    one_thread = detect_sunrgbd_frame(
+        frames[-1], [bed_model, stand], params=DetectionParams(max_detections=3, threads=1)
+    )
+    assert [(b.score, b.yaw_rad, tuple(b.center_m)) for b in one_thread] == [
+        (b.score, b.yaw_rad, tuple(b.center_m)) for b in found
+    ]
     none = DetectionParams(max_detections=0)
     assert detect_sunrgbd_frame(frames[-1], [bed_model], params=none) == []
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -50,6 +51,9 @@ class DetectionParams:
         (0, 1),
     )
     pre_nms: int = param(500, 'best windows per category entering the NMS', (1, 100000))
+    threads: int = param(
+        2, 'threads scoring the yaws in parallel (same boxes for any count)', (1, 64)
+    )
     max_depth_m: float = param(
         TOOLBOX_MAX_DEPTH_M, 'depth beyond this is clamped to it (SUN RGB-D toolbox)', (0.1, 100)
     )
@@ -160,14 +164,16 @@ def detect_models(
     nms_iou: float = 0.25,
     score_threshold: float | Sequence[float] = -math.inf,
     pre_nms: int = 500,
+    threads: int = 1,
     timings: dict[str, float] | None = None,
 ) -> list[Cuboid]:
     """Detections of every model (model order, highest score first within a model;
     ``Cuboid.score = w · φ``; windows scoring at most ``score_threshold``, one for all models or
     one per model, are dropped).
     ``floor_z_m`` None: a low quantile of the point heights. The models must share ``params``
-    and ``hypothesis_params`` (the scene was prepared with them). ``timings``: seconds per
-    stage (``yaw_bins``, ``grids``, ``scores``, ``nms``) are added to it (for benchmarks).
+    and ``hypothesis_params`` (the scene was prepared with them). ``threads``: yaws scored in
+    parallel (results do not depend on it). ``timings``: seconds per stage (``yaw_bins``,
+    ``grids``, ``scores`` summed over threads, ``nms``) are added to it (for benchmarks).
     """
     clock = _StageClock(timings)
     if max_detections < 0 or pre_nms < 1:
@@ -188,15 +194,19 @@ def detect_models(
         floor_z_m = scene_floor_z(scene, quantile=hyp.floor_quantile)
     thresholds = np.broadcast_to(np.asarray(score_threshold, np.float64), (len(models),))
     best = [_Best(pre_nms) for _ in models]
-    for yaw in hyp.yaws_rad():
-        clock.start()
-        points = yaw_points(scene, float(yaw))
-        clock.stop('yaw_bins')
-        for model, keep, threshold in zip(models, best, thresholds):
+
+    def one_yaw(yaw: float) -> tuple[list[list[tuple]], dict[str, float]]:
+        stages: dict[str, float] = {}
+        yaw_clock = _StageClock(stages)
+        points = yaw_points(scene, yaw)
+        yaw_clock.stop('yaw_bins')
+        found: list[list[tuple]] = []
+        for model, threshold in zip(models, thresholds):
+            found.append([])
             for k, size in enumerate(model.templates.sizes_m):
                 grid = window_grid(
                     scene,
-                    float(yaw),
+                    yaw,
                     size,
                     floor_z_m,
                     template=k,
@@ -204,13 +214,29 @@ def detect_models(
                     hypothesis_params=hyp,
                     points=points,
                 )
-                clock.stop('grids')
+                yaw_clock.stop('grids')
                 if not len(grid):
                     continue
                 s = grid.scores(model.w, params=params)
                 above = s > threshold
-                keep.offer(s[above], grid.centers_m[above], grid.size_m, grid.yaw_rad)
-                clock.stop('scores')
+                found[-1].append((s[above], grid.centers_m[above], grid.size_m, grid.yaw_rad))
+                yaw_clock.stop('scores')
+        return found, stages
+
+    yaws = [float(y) for y in hyp.yaws_rad()]
+    if threads > 1:
+        with ThreadPoolExecutor(threads) as pool:  # the compiled kernels release the GIL
+            per_yaw = list(pool.map(one_yaw, yaws))
+    else:
+        per_yaw = [one_yaw(y) for y in yaws]
+    for found, stages in per_yaw:  # in yaw order: the same boxes for any thread count
+        for keep, offers in zip(best, found):
+            for offer in offers:
+                keep.offer(*offer)
+        if timings is not None:
+            for stage, seconds in stages.items():
+                timings[stage] = timings.get(stage, 0.0) + seconds
+    clock.start()
     out: list[Cuboid] = []
     for model, keep in zip(models, best):
         out += keep.kept(model.category, iou_threshold=nms_iou, limit=max_detections)
@@ -266,6 +292,7 @@ def detect_rgbd(
             nms_iou=params.nms_iou,
             score_threshold=[m.calibration.score_at(params.min_confidence) for m in members],
             pre_nms=params.pre_nms,
+            threads=params.threads,
             timings=timings,
         )
         calibration = {m.category: m.calibration for m in members}
