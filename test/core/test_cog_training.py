@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -281,6 +282,15 @@ def test_training_resumes_exactly_after_a_kill_anywhere(
         frames, 'bed', templates, work, resume=True, on_frame=lambda *a: 1 / 0, **kwargs
     )
     np.testing.assert_array_equal(again.w, resumed.w)  # finished: nothing recomputed
+    more = replace(training, rounds=4)
+    extended = train_category(
+        frames, 'bed', templates, work, resume=True, **{**kwargs, 'training': more}
+    )
+    fresh = train_category(
+        frames, 'bed', templates, tmp_path / 'fresh4', **{**kwargs, 'training': more}
+    )
+    assert len(extended.log['passes']) == 4
+    np.testing.assert_allclose(extended.w, fresh.w, rtol=0, atol=1e-9)
     with pytest.raises(InputError, match='made for other frames'):
         train_category(frames[:2], 'bed', templates, work, resume=True, **kwargs)
 

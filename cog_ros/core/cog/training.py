@@ -10,7 +10,8 @@ last pass, whose gap is reported.
 Memory holds one frame's grids at a time plus the solver's small tables; frames come from a
 loader (typically a scene-feature cache on disk). The state is checkpointed every
 ``checkpoint_every_frames`` frames and after every epoch, so ``resume=True`` continues a run
-killed anywhere; a finished run resumed returns its model without recomputing.
+killed anywhere; a finished run resumed returns its model without recomputing, unless it is
+resumed with more ``rounds`` than it ran (and had not converged): then it continues.
 """
 
 from __future__ import annotations
@@ -161,6 +162,14 @@ def train_category(
     fingerprint = _fingerprint(frames, category, templates, params, hypothesis_params, training)
     solver = _start(directory, fingerprint, n, params.descriptor_dim, training, resume)
     info = solver.info
+    last_pass = info['passes'][-1] if info['passes'] else None
+    if (
+        info['phase'] == 'done'
+        and last_pass is not None
+        and last_pass['round'] + 1 < training.rounds
+        and last_pass['duality_gap'] > training.gap_tolerance
+    ):  # resumed with more rounds: continue as if the run had never stopped there
+        info.update(phase='solve', epoch=0)
     clock = time.perf_counter()
 
     def checkpoint() -> None:
