@@ -18,8 +18,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from cog_ros.core.cog.detection import DetectionParams, detect_rgbd
-from cog_ros.core.cog.scene_features import sunrgbd_upright_rotation
-from cog_ros.core.datasets.sunrgbd import zero_based_camera
+from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.synthetic.indoor.generate import synthesize_indoor_frame
 from cog_ros.tools.eval_detection import load_models, packaged_model_dir
 
@@ -35,17 +34,14 @@ def _kinect_v1_frame(seed: int = 7):
 
 
 def _run(frame, models, repeats: int) -> dict[str, float]:
-    depth = frame.depth_mm / 1000.0
-    depth[frame.depth_mm == 0] = float('nan')
-    camera = zero_based_camera(frame.camera)
-    r = sunrgbd_upright_rotation(frame.r_tilt)
+    rgb, depth, camera, r = sunrgbd_rgbd(frame)
     params = DetectionParams(min_confidence=0.0)
     rows: dict[str, list[float]] = {s: [] for s in (*STAGES, 'total', 'cpu')}
-    detect_rgbd(frame.rgb, depth, camera, r, models, params=params)  # compile + warm caches
+    detect_rgbd(rgb, depth, camera, r, models, params=params)  # compile + warm caches
     for _ in range(repeats):
         timings: dict[str, float] = {}
         wall, cpu = time.perf_counter(), time.process_time()
-        detect_rgbd(frame.rgb, depth, camera, r, models, params=params, timings=timings)
+        detect_rgbd(rgb, depth, camera, r, models, params=params, timings=timings)
         rows['total'].append(time.perf_counter() - wall)
         rows['cpu'].append(time.process_time() - cpu)
         for stage in STAGES:

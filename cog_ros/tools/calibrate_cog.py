@@ -18,8 +18,8 @@ from typing import Any
 from cog_ros.core.cog.calibration import fit_platt
 from cog_ros.core.cog.model_io import model_paths, save_cog_model
 from cog_ros.core.errors import DatasetError
-from cog_ros.core.metrics.sunrgbd import average_precision
 from cog_ros.tools.eval_detection import (
+    ap_summary,
     frame_loaders,
     load_models,
     node_detection_params,
@@ -46,11 +46,10 @@ def calibrate_cog_command(
     detections, truth, _ = run_detection(
         loaders, models, detection=detection, progress=progress, confidence=False
     )
+    _, _, results = ap_summary(detections, truth, [m.category for m in models], iou_threshold)
     fits = {}
     for m in models:
-        result = average_precision(
-            detections, truth, category=m.category, iou_threshold=iou_threshold
-        )
+        result = results[m.category]
         true, false = int(result.is_tp.sum()), int((~result.is_tp).sum())
         if not true or not false:
             raise DatasetError(

@@ -62,13 +62,18 @@ def packaged_model_dir() -> Path:
     return folder
 
 
-def node_detection_params() -> DetectionParams:
-    """The ``detection.*`` parameters ``cog_detector`` starts with (its packaged
-    ``config/cog_detector.yaml``), so the evaluation keeps exactly the boxes the node publishes."""
+def node_params() -> CogDetectorNodeParams:
+    """The parameters ``cog_detector`` starts with (its packaged ``config/cog_detector.yaml``)."""
     path = find_config_file('cog_detector.yaml')
     if path is None:
-        return DetectionParams()
-    return load_ros_yaml(path, 'cog_detector', CogDetectorNodeParams).detection
+        return CogDetectorNodeParams()
+    return load_ros_yaml(path, 'cog_detector', CogDetectorNodeParams)
+
+
+def node_detection_params() -> DetectionParams:
+    """The node's ``detection.*`` parameters, so the evaluation keeps exactly the boxes the node
+    publishes."""
+    return node_params().detection
 
 
 def load_models(path: Path) -> list[CogModel]:

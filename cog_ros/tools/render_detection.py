@@ -27,9 +27,7 @@ from tqdm import tqdm
 
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.detection import DetectionParams, detect_sunrgbd_frame
-from cog_ros.core.cog.node_params import CogDetectorNodeParams
-from cog_ros.core.config import load_ros_yaml
-from cog_ros.core.datasets.sunrgbd import r_world_camera_from_r_tilt, zero_based_camera
+from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.sunrgbd import normalize_category
 from cog_ros.core.render import save_png
@@ -37,12 +35,12 @@ from cog_ros.core.render_detection import detection_panel
 from cog_ros.core.render_pr import pr_curve_image
 from cog_ros.core.scene3d import Cuboid, RoomLayout
 from cog_ros.nodes.bagio import bag_topics, read_raw_messages
-from cog_ros.nodes.package_files import find_config_file
 from cog_ros.tools.eval_detection import (
     ap_summary,
     frame_loaders,
     load_models,
     node_detection_params,
+    node_params,
     packaged_model_dir,
 )
 from cog_ros.tools.evaluate import STATS_TOPIC
@@ -84,17 +82,6 @@ class DetectionFrame:
     scored: bool = True
 
 
-def node_categories() -> tuple[str, ...]:
-    """The categories ``cog_detector`` detects with its packaged parameters."""
-    path = find_config_file('cog_detector.yaml')
-    params = (
-        CogDetectorNodeParams()
-        if path is None
-        else load_ros_yaml(path, 'cog_detector', CogDetectorNodeParams)
-    )
-    return params.categories
-
-
 def frames_from_data(
     data: Path,
     model: Path | None = None,
@@ -114,11 +101,12 @@ def frames_from_data(
             start = time.perf_counter()
             frame = load()
             boxes = tuple(detect_sunrgbd_frame(frame, models, params=detection))
+            _, _, camera, r_upright_optical = sunrgbd_rgbd(frame)
             yield DetectionFrame(
                 name=name,
                 rgb=frame.rgb,
-                camera=zero_based_camera(frame.camera),
-                r_upright_optical=r_world_camera_from_r_tilt(frame.r_tilt),
+                camera=camera,
+                r_upright_optical=r_upright_optical,
                 detections=boxes,
                 ground_truth=frame.objects,
                 room_truth=frame.layout,
@@ -289,7 +277,9 @@ def render_detection_command(
     if results is not None:
         if model is not None or max_frames is not None:
             raise InputError('--model and --max-frames go with --data, not --results')
-        report = render_detection_frames(frames_from_results_bag(results), out, node_categories())
+        report = render_detection_frames(
+            frames_from_results_bag(results), out, node_params().categories
+        )
         seconds = detector_seconds_per_frame(results)
         report['source'] = str(Path(results).resolve())
     else:

@@ -33,10 +33,10 @@ from cog_ros.core.cog.scene_cache import load_scene_features, save_scene_feature
 from cog_ros.core.cog.scene_features import SceneFeatures, prepare_sunrgbd_scene
 from cog_ros.core.cog.training import TrainingFrame, TrainingParams, train_category
 from cog_ros.core.config import to_flat
-from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
 from cog_ros.core.errors import CogError, DatasetError, InputError
 from cog_ros.core.metrics.sunrgbd import normalize_category
 from cog_ros.core.scene3d import Cuboid
+from cog_ros.tools.eval_detection import frame_loaders
 
 _INDEX = 'index.json'
 
@@ -77,12 +77,10 @@ def prepare_frames(
 ) -> dict[str, dict[str, Any]]:
     """``{frame name: {'file', 'boxes'}}`` of the (first ``max_frames``) frames under ``data``,
     their features cached under ``work/scenes`` (module docstring)."""
-    if max_frames is not None and max_frames < 1:
-        raise InputError(f'--max-frames: expected >= 1, got {max_frames}')
     if workers < 1:
         raise InputError(f'--workers: expected >= 1, got {workers}')
-    sources = sunrgbd_frame_sources(Path(data))
-    names = sorted(sources)[:max_frames]
+    sources = dict(frame_loaders(data, max_frames))
+    names = list(sources)
     folder = Path(work) / 'scenes'
     folder.mkdir(parents=True, exist_ok=True)
     index_path = folder / _INDEX

@@ -12,7 +12,7 @@ from cog_ros.core.cog.detection import (
     _Best,
     detect_cuboids,
     detect_sunrgbd_frame,
-    greedy_nms,
+    greedy_nms_arrays,
 )
 from cog_ros.core.cog.detector import (
     AnnotatedScene,
@@ -234,8 +234,13 @@ def test_greedy_nms_matches_nms_3d() -> None:
         for s in np.sort(rng.uniform(size=60))[::-1]
     ]
     reference = nms_3d(boxes, iou_threshold=0.25).tolist()
-    assert greedy_nms(boxes, iou_threshold=0.25, limit=1000) == reference
-    assert greedy_nms(boxes, iou_threshold=0.25, limit=3) == reference[:3]
+    arrays = (
+        np.array([b.center_m for b in boxes]),
+        np.array([b.size_m for b in boxes]),
+        np.array([b.yaw_rad for b in boxes]),
+    )
+    assert greedy_nms_arrays(*arrays, iou_threshold=0.25, limit=1000) == reference
+    assert greedy_nms_arrays(*arrays, iou_threshold=0.25, limit=3) == reference[:3]
     best = _Best(1000)  # the array path detection uses
     for b in boxes:
         best.offer(np.array([b.score]), b.center_m[None], b.size_m, b.yaw_rad)

@@ -70,26 +70,22 @@ def yaw_axes(yaw_rad: float) -> np.ndarray:
     return np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def normal_bins(band: np.ndarray, azimuth_rad: np.ndarray, yaw_rad: float) -> np.ndarray:
-    """(N,) int64 normal bins from elevation bands and upright azimuths (module docstring)."""
-    local = azimuth_rad.astype(np.float64) - yaw_rad
-    sector = np.floor(local / _SECTOR_RAD + 0.5).astype(np.int64) % 8
-    return np.where(band == 0, 0, 1 + 8 * (band.astype(np.int64) - 1) + sector)
-
-
 def cog_bin_coordinate(cog_terms: np.ndarray, yaw_rad: float) -> np.ndarray:
-    """(N,) continuous COG bin coordinate in [0, 9): α / 20° of each point's disk direction."""
-    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    terms = cog_terms.astype(np.float64)
-    cross_side = -s * terms[:, 0] + c * terms[:, 1]
-    alpha = np.arctan2(-cross_side, terms[:, 2]) % math.pi
-    return np.minimum(alpha / _COG_BIN_RAD, np.nextafter(COG_BINS, 0))
+    """(N,) continuous COG bin coordinate in [0, 9): α / 20° of each point's disk direction
+    (``cog_low + fraction`` of :func:`yaw_bins`, from the same compiled pass)."""
+    terms = np.ascontiguousarray(cog_terms, np.float32)
+    n = len(terms)
+    _, _, low, _, fraction = yaw_frame_bins(
+        np.zeros((n, 3)), terms, np.ones(n, np.float32), np.ones(n, np.int8),
+        np.zeros(n, np.float32), float(yaw_rad),
+    )  # fmt: skip
+    return low + fraction  # unit magnitude: the upper weight is the fraction
 
 
 def yaw_bins(scene: SceneFeatures, yaw_rad: float, ids: np.ndarray | None = None) -> YawBins:
     """Yaw-frame coordinates and bins of the scene points ``ids`` (None: all) for one yaw
-    (one compiled pass, :func:`cog_ros.core.cog.fused.yaw_frame_bins`; the same formulas as
-    :func:`normal_bins` and :func:`cog_bin_coordinate`)."""
+    (one compiled pass, :func:`cog_ros.core.cog.fused.yaw_frame_bins`; bins as the module
+    docstring defines them)."""
 
     def pick(array: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(array if ids is None else np.take(array, ids, axis=0))

@@ -27,11 +27,11 @@ from cog_ros.core.cog.hypotheses import scene_floor_z, window_grid, yaw_points
 from cog_ros.core.cog.scene_features import (
     SceneFeatures,
     prepare_scene,
-    sunrgbd_upright_rotation,
+    sunrgbd_rgbd,
     toolbox_depth_m,
 )
 from cog_ros.core.config import param
-from cog_ros.core.datasets.sunrgbd import TOOLBOX_MAX_DEPTH_M, SunRgbdFrame, zero_based_camera
+from cog_ros.core.datasets.sunrgbd import TOOLBOX_MAX_DEPTH_M, SunRgbdFrame
 from cog_ros.core.errors import InputError
 from cog_ros.core.geometry.cuboid_overlap import box_array_iou_matrix
 from cog_ros.core.scene3d import Cuboid
@@ -87,17 +87,6 @@ def greedy_nms_arrays(
             )[0]  # fmt: skip
             alive[others[iou > iou_threshold]] = False
     return kept
-
-
-def greedy_nms(boxes: Sequence[Cuboid], *, iou_threshold: float, limit: int) -> list[int]:
-    """:func:`greedy_nms_arrays` of cuboids sorted by descending score."""
-    return greedy_nms_arrays(
-        np.array([b.center_m for b in boxes]).reshape(-1, 3),
-        np.array([b.size_m for b in boxes]).reshape(-1, 3),
-        np.array([b.yaw_rad for b in boxes]),
-        iou_threshold=iou_threshold,
-        limit=limit,
-    )
 
 
 class _StageClock:
@@ -312,12 +301,4 @@ def detect_sunrgbd_frame(
 ) -> list[Cuboid]:
     """:func:`detect_rgbd` on a SUN RGB-D frame, converted as ``cog-ros convert`` does
     (millimetre depth, 0-based camera, camera rotation from Rtilt)."""
-    return detect_rgbd(
-        frame.rgb,
-        np.where(frame.depth_mm > 0, frame.depth_mm / 1000.0, np.nan),
-        zero_based_camera(frame.camera),
-        sunrgbd_upright_rotation(frame.r_tilt),
-        models,
-        params=params,
-        confidence=confidence,
-    )
+    return detect_rgbd(*sunrgbd_rgbd(frame), models, params=params, confidence=confidence)

@@ -213,6 +213,16 @@ def sunrgbd_upright_rotation(r_tilt: np.ndarray) -> np.ndarray:
     return r_world_camera_from_r_tilt(r_tilt)
 
 
+def sunrgbd_rgbd(
+    frame: SunRgbdFrame,
+) -> tuple[np.ndarray, np.ndarray, PinholeCamera, np.ndarray]:
+    """A SUN RGB-D frame as the RGB-D inputs a robot gives (as ``cog-ros convert`` writes
+    them): rgb, depth in metres (NaN missing, not clamped), 0-based camera, r_upright_optical."""
+    depth_m = np.where(frame.depth_mm > 0, frame.depth_mm / 1000.0, np.nan)
+    camera = zero_based_camera(frame.camera)
+    return frame.rgb, depth_m, camera, sunrgbd_upright_rotation(frame.r_tilt)
+
+
 def toolbox_depth_m(
     depth_m: np.ndarray, *, max_depth_m: float = TOOLBOX_MAX_DEPTH_M
 ) -> np.ndarray:
@@ -232,12 +242,6 @@ def prepare_sunrgbd_scene(
 ) -> SceneFeatures:
     """:func:`prepare_scene` for a SUN RGB-D frame: toolbox points (0-based camera, depth clamped
     to ``max_depth_m``) in the toolbox upright frame, so the frame's annotated cuboids apply."""
-    depth = np.where(frame.depth_mm > 0, frame.depth_mm / 1000.0, np.nan)
-    return prepare_scene(
-        frame.rgb,
-        toolbox_depth_m(depth, max_depth_m=max_depth_m),
-        zero_based_camera(frame.camera),
-        sunrgbd_upright_rotation(frame.r_tilt),
-        params=params,
-        rng=rng,
-    )
+    rgb, depth_m, camera, r_upright_optical = sunrgbd_rgbd(frame)
+    depth_m = toolbox_depth_m(depth_m, max_depth_m=max_depth_m)
+    return prepare_scene(rgb, depth_m, camera, r_upright_optical, params=params, rng=rng)

@@ -204,9 +204,12 @@ def train_category(
                 for j, example in enumerate(mined):
                     i = int(starts[f]) + j
                     hinges[i] = example.hinge
-                    if example.positive and r == 0:
-                        solver.add(i, example.phi_true[None], np.ones(1), np.array([EMPTY_KEY]))
-                    solver.add(i, example.psi, example.losses, example.keys)
+                    psi, losses, keys = example.psi, example.losses, example.keys
+                    if example.positive and r == 0:  # the empty output: ψ = φ_true, Δ = 1
+                        psi = np.concatenate([example.phi_true[None], psi])
+                        losses = np.concatenate([[1.0], losses])
+                        keys = np.concatenate([[EMPTY_KEY], keys])
+                    solver.add(i, psi, losses, keys)
                 if on_frame is not None:
                     on_frame(r, f, time.perf_counter() - t0)
                 if (f + 1) % training.checkpoint_every_frames == 0 or f + 1 == len(frames):
