@@ -19,6 +19,7 @@ from msg_adapters.errors import (
     MessageContentError,
     MessageSizeError,
     UnsupportedEncodingError,
+    reason_of,
 )
 from msg_adapters.flow import flow_color_image, flow_to_color, flow_to_image, image_to_flow
 from msg_adapters.header import (
@@ -82,6 +83,7 @@ __all__ = [
     'metres_to_depth_image',
     'ns_to_stamp',
     'pinhole_to_camera_info',
+    'reason_of',
     'resolve_header',
     'room_to_marker_array',
     'stamp_to_ns',

@@ -26,9 +26,14 @@ _CY_ATOL_PX = 0.5
 def _field(msg: Any, name: str, size: int | None) -> np.ndarray:
     values = np.asarray(getattr(msg, name), dtype=np.float64).reshape(-1)
     if size is not None and values.size != size:
-        raise MessageSizeError(f'CameraInfo.{name}: expected {size} values, got {values.size}')
+        raise MessageSizeError(
+            f'CameraInfo.{name}: expected {size} values, got {values.size}',
+            reason='bad_camera_info',
+        )
     if not np.all(np.isfinite(values)):
-        raise MessageContentError(f'CameraInfo.{name} has non-finite values: {values.tolist()}')
+        raise MessageContentError(
+            f'CameraInfo.{name} has non-finite values: {values.tolist()}', reason='bad_camera_info'
+        )
     return values
 
 
@@ -60,7 +65,8 @@ def camera_info_to_pinhole(msg: Any) -> PinholeCamera:
     k = _field(msg, 'k', 9).reshape(3, 3)
     if not np.any(k):
         raise MessageContentError(
-            f'uncalibrated camera: CameraInfo K is all zeros (frame {frame!r})'
+            f'uncalibrated camera: CameraInfo K is all zeros (frame {frame!r})',
+            reason='bad_camera_info',
         )
     p = _field(msg, 'p', 12).reshape(3, 4)
     if not np.any(p):
@@ -78,7 +84,8 @@ def camera_info_to_pinhole(msg: Any) -> PinholeCamera:
     if roi_w // bx <= 0 or roi_h // by <= 0:
         raise MessageContentError(
             f'CameraInfo image size is empty: {roi_w}x{roi_h} px with binning {bx}x{by} '
-            f'(frame {frame!r})'
+            f'(frame {frame!r})',
+            reason='bad_camera_info',
         )
     try:
         return PinholeCamera(
@@ -91,7 +98,9 @@ def camera_info_to_pinhole(msg: Any) -> PinholeCamera:
             distortion_model=str(msg.distortion_model) or 'plumb_bob',
         )
     except InputError as error:
-        raise MessageContentError(f'CameraInfo (frame {frame!r}): {error}') from error
+        raise MessageContentError(
+            f'CameraInfo (frame {frame!r}): {error}', reason='bad_camera_info'
+        ) from error
 
 
 def pinhole_to_camera_info(
@@ -128,16 +137,19 @@ def camera_infos_to_stereo(left_msg: Any, right_msg: Any) -> StereoCamera:
     if (left.width_px, left.height_px) != (right.width_px, right.height_px):
         raise MessageContentError(
             f'stereo CameraInfo sizes differ: left {left.width_px}x{left.height_px}, '
-            f'right {right.width_px}x{right.height_px}'
+            f'right {right.width_px}x{right.height_px}',
+            reason='bad_stereo_pair',
         )
     for name, lv, rv in (('fx', left.fx, right.fx), ('fy', left.fy, right.fy)):
         if not np.isclose(lv, rv, rtol=_FOCAL_RTOL, atol=0):
             raise MessageContentError(
-                f'not a rectified stereo pair: P {name} differs, left {lv:.6g}, right {rv:.6g}'
+                f'not a rectified stereo pair: P {name} differs, left {lv:.6g}, right {rv:.6g}',
+                reason='bad_stereo_pair',
             )
     if abs(left.cy - right.cy) > _CY_ATOL_PX:
         raise MessageContentError(
-            f'not a rectified stereo pair: P cy differs, left {left.cy:.6g}, right {right.cy:.6g}'
+            f'not a rectified stereo pair: P cy differs, left {left.cy:.6g}, right {right.cy:.6g}',
+            reason='bad_stereo_pair',
         )
     baseline_m = -(right.tx - left.tx) / right.fx
     if not baseline_m > 0:
@@ -150,6 +162,7 @@ def camera_infos_to_stereo(left_msg: Any, right_msg: Any) -> StereoCamera:
             hint = 'the right P[3] is larger than the left one (are left and right swapped?)'
         raise MessageContentError(
             f'stereo baseline must be positive, got {baseline_m:.6g} m from left P[3]='
-            f'{left.tx:.6g} and right P[3]={right.tx:.6g}: {hint}'
+            f'{left.tx:.6g} and right P[3]={right.tx:.6g}: {hint}',
+            reason='bad_stereo_pair',
         )
     return StereoCamera(left=left, right=right)

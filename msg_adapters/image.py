@@ -3,6 +3,7 @@
 The read side is duck-typed on the Image field names (``height``, ``width``, ``encoding``,
 ``is_bigendian``, ``step``, ``data``), so it accepts rclpy messages (``data`` is an
 ``array.array('B')``) as well as rosbags dataclasses (``data`` is a uint8 ``np.ndarray``).
+``is_bigendian`` is honoured for every multi-byte encoding (16UC1 / 32FC1 depth, 32FC2 flow...).
 It never copies the pixels unless the byte order must change, and it never writes to the
 message buffer: the returned array is always read-only (``.copy()`` it to modify). While such a
 view exists an rclpy ``array.array`` buffer cannot be resized in place (assigning a new
@@ -78,7 +79,7 @@ def lookup_encoding(
     encoding: str, supported: tuple[str, ...] = SUPPORTED_ENCODINGS
 ) -> ImageEncoding:
     """The table row of ``encoding``; UnsupportedEncodingError listing ``supported`` if absent."""
-    if encoding not in supported:
+    if not isinstance(encoding, str) or encoding not in supported:
         raise UnsupportedEncodingError(
             f'unsupported image encoding {encoding!r}; supported: {", ".join(supported)}'
         )
@@ -104,7 +105,9 @@ def image_to_array(msg: Any) -> np.ndarray:
 
     Raises:
         UnsupportedEncodingError: the encoding is not in ``SUPPORTED_ENCODINGS``.
-        MessageSizeError: ``step`` is shorter than a row, or ``data`` than ``step * height``.
+        MessageSizeError: ``step`` is shorter than a row (reason ``image_step_too_short``), or
+            ``data`` is not exactly ``step * height`` bytes (``image_data_too_short`` /
+            ``image_data_too_long``: a longer buffer means the header is wrong).
     """
     enc = lookup_encoding(msg.encoding)
     height, width, step = int(msg.height), int(msg.width), int(msg.step)
@@ -112,13 +115,16 @@ def image_to_array(msg: Any) -> np.ndarray:
     if step < row_bytes:
         raise MessageSizeError(
             f'Image step {step} is shorter than a row: expected >= width {width} × '
-            f'{enc.bytes_per_pixel} bytes per pixel ({enc.name}) = {row_bytes}'
+            f'{enc.bytes_per_pixel} bytes per pixel ({enc.name}) = {row_bytes}',
+            reason='image_step_too_short',
         )
     buffer = _byte_view(msg.data)
-    if buffer.size < step * height:
+    if buffer.size != step * height:
+        longer = buffer.size > step * height
         raise MessageSizeError(
-            f'Image data too short: expected step {step} × height {height} = '
-            f'{step * height} bytes, got {buffer.size}'
+            f'Image data too {"long" if longer else "short"}: expected step {step} × height '
+            f'{height} = {step * height} bytes, got {buffer.size}',
+            reason='image_data_too_long' if longer else 'image_data_too_short',
         )
     dtype = enc.dtype.newbyteorder('>' if msg.is_bigendian else '<')
     shape = enc.array_shape(height, width)

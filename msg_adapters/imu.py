@@ -1,4 +1,10 @@
-"""sensor_msgs/Imu carrying a camera's gravity direction (SUN RGB-D's Rtilt)."""
+"""sensor_msgs/Imu carrying a camera's gravity direction (SUN RGB-D's Rtilt).
+
+The read side checks the orientation before any rotation maths: an Imu without an orientation
+estimate (REP 145: ``orientation_covariance[0] == -1``) or with a quaternion that is not finite
+or not of unit norm (zero, NaN, inf, denormal, unnormalised) raises MessageContentError with
+reason ``imu_no_orientation`` / ``imu_bad_quaternion``.
+"""
 
 from __future__ import annotations
 
@@ -10,9 +16,12 @@ from scipy.spatial.transform import Rotation
 from sensor_msgs.msg import Imu
 
 from cog_ros.core.errors import check_shape
+from msg_adapters.errors import MessageContentError
 from msg_adapters.header import resolve_header
 
 STANDARD_GRAVITY_MPS2 = 9.80665
+# Drivers publish normalised quaternions; float32 rounding is far below this.
+QUATERNION_NORM_TOLERANCE = 1e-2
 
 
 def gravity_imu(
@@ -43,7 +52,35 @@ def gravity_imu(
     return msg
 
 
-def imu_to_r_world_camera(msg: Any) -> np.ndarray:
-    """(3, 3) camera -> world rotation from an Imu orientation (inverse of :func:`gravity_imu`)."""
+def imu_orientation_quaternion(msg: Any) -> np.ndarray:
+    """The unit (x, y, z, w) orientation of an Imu, checked (module docstring).
+
+    Raises:
+        MessageContentError: reason ``imu_no_orientation`` or ``imu_bad_quaternion``.
+    """
+    covariance = np.asarray(getattr(msg, 'orientation_covariance', [0.0]), np.float64)
+    if covariance.size and covariance.reshape(-1)[0] == -1.0:
+        raise MessageContentError(
+            'Imu has no orientation estimate (orientation_covariance[0] = -1, REP 145)',
+            reason='imu_no_orientation',
+        )
     q = msg.orientation
-    return Rotation.from_quat([q.x, q.y, q.z, q.w]).as_matrix()
+    with np.errstate(all='ignore'):
+        quaternion = np.array([q.x, q.y, q.z, q.w], np.float64)
+        norm = float(np.sqrt(np.sum(quaternion * quaternion)))
+    if not np.all(np.isfinite(quaternion)) or not abs(norm - 1.0) <= QUATERNION_NORM_TOLERANCE:
+        raise MessageContentError(
+            f'Imu orientation is not a unit quaternion: (x, y, z, w) = {quaternion.tolist()}, '
+            f'norm {norm:.6g}',
+            reason='imu_bad_quaternion',
+        )
+    return quaternion / norm
+
+
+def imu_to_r_world_camera(msg: Any) -> np.ndarray:
+    """(3, 3) camera -> world rotation from an Imu orientation (inverse of :func:`gravity_imu`).
+
+    Raises:
+        MessageContentError: the orientation is missing or not a unit quaternion.
+    """
+    return Rotation.from_quat(imu_orientation_quaternion(msg)).as_matrix()

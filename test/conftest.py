@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import os
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
+
+import pytest
 
 from cog_ros._threads import limit_blas_threads
 from cog_ros.nodes.dds_env import apply_safe_dds_environment
@@ -21,3 +24,13 @@ apply_safe_dds_environment(
     Path(tempfile.gettempdir()) / 'cog_ros_test_ros_log',
     domain_id=10 + os.getpid() % 90,
 )
+
+
+@pytest.fixture
+def restore_environment() -> Iterator[None]:
+    """Undo environment changes a test makes (the CLI switches its own process to in-process-only
+    discovery for a replay)."""
+    saved = dict(os.environ)
+    yield
+    os.environ.clear()
+    os.environ.update(saved)

@@ -57,3 +57,6 @@ def test_invalid_values_fail_in_the_dataclass() -> None:
         from_mapping(
             NODE_PARAMS['scene_flow_node'], {'algorithm': {'stereo': {'num_disparities_px': 100}}}
         )
+    # ... and the error says where the bad value sits (start-up errors are one line).
+    with pytest.raises(ConfigError, match=r"^algorithm\.flow: method must be one of .* 'foo'"):
+        from_mapping(NODE_PARAMS['scene_flow_node'], {'algorithm': {'flow': {'method': 'foo'}}})

@@ -20,7 +20,7 @@ from typing import Any, TypeVar
 
 import yaml
 
-from cog_ros.core.errors import ConfigError
+from cog_ros.core.errors import ConfigError, InputError
 
 P = TypeVar('P')
 
@@ -127,7 +127,12 @@ def from_mapping(cls: type[P], mapping: Mapping[str, Any], *, where: str = '') -
             values[name] = from_mapping(annotation, value, where=key)
         else:
             values[name] = _coerce(value, annotation, key)
-    return cls(**values)
+    try:
+        return cls(**values)
+    except ConfigError:
+        raise
+    except InputError as err:  # a dataclass's own check: say where the bad value sits
+        raise ConfigError(f'{where}: {err}' if where else str(err)) from err
 
 
 def from_flat(cls: type[P], flat: Mapping[str, Any]) -> P:

@@ -106,13 +106,16 @@ class RawMessage:
 
 
 def read_raw_messages(path: Path, topics: list[str] | None = None) -> Iterator[RawMessage]:
-    """Messages of a ``.mcap`` file or rosbag2 folder in log-time order."""
+    """Messages of a ``.mcap`` file or rosbag2 folder in log-time order; with ``topics``, only
+    those on these topics (none when the bag has none of them)."""
     path = Path(path)
     if not path.exists():
         raise BagError(f'bag not found: {path}')
     try:
         with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
             connections = [c for c in reader.connections if topics is None or c.topic in topics]
+            if not connections:  # rosbags reads every connection when given none
+                return
             for connection, log_time, raw in reader.messages(connections=connections):
                 yield RawMessage(connection.topic, connection.msgtype, log_time, bytes(raw))
     except CogError:

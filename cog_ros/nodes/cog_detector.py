@@ -31,6 +31,7 @@ from cog_ros.nodes.framework import CogNode, run_node
 from cog_ros.nodes.gravity import GravityTracker
 from cog_ros.nodes.package_files import find_package_dir
 from msg_adapters.camera_info import camera_info_to_pinhole
+from msg_adapters.errors import MessageContentError
 from msg_adapters.header import header_stamp_ns
 from msg_adapters.image import depth_image_to_metres
 from msg_adapters.markers import cuboids_to_marker_array
@@ -62,9 +63,12 @@ class CogDetectorNode(CogNode):
                 (CameraInfo, 'color/camera_info'),
             ],
             self._on_rgbd,
+            name='rgbd',
         )
         if params.gravity.use_imu:
-            self.subscribe(Imu, 'imu', self._gravity.on_imu, self.input_qos(params.sync))
+            self.subscribe(
+                Imu, 'imu', self._gravity.on_imu, self.input_qos(params.sync), processed='imu'
+            )
         self.get_logger().info(
             f'detecting {", ".join(m.category for m in self._models)} '
             f'({self._models[0].params.descriptor_dim}-dim COG descriptors)'
@@ -76,10 +80,16 @@ class CogDetectorNode(CogNode):
         rgb = image_to_rgb(color_msg)
         depth_m = depth_image_to_metres(depth_msg)
         size = (camera.height_px, camera.width_px)
-        if rgb.ndim != 3 or rgb.shape[:2] != size or depth_m.shape != size:
-            raise InputError(
+        if rgb.ndim != 3:
+            raise MessageContentError(
+                f'colour image must be rgb8 / bgr8 / rgba8 / bgra8, got {color_msg.encoding}',
+                reason='unsupported_encoding',
+            )
+        if rgb.shape[:2] != size or depth_m.shape != size:
+            raise MessageContentError(
                 f'colour {rgb.shape[:2]} and depth {depth_m.shape} images must both be '
-                f'{size} (camera_info), colour must be rgb8/bgr8 and depth registered to it'
+                f'{size} (camera_info): depth registered to the colour image',
+                reason='image_size_mismatch',
             )
         r_world_camera = self._gravity.r_world_camera(header_stamp_ns(color_msg))
         detections = detect_rgbd(

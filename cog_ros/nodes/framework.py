@@ -1,12 +1,19 @@
 """A small node framework: params from a dataclass, QoS, counted inputs and outputs, sync.
 
 Every input callback is wrapped so that a bad message is logged with its reason, counted, and
-the node carries on with the next one. Counters (``handled``, ``published``, ``rejected``) are
-per instance and let the in-process replay know when a message has been fully processed.
+the node carries on with the next one. Counters are per instance: ``handled`` (messages per input
+topic), ``processed`` (inputs that were used: synchronized sets per callback name, or single
+messages such as an Imu), ``rejected`` (per reason: each rejected set or message counts once) and
+``published`` (messages per output topic). Every input unit therefore ends up in exactly one of
+``processed`` and ``rejected`` (sets still waiting for their partners aside); the in-process
+replay uses ``handled`` to know when a message has been fully processed. Rejections are logged
+throttled per reason (:class:`~cog_ros.nodes.throttle.ReasonThrottle`), with the number of
+similar messages not logged.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 import traceback
@@ -17,6 +24,7 @@ from typing import Any, TypeVar
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -31,7 +39,9 @@ from cog_ros.core.config import SyncParams
 from cog_ros.core.errors import CogError
 from cog_ros.nodes.bagio import msgtype_of
 from cog_ros.nodes.package_files import find_config_file
-from cog_ros.nodes.params import declare_params
+from cog_ros.nodes.params import declare_params, unknown_parameter_overrides
+from cog_ros.nodes.throttle import ReasonThrottle
+from msg_adapters.errors import reason_of
 from msg_adapters.header import header_stamp_ns, make_header
 from msg_adapters.sync import ApproximateTimeSynchronizer, TimeSynchronizer
 
@@ -40,6 +50,8 @@ P = TypeVar('P')
 OUTPUT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
 )
+DROP_LOG_PERIOD_S = 5.0  # per reason
+INTERNAL_ERROR = 'internal_error'
 
 
 class CountingPublisher:
@@ -67,11 +79,19 @@ class CogNode(Node):
     def __init__(self, node_name: str, params_cls: type[P], **kwargs: Any) -> None:
         super().__init__(node_name, **kwargs)
         self.params: P = declare_params(self, params_cls)
+        unknown = unknown_parameter_overrides(self)
+        if unknown:
+            self.get_logger().warning(
+                f'ignoring unknown parameter(s) (not declared by {node_name}): '
+                + '; '.join(unknown)
+            )
         self.handled: Counter[str] = Counter()
+        self.processed: Counter[str] = Counter()
         self.published: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
         self.busy_s = 0.0  # time spent in input callbacks (benchmarks, seconds per frame)
         self._rejected_reported = 0
+        self._drop_log = ReasonThrottle(DROP_LOG_PERIOD_S)
         period_s = self.params.diagnostics.period_s
         if period_s > 0:
             self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -92,11 +112,20 @@ class CogNode(Node):
         return qos_profile_sensor_data
 
     def subscribe(
-        self, msg_type: type, topic: str, callback: Callable[[Any], None], qos: QoSProfile
+        self,
+        msg_type: type,
+        topic: str,
+        callback: Callable[[Any], None],
+        qos: QoSProfile,
+        *,
+        processed: str | None = None,
     ) -> None:
+        """Subscribe with a guarded callback; ``processed``: count each message that the
+        callback accepts (returns from) under this name (None: the callback counts itself)."""
         resolved = self.resolve_topic_name(topic)
+        key = None if processed is None else self.resolve_topic_name(processed)
         self.create_subscription(
-            msg_type, topic, lambda msg: self._guarded(resolved, callback, msg), qos
+            msg_type, topic, lambda msg: self._guarded(resolved, callback, msg, key), qos
         )
         self.input_topics.append(resolved)
 
@@ -109,12 +138,23 @@ class CogNode(Node):
         return publisher
 
     def subscribe_synchronized(
-        self, sync: SyncParams, inputs: list[tuple[type, str]], callback: Callable[..., None]
+        self,
+        sync: SyncParams,
+        inputs: list[tuple[type, str]],
+        callback: Callable[..., None],
+        *,
+        name: str = 'frames',
     ) -> TimeSynchronizer | ApproximateTimeSynchronizer:
         """Subscribe to ``inputs`` ((type, topic) pairs) and call ``callback`` with one message
         of each once their stamps match (exactly, or within ``slop_s``). Messages evicted
-        without a match are logged and counted."""
+        without a match are logged and counted (each message once); a set the callback rejects
+        (raises) counts once under its reason, one it accepts once in ``processed[name]``."""
         names = [topic for _, topic in inputs]
+
+        def on_set(*msgs: Any) -> None:
+            self._run_counted(
+                name, callback, msgs, f'{name} @ {header_stamp_ns(msgs[0]) * 1e-9:.3f} s'
+            )
 
         def on_drop(index: int, stamp_ns: int, reason: str) -> None:
             self.reject(
@@ -125,12 +165,10 @@ class CogNode(Node):
 
         synchronizer: TimeSynchronizer | ApproximateTimeSynchronizer
         if sync.exact_sync:
-            synchronizer = TimeSynchronizer(
-                len(inputs), sync.queue_size, callback, on_drop=on_drop
-            )
+            synchronizer = TimeSynchronizer(len(inputs), sync.queue_size, on_set, on_drop=on_drop)
         else:
             synchronizer = ApproximateTimeSynchronizer(
-                len(inputs), sync.queue_size, sync.slop_s, callback, on_drop=on_drop
+                len(inputs), sync.queue_size, sync.slop_s, on_set, on_drop=on_drop
             )
         qos = self.input_qos(sync)
         for index, (msg_type, topic) in enumerate(inputs):
@@ -148,6 +186,10 @@ class CogNode(Node):
         self._rejected_reported = total_rejected
         values = (
             [KeyValue(key=f'handled {t}', value=str(n)) for t, n in sorted(self.handled.items())]
+            + [
+                KeyValue(key=f'processed {k}', value=str(n))
+                for k, n in sorted(self.processed.items())
+            ]
             + [
                 KeyValue(key=f'published {t}', value=str(n))
                 for t, n in sorted(self.published.items())
@@ -173,22 +215,48 @@ class CogNode(Node):
 
     # -- bookkeeping ----------------------------------------------------------------------------
     def reject(self, reason: str, detail: str) -> None:
-        """Log and count a dropped input; the node continues."""
+        """Count a dropped input under ``reason`` and log it (throttled per reason); the node
+        continues."""
         self.rejected[reason] += 1
+        suppressed = self._drop_log.admit(reason)
+        if suppressed is None:
+            return
+        skipped = (
+            f'; {suppressed} more not logged in the last {DROP_LOG_PERIOD_S:g} s'
+            if suppressed
+            else ''
+        )
         self.get_logger().warning(
-            f'dropped input ({reason}, {self.rejected[reason]} so far): {detail}',
-            throttle_duration_sec=5.0,
+            f'dropped input ({reason}, {self.rejected[reason]} so far{skipped}): {detail}'
         )
 
-    def _guarded(self, topic: str, callback: Callable[[Any], None], msg: Any) -> None:
+    def _run_counted(
+        self, name: str | None, callback: Callable[..., None], msgs: tuple, where: str
+    ) -> None:
+        """``callback(*msgs)``: counted in ``processed[name]`` when it returns (name None: not
+        counted), as a rejection with the error's reason when it raises."""
+        try:
+            callback(*msgs)
+        except CogError as err:
+            self.reject(reason_of(err), f'{where}: {err}')
+        except Exception:
+            self.rejected[INTERNAL_ERROR] += 1
+            suppressed = self._drop_log.admit(INTERNAL_ERROR)
+            if suppressed is not None:
+                skipped = f' ({suppressed} more since the last report)' if suppressed else ''
+                self.get_logger().error(
+                    f'internal error on {where}{skipped}:\n{traceback.format_exc()}'
+                )
+        else:
+            if name is not None:
+                self.processed[name] += 1
+
+    def _guarded(
+        self, topic: str, callback: Callable[[Any], None], msg: Any, processed: str | None
+    ) -> None:
         started = time.perf_counter()
         try:
-            callback(msg)
-        except CogError as err:
-            self.reject(type(err).__name__, f'on {topic}: {err}')
-        except Exception:
-            self.rejected['internal_error'] += 1
-            self.get_logger().error(f'internal error on {topic}:\n{traceback.format_exc()}')
+            self._run_counted(processed, callback, (msg,), f'on {topic}')
         finally:
             self.handled[topic] += 1
             self.busy_s += time.perf_counter() - started
@@ -199,20 +267,52 @@ def default_params_file(node_name: str) -> Path | None:
     return find_config_file(f'{node_name}.yaml')
 
 
+def _debug_requested(argv: list[str]) -> bool:
+    """``--log-level debug`` (or ``NAME:=debug``) among the ROS arguments, or COG_ROS_DEBUG=1."""
+    if os.environ.get('COG_ROS_DEBUG', '') not in ('', '0'):
+        return True
+    levels = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--log-level']
+    return any(level.rpartition(':=')[2].lower() == 'debug' for level in levels)
+
+
+class _BadRosArguments(Exception):
+    """rclpy.init refused the command line (a malformed -p, -r or --params-file)."""
+
+
+# What a user can cause at start-up (arguments, parameter values, files): one line, exit code 2.
+STARTUP_ERRORS = (CogError, ParameterException, NameValidationException, _BadRosArguments)
+
+
 def run_node(node_factory: Callable[..., Node], node_name: str, args: list[str] | None) -> None:
-    """Console-script main: spin one node with the package's default params file applied first."""
+    """Console-script main: spin one node with the package's default params file applied first.
+
+    A start-up error caused by the user (a bad parameter value or file) prints one line and
+    exits with code 2; the traceback only with ``--ros-args --log-level debug``.
+    """
     argv = list(sys.argv if args is None else args)
     params_file = default_params_file(node_name)
     if params_file is not None:
         # The packaged YAML goes first so that a user's --params-file / -p override it.
         argv = [argv[0], '--ros-args', '--params-file', str(params_file), *argv[1:]]
-    rclpy.init(args=argv)
     node = None
     try:
+        try:
+            rclpy.init(args=argv)
+        except Exception as err:  # rclpy's RCLError has no public name
+            raise _BadRosArguments(str(err)) from err
         node = node_factory()
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except STARTUP_ERRORS as err:
+        if _debug_requested(argv):
+            traceback.print_exc()
+        message = ' '.join(str(err).split()) or type(err).__name__
+        print(
+            f'{node_name}: error: {message} (--ros-args --log-level debug for the traceback)',
+            file=sys.stderr,
+        )
+        raise SystemExit(2) from None
     finally:
         if node is not None:
             node.destroy_node()

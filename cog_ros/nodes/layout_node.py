@@ -18,15 +18,16 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 from sensor_msgs.msg import CameraInfo, Image, Imu
 from visualization_msgs.msg import MarkerArray
 
-from cog_ros.core.errors import InputError
 from cog_ros.core.layout.node_params import LayoutNodeParams
 from cog_ros.core.layout.room_box import estimate_room_box_from_depth
 from cog_ros.nodes.framework import CogNode, run_node
 from cog_ros.nodes.gravity import GravityTracker
 from msg_adapters.camera_info import camera_info_to_pinhole
+from msg_adapters.errors import MessageContentError
 from msg_adapters.header import header_stamp_ns
 from msg_adapters.image import depth_image_to_metres
 from msg_adapters.markers import room_to_marker_array
@@ -45,24 +46,39 @@ class LayoutNode(CogNode):
             params.sync,
             [(Image, 'depth/image_raw'), (CameraInfo, 'depth/camera_info')],
             self._on_depth,
+            name='depth',
         )
         if params.gravity.use_imu:
-            self.subscribe(Imu, 'imu', self._gravity.on_imu, self.input_qos(params.sync))
+            self.subscribe(
+                Imu, 'imu', self._gravity.on_imu, self.input_qos(params.sync), processed='imu'
+            )
 
     def _on_depth(self, depth_msg: Image, info: CameraInfo) -> None:
         params: LayoutNodeParams = self.params
         camera = camera_info_to_pinhole(info)
         depth_m = depth_image_to_metres(depth_msg)
         if depth_m.shape != (camera.height_px, camera.width_px):
-            raise InputError(
+            raise MessageContentError(
                 f'depth image is {depth_m.shape[1]}x{depth_m.shape[0]} but '
-                f'camera_info says {camera.width_px}x{camera.height_px}'
+                f'camera_info says {camera.width_px}x{camera.height_px}',
+                reason='image_size_mismatch',
+            )
+        valid = int(np.count_nonzero(np.isfinite(depth_m)))
+        if valid == 0:
+            raise MessageContentError(
+                f'depth image {depth_m.shape[1]}x{depth_m.shape[0]} ({depth_msg.encoding}) has '
+                'no valid pixel (all 0 / NaN / inf / <= 0)',
+                reason='depth_no_valid_pixels',
+            )
+        if valid < params.room.min_points:
+            raise MessageContentError(
+                f'depth image has {valid} valid pixels < room.min_points {params.room.min_points}',
+                reason='depth_too_few_points',
             )
         r_world_camera = self._gravity.r_world_camera(header_stamp_ns(depth_msg))
         result = estimate_room_box_from_depth(depth_m, camera, r_world_camera, params=params.room)
         if not result:
-            self.get_logger().warning(f'no room box: {result.reason}', throttle_duration_sec=5.0)
-            return
+            raise MessageContentError(f'no room box: {result.reason}', reason='no_room_box')
         self._pub_room.publish(
             room_to_marker_array(
                 result.layout, header=depth_msg.header, r_frame_room=r_world_camera.T

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import difflib
 from typing import Any, TypeVar
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -40,3 +41,22 @@ def declare_params(node: Node, cls: type[P]) -> P:
         default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
         values[spec.name] = node.declare_parameter(spec.name, default, _descriptor(spec)).value
     return from_flat(cls, values)
+
+
+def unknown_parameter_overrides(node: Node) -> list[str]:
+    """Overrides given to ``node`` (``-p``, ``--params-file``, ``parameter_overrides``) for
+    parameters it never declared, as ``name`` or ``name (did you mean X?)``, sorted.
+
+    rclpy keeps such overrides silently; a typo (``sync.typo_size``) would leave the default in
+    force without a word. ``qos_overrides.*`` names are rclpy's own and not reported.
+    """
+    # rclpy has no public accessor for the overrides it was given.
+    overrides = getattr(node, '_parameter_overrides', None) or {}
+    declared = list(node.list_parameters([], 0).names)
+    unknown = []
+    for name in sorted(overrides):
+        if node.has_parameter(name) or name.startswith('qos_overrides.'):
+            continue
+        close = difflib.get_close_matches(name, declared, n=1, cutoff=0.6)
+        unknown.append(f'{name} (did you mean {close[0]}?)' if close else name)
+    return unknown

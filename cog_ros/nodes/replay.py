@@ -2,10 +2,15 @@
 
 Every bag message on a topic that some node subscribes to is published through a real rclpy
 publisher; replay then spins until each subscribing node has handled it and until every output
-the nodes published has reached the recorder, so every frame is processed, in order, and the
-results are deterministic. Like ``ros2 bag record -a`` during a play, the results bag holds the
-input messages too (ground truth and frame names included), so it is self-contained for
-evaluation and pictures.
+the nodes published has reached the recorder, so every frame is processed, in order. Like
+``ros2 bag record -a`` during a play, the results bag holds the input messages too (ground truth
+and frame names included), so it is self-contained for evaluation and pictures.
+
+Deterministic: two replays of one bag give the same messages (topics, log times and CDR bytes)
+except ``/replay/stats``, the one message that carries measured compute times.
+
+A replay fails (ReplayError, and no results file appears) when the bag lacks a topic some node
+subscribes to, or when a node was fed but published nothing (every input dropped).
 """
 
 from __future__ import annotations
@@ -66,6 +71,30 @@ def _make_nodes(names: Sequence[str], context: Context, params_file: Path | None
     return nodes
 
 
+def _check_inputs_present(
+    nodes: Sequence[CogNode], topics: dict[str, tuple[str, int]], bag: Path
+) -> None:
+    """Every topic a node subscribes to must be in the bag, or it could never produce output."""
+    for node in nodes:
+        missing = [t for t in node.input_topics if topics.get(t, ('', 0))[1] == 0]
+        if missing:
+            raise ReplayError(
+                f'{bag} has no {", ".join(missing)} messages, which {node.get_name()} needs '
+                f'(bag topics: {", ".join(sorted(topics)) or "none"})'
+            )
+
+
+def _check_outputs(nodes: Sequence[CogNode], bag: Path) -> None:
+    """A node that was fed and published nothing failed on every input: no results bag."""
+    for node in nodes:
+        if not sum(node.published.values()):
+            dropped = ', '.join(f'{r} {n}' for r, n in sorted(node.rejected.items()))
+            raise ReplayError(
+                f'{node.get_name()} published nothing for {bag}: every input was dropped '
+                f'({dropped or "no drops counted"})'
+            )
+
+
 def _spin_until(
     executor: SingleThreadedExecutor, done: Callable[[], bool], timeout_s: float, what: str
 ) -> None:
@@ -94,6 +123,7 @@ def replay_bag(
     executor = SingleThreadedExecutor(context=context)
     try:
         nodes = _make_nodes(node_names, context, params_file)
+        _check_inputs_present(nodes, topics, in_bag)
         io = Node('cog_ros_replay', context=context)
         for node in (*nodes, io):
             executor.add_node(node)
@@ -166,12 +196,14 @@ def replay_bag(
                     timeout_s,
                     'node outputs to reach the recorder',
                 )
+            _check_outputs(nodes, in_bag)
             frames = topics.get('/dataset/frame', ('', 0))[1]
             stats = {
                 'nodes': {
                     n.get_name(): {
                         'busy_s': n.busy_s,
                         'handled': dict(n.handled),
+                        'processed': dict(n.processed),
                         'rejected': dict(n.rejected),
                     }
                     for n in nodes

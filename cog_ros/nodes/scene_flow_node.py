@@ -25,13 +25,17 @@ from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
 
 from cog_ros.core.camera import StereoCamera
-from cog_ros.core.errors import InputError
 from cog_ros.core.render import disparity_to_color
-from cog_ros.core.scene_flow.baseline import compute_disparity, estimate_baseline_scene_flow
+from cog_ros.core.scene_flow.baseline import (
+    compute_disparity,
+    estimate_baseline_scene_flow,
+    flow_size_problem,
+)
 from cog_ros.core.scene_flow.node_params import SceneFlowNodeParams
 from cog_ros.nodes.framework import CogNode, run_node
 from msg_adapters.camera_info import camera_infos_to_stereo
 from msg_adapters.disparity import disparity_to_msg
+from msg_adapters.errors import MessageContentError
 from msg_adapters.flow import flow_color_image, flow_to_image
 from msg_adapters.header import stamp_to_ns
 from msg_adapters.image import array_to_image
@@ -67,7 +71,7 @@ class SceneFlowNode(CogNode):
             (CameraInfo, 'left/camera_info'),
             (CameraInfo, 'right/camera_info'),
         ]
-        self.subscribe_synchronized(params.sync, inputs, self._on_stereo)
+        self.subscribe_synchronized(params.sync, inputs, self._on_stereo, name='stereo')
 
     def _on_stereo(
         self, left_msg: Image, right_msg: Image, left_info: CameraInfo, right_info: CameraInfo
@@ -78,10 +82,21 @@ class SceneFlowNode(CogNode):
         expected = (stereo.left.height_px, stereo.left.width_px)
         for name, image in (('left', left), ('right', right)):
             if image.shape[:2] != expected:
-                raise InputError(
+                raise MessageContentError(
                     f'{name} image is {image.shape[1]}x{image.shape[0]} but camera_info says '
-                    f'{expected[1]}x{expected[0]}'
+                    f'{expected[1]}x{expected[0]}',
+                    reason='image_size_mismatch',
                 )
+        if left.ndim != right.ndim:
+            raise MessageContentError(
+                f'left is {left_msg.encoding} but right is {right_msg.encoding}: one colour and '
+                'one mono8 image cannot be matched',
+                reason='image_encoding_mismatch',
+            )
+        # Rejected before any output, so that a frame is either fully processed or rejected.
+        too_small = flow_size_problem(left.shape, params.algorithm.flow)
+        if too_small is not None:
+            raise MessageContentError(too_small, reason='image_too_small')
         disparity = compute_disparity(left, right, params=params.algorithm.stereo)
         self._publish_disparity(self._pub_disparity, disparity, stereo, left_msg.header)
         if params.publish_color:
@@ -101,7 +116,12 @@ class SceneFlowNode(CogNode):
             )
             return
         if previous.left.shape != left.shape:
-            raise InputError(f'image size changed from {previous.left.shape} to {left.shape}')
+            self.get_logger().info(
+                f'no flow: image size changed from {previous.left.shape} to {left.shape}; '
+                'starting a new sequence',
+                throttle_duration_sec=5.0,
+            )
+            return
         result = estimate_baseline_scene_flow(
             previous.left,
             previous.right,

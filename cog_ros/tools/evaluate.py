@@ -90,6 +90,11 @@ def estimates_from_results_bag(
             image_to_flow(msg) if key == 'flow' else disparity_msg_to_array(msg).disparity_px
         )
     estimates = {n: SceneFlowEstimate(**f) for n, f in fields.items() if 'disparity_0' in f}
+    if not estimates:
+        raise InputError(
+            f'{bag}: no {namespace}/disparity messages of the dataset frames; expected the '
+            'results bag of `cog-ros replay --nodes scene_flow_node`, not its input'
+        )
     return estimates, seconds
 
 

@@ -105,7 +105,7 @@ def test_non_contiguous_and_big_endian_arrays_are_written_little_endian():
 def test_padded_rows_are_a_strided_view(encoding):
     rng = np.random.default_rng(11)
     pixels = random_pixels(encoding, rng, 4, 5)
-    msg = padded_message(pixels, encoding, pad=3, trailing=b'\x00' * 5)
+    msg = padded_message(pixels, encoding, pad=3)
     out = image_to_array(msg)
     np.testing.assert_array_equal(out, pixels)
     assert np.shares_memory(out, np.frombuffer(msg.data, dtype=np.uint8))
@@ -190,6 +190,43 @@ def test_short_data_says_expected_and_actual():
     expected = r'expected step 21 × height 5 = 105 bytes, got 104'
     with pytest.raises(MessageSizeError, match=expected):
         image_to_array(msg)
+
+
+def test_data_longer_than_step_times_height_is_rejected():
+    pixels = np.arange(24, dtype=np.uint8).reshape(2, 4, 3)
+    msg = padded_message(pixels, 'rgb8', pad=0, trailing=b'\x00')
+    with pytest.raises(MessageSizeError, match=r'too long: .* = 24 bytes, got 25') as error:
+        image_to_array(msg)
+    assert error.value.reason == 'image_data_too_long'
+
+
+def test_size_errors_name_their_reason():
+    reasons = []
+    for msg in (
+        DuckImage(5, 7, 'rgb8', 0, 21, bytes(104)),
+        DuckImage(5, 7, '16UC1', 0, 13, bytes(65)),
+        DuckImage(1, 1, 'yuv422', 0, 2, bytes(2)),
+        DuckImage(1, 1, None, 0, 2, bytes(2)),
+    ):
+        with pytest.raises(AdapterError) as error:
+            image_to_array(msg)
+        reasons.append(error.value.reason)
+    assert reasons == [
+        'image_data_too_short',
+        'image_step_too_short',
+        'unsupported_encoding',
+        'unsupported_encoding',
+    ]
+
+
+@pytest.mark.parametrize('encoding', ['16UC1', '32FC1'])
+def test_big_endian_depth_reads_the_same_metres(encoding):
+    depth_m = np.array([[0.5, 1.25, np.nan], [3.0, 65.535, 0.001]], np.float32)
+    little = metres_to_depth_image(depth_m, encoding)
+    pixels = image_to_array(little)
+    big = padded_message(pixels, encoding, pad=0, big_endian=True)
+    assert big.is_bigendian == 1 and bytes(big.data) != bytes(little.data)
+    np.testing.assert_array_equal(depth_image_to_metres(big), depth_image_to_metres(little))
 
 
 def test_step_too_small_says_expected_and_actual():

@@ -203,9 +203,12 @@ def test_missing_and_mismatched_files_raise(tmp_path):
         read_kitti_frame(tmp_path, '000007')
     shutil.rmtree(base / 'disp_occ_0')
     (base / 'image_3' / '000007_10.png').unlink()
-    assert find_kitti_frames(tmp_path) == []
+    # Still listed: reading it names the missing file rather than skipping the frame silently.
+    assert find_kitti_frames(tmp_path) == ['000007']
     with pytest.raises(DatasetError, match=r'image_3/000007_10\.png: file not found'):
         read_kitti_frame(tmp_path, '000007')
+    (base / 'image_2' / '000007_10.png').unlink()
+    assert find_kitti_frames(tmp_path) == []
     with pytest.raises(DatasetError, match='image_2'):
         find_kitti_frames(tmp_path / 'nowhere')
 

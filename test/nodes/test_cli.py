@@ -5,8 +5,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
@@ -31,13 +29,7 @@ KITTI = REPO.parent / 'shared' / 'data' / 'kitti_scene_flow_2015'
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 
-@pytest.fixture(autouse=True)
-def _restore_environment() -> Iterator[None]:
-    """The CLI switches this process to in-process-only discovery for replay; undo it after."""
-    saved = dict(os.environ)
-    yield
-    os.environ.clear()
-    os.environ.update(saved)
+pytestmark = pytest.mark.usefixtures('restore_environment')
 
 
 def test_eval_of_replayed_results_equals_in_process_baseline(tmp_path: Path) -> None:

@@ -1,6 +1,7 @@
 """The installed console scripts start real node processes that read config/<node>.yaml first
 (user files with the same key override it, in any namespace),
-take -p overrides, answer parameter services and shut down cleanly on SIGINT."""
+take -p overrides, answer parameter services and shut down cleanly on SIGINT; start-up errors
+are one line (exit code 2) and unknown parameters are warned about."""
 
 from __future__ import annotations
 
@@ -9,6 +10,8 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -98,3 +101,72 @@ def test_console_script_process(script, namespace, override, from_yaml, tmp_path
         output, _ = process.communicate(timeout=20)
     assert process.returncode == 0, output
     assert 'Traceback' not in output, output
+
+
+def _run_script(script: str, *ros_args: str, timeout_s: float = 30.0) -> tuple[int, str]:
+    executable = shutil.which(script, path=str(BIN))
+    assert executable, f'{script} is not installed in {BIN}'
+    result = subprocess.run(
+        [executable, '--ros-args', *ros_args],
+        env=dict(os.environ),
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
+    return result.returncode, result.stdout + result.stderr
+
+
+@pytest.mark.parametrize(
+    ('script', 'args', 'expected'),
+    [
+        ('scene_flow_node', ['-p', 'algorithm.stereo.block_size_px:=100'], 'out of range'),
+        ('scene_flow_node', ['-p', 'max_frame_gap_s:=1'], "expecting type 'DOUBLE'"),
+        (
+            'scene_flow_node',
+            ['-p', 'algorithm.flow.method:=foo'],
+            "algorithm.flow: method must be one of ('dis', 'deepflow', 'farneback'), got 'foo'",
+        ),
+        ('cog_detector', ['-p', 'categories:=[bed]'], 'cog_bed.json: expected format_version'),
+        ('layout_node', ['-p', 'room.orientations'], "Couldn't parse parameter override rule"),
+    ],
+)
+def test_start_up_errors_are_one_line(script, args, expected, tmp_path) -> None:
+    (tmp_path / 'cog_bed.npz').write_bytes(b'not a model')
+    (tmp_path / 'cog_bed.json').write_text('{}')
+    if script == 'cog_detector':
+        args = [*args, '-p', f'model_dir:={tmp_path}']
+    returncode, output = _run_script(script, *args)
+    assert returncode == 2, output
+    errors = [line for line in output.splitlines() if line.startswith(f'{script}:')]
+    assert len(errors) == 1 and errors[0].startswith(f'{script}: error: '), output
+    assert expected in errors[0] and 'Traceback' not in output, output
+    # The traceback is there for whoever asks for it.
+    returncode, output = _run_script(script, *args, '--log-level', 'debug')
+    assert returncode == 2 and 'Traceback (most recent call last)' in output, output
+
+
+def test_unknown_parameters_are_warned_about() -> None:
+    executable = shutil.which('layout_node', path=str(BIN))
+    process = subprocess.Popen(
+        [executable, '--ros-args', '-r', '__ns:=/typo', '-p', 'sync.typo_size:=3'],
+        env=dict(os.environ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(process.stdout), daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 30
+        while not any('unknown parameter' in line for line in lines):
+            assert process.poll() is None and time.monotonic() < deadline, ''.join(lines)
+            time.sleep(0.05)
+    finally:
+        process.send_signal(signal.SIGINT)
+        process.wait(timeout=20)
+        reader.join(timeout=5)
+        process.stdout.close()
+    output = ''.join(lines)
+    assert process.returncode == 0, output
+    assert 'sync.typo_size (did you mean sync.queue_size?)' in output, output

@@ -90,7 +90,7 @@ def test_missing_gravity_is_logged_counted_and_parameters_work() -> None:
         for pub, msg in zip(pubs, (depth, info, depth, info)):
             pub.publish(msg)
         assert spin_until(executor, lambda: len(out.messages['/fixed/room']) == 1)
-        assert spin_until(executor, lambda: node.rejected['InputError'] == 1)
+        assert spin_until(executor, lambda: node.rejected['no_imu'] == 1)
         assert out.messages['/camera/room'] == []
         r_world_camera = r_world_camera_from_angles(11.5, 0.0)
         room = marker_array_to_room(out.messages['/fixed/room'][0], r_frame_room=r_world_camera.T)
@@ -139,7 +139,7 @@ def test_diagnostics_report_dropped_inputs() -> None:
         )
         assert status.name == '/camera/layout_node'
         values = {v.key: v.value for v in status.values}
-        assert values['dropped InputError'] == '1'
+        assert values['dropped no_imu'] == '1'
         assert values['handled /camera/depth/image_raw'] == '1'
         # The next report, with nothing new dropped, is OK again.
         count = len(out.messages['/diagnostics'])

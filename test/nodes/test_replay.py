@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ from cog_ros.tools.convert import convert_kitti
 from cog_ros.tools.evaluate import estimates_from_results_bag
 
 pytestmark = pytest.mark.ros
+STATS = '/replay/stats'
 KITTI = Path(__file__).resolve().parents[2].parent / 'shared' / 'data' / 'kitti_scene_flow_2015'
 
 
@@ -32,16 +34,9 @@ def kitti_bag(tmp_path_factory) -> Path:
     return out
 
 
-def _outputs(bag: Path) -> dict[str, list[bytes]]:
-    result: dict[str, list[bytes]] = {}
-    for message in read_raw_messages(bag):
-        if (
-            message.topic.startswith('/stereo/')
-            and 'image_rect' not in message.topic
-            and 'camera_info' not in message.topic
-        ):
-            result.setdefault(message.topic, []).append(message.raw)
-    return result
+def _deterministic_part(bag: Path) -> list[tuple[str, int, bytes]]:
+    """Every message of a results bag but /replay/stats (measured times): the README's claim."""
+    return [(m.topic, m.log_time_ns, m.raw) for m in read_raw_messages(bag) if m.topic != STATS]
 
 
 def test_replay_matches_core_and_is_deterministic(kitti_bag: Path, tmp_path: Path) -> None:
@@ -51,7 +46,11 @@ def test_replay_matches_core_and_is_deterministic(kitti_bag: Path, tmp_path: Pat
     assert report.rejected == {'scene_flow_node': {}}
     assert report.messages_out['/stereo/disparity'] == 2
     assert report.messages_out['/stereo/flow'] == 1
-    assert _outputs(first) == _outputs(second)  # byte-identical outputs
+    a, b = _deterministic_part(first), _deterministic_part(second)
+    assert a == b  # byte-identical: inputs, ground truth and every output
+    assert {t for t, _, _ in a} >= {'/stereo/disparity', '/stereo/flow', '/stereo/left/image_rect'}
+    (stats,) = (json.loads(m.decode().data) for m in read_raw_messages(first, [STATS]))
+    assert stats['nodes']['scene_flow_node']['processed'] == {'stereo': 2}
 
     frame = read_kitti_frame(KITTI, '000002')
     core = estimate_baseline_scene_flow(

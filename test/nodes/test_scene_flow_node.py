@@ -175,8 +175,8 @@ def test_bad_inputs_are_logged_counted_and_survived() -> None:
         rig.wait_for('disparity', 1)
         assert [header_stamp_ns(m) for m in rig.received('disparity')] == [5 * second]
         rejected = rig.node.rejected
-        assert rejected['UnsupportedEncodingError'] == 1
-        assert rejected['InputError'] == 1
+        assert rejected['unsupported_encoding'] == 1
+        assert rejected['image_size_mismatch'] == 1
         unsynchronized = sum(v for k, v in rejected.items() if k.startswith('unsynchronized'))
         assert unsynchronized >= 3  # the stray images of frames 3 and 4
         assert rejected['internal_error'] == 0

@@ -61,13 +61,19 @@ def _split_dir(root: Path) -> Path:
 
 
 def find_kitti_frames(root: Path) -> list[str]:
-    """Sorted ids with both ``image_2/<id>_10.png`` and ``image_3/<id>_10.png``.
+    """Sorted ids with an ``image_2/<id>_10.png`` or an ``image_3/<id>_10.png``.
 
-    ``root`` is the dataset folder containing ``training/`` or a split folder itself.
+    ``root`` is the dataset folder containing ``training/`` or a split folder itself. A frame
+    with only one of the two images is listed, so that reading it fails naming the missing
+    file (:func:`read_kitti_frame`) instead of the frame being skipped without a word.
     """
     base = _split_dir(root)
-    ids = (p.name[: -len('_10.png')] for p in base.glob('image_2/*_10.png'))
-    return sorted(i for i in ids if (base / 'image_3' / f'{i}_10.png').is_file())
+    ids = {
+        p.name[: -len('_10.png')]
+        for d in ('image_2', 'image_3')
+        for p in base.glob(f'{d}/*_10.png')
+    }
+    return sorted(ids)
 
 
 def read_kitti_calib_cam_to_cam(path: Path) -> dict[str, np.ndarray]:
@@ -198,6 +204,8 @@ def read_kitti_frame(
         ('right_1', 'image_3', 11),
     ):
         path = base / folder / f'{frame_id}_{t}.png'
+        if t == 10 and not path.is_file():
+            raise DatasetError(f'{path}: file not found (frame {frame_id} needs both t=10 images)')
         images[name] = _read_rgb(path) if t == 10 or path.is_file() else None
     if (images['left_1'] is None) != (images['right_1'] is None):
         missing = 'image_2' if images['left_1'] is None else 'image_3'

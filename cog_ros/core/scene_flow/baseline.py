@@ -45,6 +45,21 @@ def _check_pair(name_a: str, a: np.ndarray, name_b: str, b: np.ndarray) -> None:
         )
 
 
+# OpenCV's DIS flow raises for images with a side shorter than this (its coarsest patch grid).
+DIS_MIN_SIDE_PX = 12
+
+
+def flow_size_problem(shape: tuple[int, ...], params: FlowParams) -> str | None:
+    """Why ``params.method`` cannot compute flow on images of ``shape`` (None when it can)."""
+    height, width = shape[:2]
+    if params.method == 'dis' and min(height, width) < DIS_MIN_SIDE_PX:
+        return (
+            f'{width}x{height} px is too small for DIS optical flow '
+            f'(both sides must be >= {DIS_MIN_SIDE_PX} px)'
+        )
+    return None
+
+
 def _grey(image: np.ndarray) -> np.ndarray:
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
 
@@ -87,6 +102,9 @@ def compute_optical_flow(
 ) -> np.ndarray:
     """Dense flow from ``first`` to ``second``: (H, W, 2) float32 (u, v) pixels."""
     _check_pair('first', first, 'second', second)
+    problem = flow_size_problem(first.shape, params)
+    if problem is not None:
+        raise InputError(problem)
     a, b = _grey(first), _grey(second)
     if params.method == 'dis':
         dis = cv2.DISOpticalFlow_create(_DIS_PRESET[params.dis_preset])
