@@ -7,6 +7,7 @@ points per frame (the subsampling used before 60,000 became the default) as the 
 measured in the same process, and the ratio.
 
     .venv/bin/python benchmarks/bench_detection.py [--repeats 5] [--models models/]
+        [--min-confidence 0] [--refine-iterations 0]
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.synthetic.indoor.generate import synthesize_indoor_frame
 from cog_ros.tools.eval_detection import load_models, packaged_model_dir
 
-STAGES = ('prepare', 'yaw_bins', 'grids', 'scores', 'nms')
+STAGES = ('prepare', 'yaw_bins', 'grids', 'scores', 'nms', 'refine')
 
 
 def _kinect_v1_frame(seed: int = 7):
@@ -33,9 +34,8 @@ def _kinect_v1_frame(seed: int = 7):
     raise RuntimeError('no 561x427 frame among the first 200 synthetic frames')
 
 
-def _run(frame, models, repeats: int) -> dict[str, float]:
+def _run(frame, models, repeats: int, params: DetectionParams) -> dict[str, float]:
     rgb, depth, camera, r = sunrgbd_rgbd(frame)
-    params = DetectionParams(min_confidence=0.0)
     rows: dict[str, list[float]] = {s: [] for s in (*STAGES, 'total', 'cpu')}
     detect_rgbd(rgb, depth, camera, r, models, params=params)  # compile + warm caches
     for _ in range(repeats):
@@ -53,7 +53,12 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--repeats', type=int, default=5)
     parser.add_argument('--models', type=Path, default=None)
+    parser.add_argument('--min-confidence', type=float, default=0.0, help='0: every NMS survivor')
+    parser.add_argument('--refine-iterations', type=int, default=0)
     args = parser.parse_args()
+    params = DetectionParams(
+        min_confidence=args.min_confidence, refine_iterations=args.refine_iterations
+    )
     models = load_models(args.models or packaged_model_dir())
     frame = _kinect_v1_frame()
     baseline = [replace(m, params=replace(m.params, max_points=250_000)) for m in models]
@@ -62,10 +67,10 @@ def main() -> int:
     print(
         f'{len(models)} categories ({", ".join(m.category for m in models)}), {templates} size '
         f'templates, {models[0].hypothesis_params.num_yaws} yaws, frame {frame.rgb.shape[1]}x'
-        f'{frame.rgb.shape[0]}; median of {args.repeats}'
+        f'{frame.rgb.shape[0]}; {params}; median of {args.repeats}'
     )
-    base = _run(frame, baseline, args.repeats)
-    now = _run(frame, current, args.repeats)
+    base = _run(frame, baseline, args.repeats, params)
+    now = _run(frame, current, args.repeats, params)
     print(f'{"stage":10s} {"60k pts s":>10s} {"250k pts s":>11s} {"ratio":>6s}')
     for stage in (*STAGES, 'total', 'cpu'):
         ratio = now[stage] / base[stage] if base[stage] > 0 else float('nan')

@@ -23,3 +23,4 @@
       pre_nms: 500            # best windows per category entering the NMS
       threads: 2              # yaws scored in parallel (the boxes do not depend on it)
       max_depth_m: 8.0        # depth clamped here, as the SUN RGB-D toolbox does
+      refine_iterations: 0    # local size/position/yaw refinement rounds per kept box

@@ -54,6 +54,9 @@ def _parser() -> argparse.ArgumentParser:
     detection.add_argument(
         '--max-detections', type=int, help="override the node's detection.max_detections"
     )
+    detection.add_argument(
+        '--refine-iterations', type=int, help="override the node's detection.refine_iterations"
+    )
 
     render = sub.add_parser('render', help='PNG pictures of results next to ground truth')
     pictures = render.add_subparsers(dest='task', required=True)
@@ -84,9 +87,9 @@ def _parser() -> argparse.ArgumentParser:
     stereo.add_argument('--seed', type=int, default=20181205)
     indoor_demo = kinds.add_parser('indoor-demo', help='the synthetic indoor RGB-D bag of bags/')
     indoor_demo.add_argument('-o', '--out', type=Path, required=True, help='output .mcap')
-    indoor_demo.add_argument('--frames', type=int, default=6)
-    indoor_demo.add_argument('--seed', type=int, default=20181205)
-    indoor_demo.add_argument('--image-scale', type=float, default=0.5)
+    indoor_demo.add_argument('--frames', type=int, help='default: as shipped (6)')
+    indoor_demo.add_argument('--seed', type=int, help='default: as shipped')
+    indoor_demo.add_argument('--image-scale', type=float, help='default: as shipped (0.5)')
     indoor = kinds.add_parser('indoor', help='indoor RGB-D scenes in the SUN RGB-D layout')
     indoor.add_argument('-o', '--out', type=Path, required=True, help='output folder')
     indoor.add_argument('--scenes', type=int, required=True)
@@ -114,6 +117,13 @@ def _parser() -> argparse.ArgumentParser:
     train.add_argument('--epochs-per-round', type=int, help='BCFW epochs per round (default 8)')
     train.add_argument('--lam', type=float, help='regulariser 1/C (default 0.01)')
     train.add_argument('--negatives-per-positive', type=float, default=1.0)
+    train.add_argument('--templates', type=int, default=4, help='window sizes per category')
+    train.add_argument(
+        '--solver',
+        choices=['ssvm', 'binary'],
+        default='ssvm',
+        help='ssvm: the structural SVM; binary: the binary SVM + hard negatives baseline',
+    )
     train.add_argument('--workers', type=int, default=2, help='processes preparing features')
     train.add_argument('--seed', type=int, default=0)
 
@@ -160,8 +170,9 @@ def _synth(args: argparse.Namespace) -> None:
     elif args.kind == 'indoor-demo':
         from cog_ros.tools.synth import write_indoor_demo_bag
 
+        given = {'n_frames': args.frames, 'seed': args.seed, 'image_scale': args.image_scale}
         names = write_indoor_demo_bag(
-            args.out, n_frames=args.frames, seed=args.seed, image_scale=args.image_scale
+            args.out, **{k: v for k, v in given.items() if v is not None}
         )
         print(f'wrote {len(names)} synthetic indoor RGB-D frame(s) to {args.out}')
     elif args.kind == 'indoor':
@@ -187,7 +198,11 @@ def _eval_detection(args: argparse.Namespace) -> None:
         node_detection_params,
     )
 
-    overrides = {'min_confidence': args.min_confidence, 'max_detections': args.max_detections}
+    overrides = {
+        'min_confidence': args.min_confidence,
+        'max_detections': args.max_detections,
+        'refine_iterations': args.refine_iterations,
+    }
     detection = replace(
         node_detection_params(), **{k: v for k, v in overrides.items() if v is not None}
     )
@@ -287,6 +302,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 seed=args.seed,
                 workers=args.workers,
                 negatives_per_positive=args.negatives_per_positive,
+                templates=args.templates,
+                solver=args.solver,
                 training=training,
                 progress=True,
             )
@@ -298,6 +315,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CogError as err:
         print(f'cog-ros: error: {err}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Outputs are written under temporary names and renamed when complete: nothing to undo.
+        print('cog-ros: interrupted', file=sys.stderr)
+        return 130
     return 0
 
 

@@ -14,7 +14,9 @@ from cog_ros.tools.convert import frame_stamp_ns, write_stereo_frame, write_sunr
 
 DEMO_SEED = 20181205
 DEMO_FRAMES = 3
-INDOOR_DEMO_SEED = 20181205
+# The first seed from 20181205 up whose six frames show every packaged category (rechecked by
+# test_cli.py whenever the generator changes).
+INDOOR_DEMO_SEED = 20181207
 INDOOR_DEMO_FRAMES = 6
 INDOOR_DEMO_IMAGE_SCALE = 0.5
 # Cycled, so that every category of the packaged models is in the bag.

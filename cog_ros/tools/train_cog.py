@@ -25,11 +25,16 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
+from cog_ros.core.cog.binary_training import BinaryTrainingParams, train_binary_category
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, scene_floor_z
 from cog_ros.core.cog.model_io import save_cog_model
 from cog_ros.core.cog.params import CogParams
-from cog_ros.core.cog.scene_cache import load_scene_features, save_scene_features
+from cog_ros.core.cog.scene_cache import (
+    cached_point_count,
+    load_scene_features,
+    save_scene_features,
+)
 from cog_ros.core.cog.scene_features import SceneFeatures, prepare_sunrgbd_scene
 from cog_ros.core.cog.training import TrainingFrame, TrainingParams, train_category
 from cog_ros.core.config import to_flat
@@ -62,7 +67,11 @@ def _prepare_one(load, path: Path, params: CogParams, seed: int) -> dict[str, An
     frame = load()
     scene = prepare_sunrgbd_scene(frame, params=params, rng=np.random.default_rng(seed))
     save_scene_features(path, scene, params=params)
-    return {'boxes': [_box_doc(b) for b in frame.objects], 'annotated': frame.annotated}
+    return {
+        'boxes': [_box_doc(b) for b in frame.objects],
+        'annotated': frame.annotated,
+        'points': scene.num_points,
+    }
 
 
 def prepare_frames(
@@ -93,6 +102,9 @@ def prepare_frames(
         if doc.get('cog_params') == to_flat(params):
             index = doc['frames']
     todo = [n for n in names if n not in index or not (folder / index[n]['file']).exists()]
+    for name in names:  # caches written before the point count was recorded
+        if name not in todo and 'points' not in index[name]:
+            index[name]['points'] = cached_point_count(folder / index[name]['file'])
 
     def record(name: str, entry: dict[str, Any]) -> None:
         index[name] = {'file': _cache_name(name), **entry}
@@ -155,6 +167,8 @@ def category_frames(
     for name, entry in index.items():
         if not entry.get('annotated', True) and not entry['boxes']:
             continue
+        if entry['points'] == 0:  # nothing to score: no window, no features (counted by caller)
+            continue
         truths = tuple(_box(b) for b in entry['boxes'] if b['category'] == category)
         load = partial(
             _load_cached, folder / entry['file'], params, hypothesis_params.floor_quantile
@@ -177,12 +191,16 @@ def train_cog_command(
     seed: int = 0,
     workers: int = 2,
     negatives_per_positive: float = 1.0,
+    templates: int = 4,
+    solver: str = 'ssvm',
     training: TrainingParams = TrainingParams(),
     params: CogParams = CogParams(),
     hypothesis_params: HypothesisParams = HypothesisParams(),
     progress: bool = True,
 ) -> dict[str, dict[str, Any]]:
     """Train one model per category (module docstring); returns each category's log."""
+    if solver not in ('ssvm', 'binary'):
+        raise InputError(f"solver: expected 'ssvm' or 'binary', got {solver!r}")
     wanted = sorted({normalize_category(c) for c in categories})
     if not wanted:
         raise InputError('categories: expected at least one category, got none')
@@ -209,10 +227,16 @@ def train_cog_command(
             negatives_per_positive=negatives_per_positive,
             seed=seed,
         )
+        empty = sorted(n for n, e in index.items() if e['points'] == 0)
+        if empty:
+            tqdm.write(
+                f'{category}: {len(empty)} frame(s) without valid depth points left out '
+                f'({", ".join(empty[:3])}{", ..." if len(empty) > 3 else ""})'
+            )
         boxes = [b for f in frames for b in f.truths]
         if not boxes:
             raise DatasetError(f'{data}: no {category!r} box in the {len(index)} frames read')
-        templates = SizeTemplates.from_boxes(category, boxes)
+        sizes = SizeTemplates.clustered(category, boxes, count=templates)
         bar = tqdm(desc=f'{category} pass', unit='frame', total=len(frames), disable=not progress)
 
         def on_frame(r: int, f: int, _s: float, bar: tqdm = bar, category: str = category) -> None:
@@ -231,20 +255,34 @@ def train_cog_command(
         def on_epoch(entry: dict[str, Any], bar: tqdm = bar) -> None:
             bar.set_postfix(epoch=entry['epoch'], ws_gap=f'{entry["working_set_gap"]:.4f}')
 
-        outcome = train_category(
-            frames,
-            category,
-            templates,
-            work / category,
-            params=params,
-            hypothesis_params=hypothesis_params,
-            training=training,
-            seed=seed,
-            resume=resume,
-            on_frame=on_frame,
-            on_pass=on_pass,
-            on_epoch=on_epoch,
-        )
+        if solver == 'binary':
+            outcome = train_binary_category(
+                frames,
+                category,
+                sizes,
+                work / f'{category}_binary',
+                params=params,
+                hypothesis_params=hypothesis_params,
+                training=BinaryTrainingParams(lam=training.lam, rounds=training.rounds),
+                seed=seed,
+                resume=resume,
+                on_frame=on_frame,
+            )
+        else:
+            outcome = train_category(
+                frames,
+                category,
+                sizes,
+                work / category,
+                params=params,
+                hypothesis_params=hypothesis_params,
+                training=training,
+                seed=seed,
+                resume=resume,
+                on_frame=on_frame,
+                on_pass=on_pass,
+                on_epoch=on_epoch,
+            )
         bar.close()
         log = {
             **outcome.log,
@@ -258,13 +296,18 @@ def train_cog_command(
             'finished_utc': datetime.now(UTC).isoformat(timespec='seconds'),
             'converged': outcome.converged,
         }
-        (work / category / 'log.json').write_text(json.dumps(log, indent=2) + '\n')
+        run_dir = work / (f'{category}_binary' if solver == 'binary' else category)
+        (run_dir / 'log.json').write_text(json.dumps(log, indent=2) + '\n')
         summary = {k: v for k, v in log.items() if k != 'epochs'}
-        model = CogModel(category, outcome.w, templates, params, hypothesis_params, summary)
+        model = CogModel(category, outcome.w, sizes, params, hypothesis_params, summary)
         npz, _ = save_cog_model(out / f'cog_{category}', model)
-        tqdm.write(
-            f'{category}: gap {outcome.log["duality_gap"]:.5f} after '
-            f'{len(outcome.log["passes"])} passes, {outcome.log["train_seconds"]:.0f} s -> {npz}'
-        )
+        if solver == 'binary':
+            last = outcome.log['rounds'][-1]
+            done = f'{len(outcome.log["rounds"])} rounds, {last["negatives"]} negatives'
+        else:
+            done = (
+                f'gap {outcome.log["duality_gap"]:.5f} after {len(outcome.log["passes"])} passes'
+            )
+        tqdm.write(f'{category}: {done}, {outcome.log["train_seconds"]:.0f} s -> {npz}')
         logs[category] = log
     return logs

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -104,6 +105,21 @@ def test_size_templates_are_quantile_combinations() -> None:
         SizeTemplates('chair', np.zeros((0, 3)))
 
 
+def test_clustered_templates_cover_every_mode_of_a_bimodal_size_distribution() -> None:
+    rng = np.random.default_rng(4)
+    low = [[0.36, 0.95, 0.95]] * 30
+    tall = [[0.38, 1.0, 1.85]] * 50
+    sizes = np.array(low + tall) * rng.uniform(0.97, 1.03, size=(80, 3))
+    boxes = [Cuboid('bookshelf', [0, 2, 0], s, 0.0) for s in sizes]
+    templates = SizeTemplates.clustered('bookshelf', boxes, count=2)
+    np.testing.assert_allclose(templates.sizes_m, [low[0], tall[0]], rtol=0.03)
+    assert len(SizeTemplates.clustered('bookshelf', boxes[:1], count=4).sizes_m) == 1
+    medians = SizeTemplates.from_boxes('bookshelf', boxes).sizes_m[:, 2]
+    assert np.all(np.abs(medians - 1.85) < 0.1)  # the quantile grid misses the low shelves
+    with pytest.raises(InputError, match='count'):
+        SizeTemplates.clustered('bookshelf', boxes, count=0)
+
+
 def test_floor_height_from_layout_or_points(
     scenes: list[AnnotatedScene], frames: list[SunRgbdFrame]
 ) -> None:
@@ -114,10 +130,24 @@ def test_floor_height_from_layout_or_points(
     assert abs(scene_floor_z(scene) - layout.floor_z_m) < 0.05
 
 
+def _visible_footprint(box: Cuboid, scene) -> np.ndarray:
+    """(2,) fraction of the box's depth and width spanned by the scene points inside it."""
+    points = scene.points_m[box.contains(scene.points_m)][:, :2] - box.center_m[:2]
+    if len(points) == 0:
+        return np.zeros(2)
+    local = points @ box.axes_xy().T
+    return (local.max(axis=0) - local.min(axis=0)) / box.size_m[:2]
+
+
 def test_hypotheses_contain_a_window_close_to_each_bed(scenes: list[AnnotatedScene]) -> None:
+    """Every bed seen over most of its footprint (points spanning >= 60 % of its depth and
+    width) has a window of its size with IoU > 0.5; a bed cut off by the image border can lie
+    beyond the grid, which spans the visible points plus a margin."""
     checked = 0
     for item in scenes:
         for bed in _bed(item.boxes):
+            if np.any(_visible_footprint(bed, item.scene) < 0.6):
+                continue
             templates = SizeTemplates('bed', bed.size_m[None])
             grids = list(
                 window_grids(
@@ -362,3 +392,44 @@ def test_train_and_eval_commands(tmp_path: Path) -> None:
         train_cog_command(
             data, ['toilet'], models, max_frames=1, seed=0, workers=1, progress=False
         )
+    baseline = train_cog_command(
+        data,
+        ['bed'],
+        tmp_path / 'binary',
+        work=tmp_path / 'work',  # the prepared features are shared with the S-SVM run
+        max_frames=2,
+        workers=1,
+        progress=False,
+        solver='binary',
+        training=TrainingParams(rounds=2),
+        hypothesis_params=HypothesisParams(num_yaws=4),
+    )
+    assert [r['round'] for r in baseline['bed']['rounds']] == [0, 1]
+    assert (tmp_path / 'work' / 'bed_binary' / 'log.json').exists()
+    assert eval_cog_command(data, tmp_path / 'binary', max_frames=None)['frames'] == 3
+    with pytest.raises(InputError, match='solver'):
+        train_cog_command(data, ['bed'], models, solver='svm', progress=False)
+
+
+def test_training_leaves_out_frames_without_depth_points(tmp_path: Path, capsys) -> None:
+    data = tmp_path / 'data'
+    for i in range(3):
+        result = synthesize_indoor_frame(SEED, i, room_type='bedroom', image_scale=0.25)
+        if i == 1:  # a frame whose depth is entirely missing: nothing to learn from
+            frame = replace(result.frame, depth_mm=np.zeros_like(result.frame.depth_mm))
+            result = replace(result, frame=frame)
+        write_synthetic_indoor_frame(data, result)
+    logs = train_cog_command(
+        data,
+        ['bed'],
+        tmp_path / 'models',
+        work=tmp_path / 'work',
+        workers=1,
+        progress=False,
+        training=TrainingParams(rounds=1),
+        hypothesis_params=HypothesisParams(num_yaws=4),
+    )
+    index = json.loads((tmp_path / 'work' / 'scenes' / 'index.json').read_text())['frames']
+    assert sorted(e['points'] == 0 for e in index.values()) == [False, False, True]
+    assert logs['bed']['frames'] <= 2
+    assert '1 frame(s) without valid depth points left out' in capsys.readouterr().out

@@ -24,6 +24,7 @@ import numpy as np
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import scene_floor_z, window_grid, yaw_points
+from cog_ros.core.cog.refinement import RefinementParams, refine_cuboids
 from cog_ros.core.cog.scene_features import (
     SceneFeatures,
     prepare_scene,
@@ -56,6 +57,11 @@ class DetectionParams:
     )
     max_depth_m: float = param(
         TOOLBOX_MAX_DEPTH_M, 'depth beyond this is clamped to it (SUN RGB-D toolbox)', (0.1, 100)
+    )
+    refine_iterations: int = param(
+        0,
+        'local refinement rounds (size, position, yaw) of every kept box; 0 = grid boxes only',
+        (0, 50),
     )
 
 
@@ -154,6 +160,7 @@ def detect_models(
     score_threshold: float | Sequence[float] = -math.inf,
     pre_nms: int = 500,
     threads: int = 1,
+    refine_iterations: int = 0,
     timings: dict[str, float] | None = None,
 ) -> list[Cuboid]:
     """Detections of every model (model order, highest score first within a model;
@@ -161,8 +168,10 @@ def detect_models(
     one per model, are dropped).
     ``floor_z_m`` None: a low quantile of the point heights. The models must share ``params``
     and ``hypothesis_params`` (the scene was prepared with them). ``threads``: yaws scored in
-    parallel (results do not depend on it). ``timings``: seconds per stage (``yaw_bins``,
-    ``grids``, ``scores`` summed over threads, ``nms``) are added to it (for benchmarks).
+    parallel (results do not depend on it). ``refine_iterations`` > 0: every kept box is
+    refined (:func:`~cog_ros.core.cog.refinement.refine_cuboids`) and the NMS runs again on the
+    refined boxes. ``timings``: seconds per stage (``yaw_bins``, ``grids``, ``scores`` summed
+    over threads, ``nms``, ``refine``) are added to it (for benchmarks).
     """
     clock = _StageClock(timings)
     if max_detections < 0 or pre_nms < 1:
@@ -228,9 +237,28 @@ def detect_models(
     clock.start()
     out: list[Cuboid] = []
     for model, keep in zip(models, best):
-        out += keep.kept(model.category, iou_threshold=nms_iou, limit=max_detections)
-    clock.stop('nms')
+        kept = keep.kept(model.category, iou_threshold=nms_iou, limit=max_detections)
+        clock.stop('nms')
+        if refine_iterations and kept:
+            kept = _refined(scene, model, kept, refine_iterations, nms_iou)
+            clock.stop('refine')
+        out += kept
     return out
+
+
+def _refined(
+    scene: SceneFeatures, model: CogModel, kept: list[Cuboid], iterations: int, nms_iou: float
+) -> list[Cuboid]:
+    boxes = refine_cuboids(scene, model, kept, params=RefinementParams(iterations=iterations))
+    boxes.sort(key=lambda b: -b.score)
+    survivors = greedy_nms_arrays(
+        np.array([b.center_m for b in boxes]),
+        np.array([b.size_m for b in boxes]),
+        np.array([b.yaw_rad for b in boxes]),
+        iou_threshold=nms_iou,
+        limit=len(boxes),
+    )
+    return [boxes[k] for k in survivors]
 
 
 def detect_cuboids(scene: SceneFeatures, model: CogModel, **kwargs) -> list[Cuboid]:
@@ -282,6 +310,7 @@ def detect_rgbd(
             score_threshold=[m.calibration.score_at(params.min_confidence) for m in members],
             pre_nms=params.pre_nms,
             threads=params.threads,
+            refine_iterations=params.refine_iterations,
             timings=timings,
         )
         calibration = {m.category: m.calibration for m in members}

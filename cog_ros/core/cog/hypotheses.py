@@ -109,6 +109,38 @@ class SizeTemplates:
         _, first = np.unique(np.round(grid, 6), axis=0, return_index=True)
         return cls(category, grid[np.sort(first)])
 
+    @classmethod
+    def clustered(
+        cls, category: str, boxes: Sequence[Cuboid], *, count: int = 4, iterations: int = 30
+    ) -> SizeTemplates:
+        """``count`` sizes that cover a multimodal size distribution (tall and low bookshelves,
+        beds with and without headboards): k-means on log sizes, started from the log-volume
+        quantiles (deterministic), each template the per-axis median of its cluster."""
+        if not boxes:
+            raise InputError(f'boxes: expected at least one {category!r} box, got none')
+        if count < 1:
+            raise InputError(f'count: expected >= 1 templates, got {count}')
+        logs = np.log(np.array([b.size_m for b in boxes], dtype=np.float64))
+        order = np.argsort(logs.sum(axis=1), kind='stable')
+        picks = order[((np.arange(count) + 0.5) / count * len(order)).astype(int)]
+        centres = logs[picks]
+        for _ in range(iterations):
+            labels = np.argmin(((logs[:, None, :] - centres[None]) ** 2).sum(axis=2), axis=1)
+            moved = np.array(
+                [
+                    logs[labels == k].mean(axis=0) if np.any(labels == k) else centres[k]
+                    for k in range(count)
+                ]
+            )
+            if np.allclose(moved, centres):
+                break
+            centres = moved
+        labels = np.argmin(((logs[:, None, :] - centres[None]) ** 2).sum(axis=2), axis=1)
+        sizes = [np.exp(np.median(logs[labels == k], axis=0)) for k in np.unique(labels)]
+        grid = np.array(sorted(sizes, key=lambda s: float(np.prod(s))))
+        _, first = np.unique(np.round(grid, 6), axis=0, return_index=True)
+        return cls(category, grid[np.sort(first)])
+
 
 def scene_floor_z(
     scene: SceneFeatures, *, layout_floor_z_m: float | None = None, quantile: float = 0.005

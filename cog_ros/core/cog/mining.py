@@ -65,16 +65,12 @@ class MinedExample:
     keys: np.ndarray
 
 
-def window_losses(
-    grid: WindowGrid, truths: Sequence[Cuboid], floor_z_m: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """(M, k) Δ of every window against each of k truths, and (M, k) whether the window
-    belongs to truth j's label set (module docstring)."""
+def window_truth_ious(grid: WindowGrid, truths: Sequence[Cuboid], floor_z_m: float) -> np.ndarray:
+    """(M, k) 3D IoU of every window with each of k truths (0 where they cannot touch)."""
     m, k = len(grid), len(truths)
-    loss = np.ones((m, k))
-    allowed = np.ones((m, k), bool)
+    iou = np.zeros((m, k))
     if m == 0 or k == 0:
-        return loss, allowed
+        return iou
     centers = np.array([t.center_m for t in truths])
     sizes = np.array([t.size_m for t in truths])
     yaws = np.array([t.yaw_rad for t in truths])
@@ -88,15 +84,32 @@ def window_losses(
     )
     close = (gap < reach) & z_ok
     near = np.flatnonzero(np.any(close, axis=1))
-    if len(near) == 0:
-        return loss, allowed
-    iou = _window_truth_iou(grid, near, close[near], centers, sizes, yaws, floor_z_m)
-    loss[near] = 1.0 - iou * (1.0 + np.cos(grid.yaw_rad - yaws)) / 2.0
-    if k > 1:
-        for j in range(k):
+    if len(near):
+        iou[near] = _window_truth_iou(grid, near, close[near], centers, sizes, yaws, floor_z_m)
+    return iou
+
+
+def window_losses(
+    grid: WindowGrid, truths: Sequence[Cuboid], floor_z_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """(M, k) Δ of every window against each of k truths, and (M, k) whether the window
+    belongs to truth j's label set (module docstring)."""
+    iou = window_truth_ious(grid, truths, floor_z_m)
+    allowed = np.ones(iou.shape, bool)
+    if iou.size == 0:
+        return np.ones(iou.shape), allowed
+    yaws = np.array([t.yaw_rad for t in truths])
+    loss = 1.0 - iou * (1.0 + np.cos(grid.yaw_rad - yaws)) / 2.0
+    if len(truths) > 1:
+        for j in range(len(truths)):
             others = np.delete(iou, j, axis=1).max(axis=1)
-            allowed[near, j] = others <= iou[:, j]
+            allowed[:, j] = others <= iou[:, j]
     return loss, allowed
+
+
+def window_key(grid_index: int, start: np.ndarray) -> int:
+    """A window's identity (grid, start cell), stable across passes over the same frame."""
+    return grid_index * _GRID_KEY + int(start[0]) * _ROW_KEY + int(start[1])
 
 
 def _window_truth_iou(
@@ -203,8 +216,7 @@ def mine_frame(
             if not math.isfinite(v):
                 continue
             best_window[j] = max(best_window[j], v)
-            start = grid.starts[b]
-            key = g * _GRID_KEY + int(start[0]) * _ROW_KEY + int(start[1])
+            key = window_key(g, grid.starts[b])
             tops[j].offer(
                 v,
                 float(loss[b, j]),

@@ -69,6 +69,27 @@ def save_scene_features(path: Path, scene: SceneFeatures, *, params: CogParams) 
     return path
 
 
+def cached_point_count(path: Path) -> int:
+    """The number of points in a file written by :func:`save_scene_features` (reads only the
+    ``points_m`` member's header).
+
+    Raises:
+        DatasetError: missing or unreadable.
+    """
+    try:
+        with zipfile.ZipFile(path) as archive, archive.open('points_m.npy') as member:
+            major, _ = np.lib.format.read_magic(member)
+            read_header = (
+                np.lib.format.read_array_header_1_0
+                if major == 1
+                else np.lib.format.read_array_header_2_0
+            )
+            shape, _, _ = read_header(member)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise DatasetError(f'{path}: not a readable scene-feature cache ({exc})') from exc
+    return int(shape[0])
+
+
 def load_scene_features(path: Path, *, params: CogParams) -> SceneFeatures:
     """Read a file written by :func:`save_scene_features` with the same ``params``.
 

@@ -65,7 +65,7 @@ def _render_rays(
         with np.errstate(divide='ignore', invalid='ignore'):
             t_floor = np.where(rays[..., 2] < 0, floor_z_m / rays[..., 2], np.inf)
         on_floor = np.isfinite(t_floor)
-        xy = rays[..., :2] * t_floor[..., None]
+        xy = rays[..., :2] * np.where(on_floor, t_floor, 0.0)[..., None]
         checker = (np.floor(xy[..., 0] / 0.5) + np.floor(xy[..., 1] / 0.5)) % 2
         rgb[on_floor] = (90 + 60 * checker[on_floor])[:, None]
         depth[on_floor] = t_floor[on_floor]

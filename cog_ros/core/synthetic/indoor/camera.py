@@ -19,7 +19,9 @@ Shadow/occlusion bands: each sensor lists the optical-frame offsets of the camer
 that must also see a point for it to get depth (registered to the RGB camera).
 
 Camera pose: position and heading ``yaw`` (room frame), height 0.8-1.7 m, pitched down by 5-30°
-and rolled by up to ±5° (hand-held or tripod captures, as in SUN RGB-D's Rtilt).
+and rolled by up to ±5° (hand-held or tripod captures, as in SUN RGB-D's Rtilt). A fraction of
+the views look along a room axis (±5°), as real captures do: the long axes of annotated SUN RGB-D
+objects cluster at 0° and 90° to the view (``cog-ros synth stats``).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ from cog_ros.core.synthetic.indoor.rooms import Room, point_in_polygon
 
 # optical (x, y, z) -> the toolbox's pre-tilt frame (x, z, -y)
 _T = LEVEL_FROM_OPTICAL
+AXIS_ALIGNED_VIEW_FRACTION = 0.6
 
 
 @dataclass(frozen=True, slots=True)
@@ -273,6 +276,7 @@ def sample_camera_pose(
     lo, hi = room.polygon.min(axis=0), room.polygon.max(axis=0)
     camera = sensor.camera()
     floor_objects = [o for o in objects if o.supporter is None and o.category != 'door']
+    half_fov = 0.8 * math.atan2(camera.width_px / 2, camera.fx)
     best = None
     for attempt in range(tries):
         x, y = (float(v) for v in rng.uniform(lo + 0.3, hi - 0.3))
@@ -292,6 +296,12 @@ def sample_camera_pose(
         else:
             (tx, ty), tz = (lo + hi) / 2, 0.8
         yaw = math.atan2(ty - y, tx - x) + rng.normal(0, 0.25)
+        if rng.random() < AXIS_ALIGNED_VIEW_FRACTION:
+            # Real captures look along the walls: snap to the nearest room axis when the
+            # target stays inside the horizontal field of view.
+            snapped = round(yaw / (math.pi / 2)) * (math.pi / 2) + rng.normal(0, math.radians(5))
+            if abs(math.remainder(snapped - math.atan2(ty - y, tx - x), 2 * math.pi)) < half_fov:
+                yaw = snapped
         ideal = math.atan2(height - tz, max(math.hypot(tx - x, ty - y), 0.3))
         pitch = float(
             np.clip(rng.normal(ideal, math.radians(6)), math.radians(5), math.radians(30))

@@ -33,6 +33,13 @@ Sources (facts and figures only):
 * [SCREEN] flat screens by diagonal, 16:9: monitors 21.5-27 in (0.48-0.60 m wide),
   TVs 32-55 in (0.71-1.22 m wide); stand depths 0.15-0.25 m.
 * [PILLOW] standard bed pillow 20 x 26 in (0.51 x 0.66 m); throw pillows 16-20 in square.
+* [SUNRGBD] mean full box sizes (depth x width x height, m) of the SUN RGB-D training
+  annotations as tabulated by VoteNet (Qi et al., ICCV 2019, ``type_mean_size``): bed 2.11 x
+  1.62 x 0.93, night_stand 0.50 x 0.63 x 0.68, dresser 0.53 x 1.00 x 1.17, bookshelf 0.40 x
+  1.07 x 1.69, table 0.79 x 1.28 x 0.72, desk 0.70 x 1.35 x 0.74; and the annotated frames
+  under ``../shared/data/sunrgbd`` (``cog-ros synth stats``): beds with headboards 1.40-1.97 m
+  high, night stands 0.52 x 0.72 x 0.77, dressers 0.86-2.10 m high. Variants marked with it
+  move the synthetic means towards these.
 * [EST] author's estimate of typical retail dimensions (no standard exists: bins, lamps,
   cardboard boxes, vessel sinks).
 """
@@ -138,6 +145,10 @@ PRIORS: dict[str, tuple[Variant, ...]] = {
         _v('double', (2.04, 0.03), (1.45, 0.04), (1.00, 0.10), 1.0, (0.55, 0.04), source='MAT'),
         _v('queen', (2.12, 0.03), (1.60, 0.04), (1.05, 0.12), 1.2, (0.57, 0.04), source='MAT'),
         _v('king', (2.12, 0.03), (1.92, 0.05), (1.10, 0.12), 0.6, (0.58, 0.04), source='MAT'),
+        _v('queen_tall_headboard', (2.18, 0.04), (1.68, 0.05), (1.45, 0.12), 0.8, (0.60, 0.04),
+           source='MAT/SUNRGBD'),
+        _v('king_tall_headboard', (2.22, 0.04), (1.98, 0.06), (1.55, 0.14), 0.5, (0.62, 0.04),
+           source='MAT/SUNRGBD'),
     ),
     'chair': (
         _v('dining', (0.52, 0.03), (0.46, 0.03), (0.88, 0.04), 1.0, (0.46, 0.012),
@@ -149,26 +160,30 @@ PRIORS: dict[str, tuple[Variant, ...]] = {
     ),
     'table': (
         _v('dining', (0.90, 0.06), (1.55, 0.15), (0.74, 0.012), 1.0, top=True, source='NEU'),
-        _v('coffee', (0.60, 0.05), (1.10, 0.10), (0.44, 0.025), 1.0, top=True, source='NEU'),
-        _v('side', (0.50, 0.04), (0.52, 0.05), (0.56, 0.04), 0.8, top=True, source='NEU'),
+        _v('coffee', (0.60, 0.05), (1.10, 0.10), (0.44, 0.025), 0.6, top=True, source='NEU'),
+        _v('side', (0.50, 0.04), (0.52, 0.05), (0.56, 0.04), 0.5, top=True, source='NEU'),
         _v('conference', (1.20, 0.08), (2.60, 0.25), (0.74, 0.012), 0.5, top=True,
            source='NEU'),
     ),
     'desk': (
         _v('office', (0.72, 0.05), (1.45, 0.12), (0.74, 0.012), 1.0, top=True, source='EN527'),
-        _v('student', (0.55, 0.04), (0.70, 0.06), (0.72, 0.02), 0.8, top=True, source='EN527'),
+        _v('student', (0.60, 0.04), (1.00, 0.08), (0.74, 0.02), 0.8, top=True, source='EN527'),
     ),
     'dresser': (
-        _v('chest', (0.50, 0.03), (1.05, 0.12), (0.85, 0.07), 1.0, top=True, source='NEU'),
-        _v('tall', (0.50, 0.03), (0.85, 0.07), (1.20, 0.08), 0.5, top=True, source='NEU'),
-        _v('low', (0.46, 0.03), (1.40, 0.15), (0.52, 0.04), 0.7, top=True, source='NEU'),
+        _v('chest', (0.52, 0.03), (1.05, 0.12), (0.95, 0.08), 1.0, top=True, source='NEU/SUNRGBD'),
+        _v('tall', (0.54, 0.03), (0.90, 0.08), (1.35, 0.10), 0.9, top=True, source='NEU/SUNRGBD'),
+        _v('wardrobe', (0.58, 0.03), (1.10, 0.12), (1.85, 0.12), 0.3, top=True,
+           source='NEU/SUNRGBD'),
+        _v('low', (0.48, 0.03), (1.40, 0.15), (0.75, 0.05), 0.5, top=True, source='NEU'),
     ),
     'night_stand': (
-        _v('standard', (0.40, 0.03), (0.48, 0.04), (0.58, 0.04), 1.0, top=True, source='NEU'),
+        _v('standard', (0.42, 0.03), (0.50, 0.04), (0.60, 0.04), 0.8, top=True, source='NEU'),
+        _v('large', (0.50, 0.04), (0.66, 0.06), (0.72, 0.05), 1.2, top=True,
+           source='NEU/SUNRGBD'),
     ),
     'bookshelf': (
-        _v('low', (0.30, 0.025), (0.85, 0.08), (0.92, 0.06), 1.0, source='SHELF'),
-        _v('tall', (0.30, 0.025), (0.82, 0.07), (1.85, 0.08), 1.0, source='SHELF'),
+        _v('low', (0.36, 0.03), (0.95, 0.10), (0.95, 0.08), 0.6, source='SHELF/SUNRGBD'),
+        _v('tall', (0.38, 0.03), (1.00, 0.10), (1.85, 0.10), 1.4, source='SHELF/SUNRGBD'),
     ),
     'sofa': (
         _v('two_seat', (0.90, 0.04), (1.60, 0.10), (0.84, 0.04), 1.0, (0.43, 0.015),

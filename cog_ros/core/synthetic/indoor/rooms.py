@@ -61,7 +61,7 @@ ROOM_TYPES: dict[str, RoomType] = {
             (
                 Item('door', (1, 1), 'wall'),
                 Item('bed', (1, 1), 'wall'),
-                Item('night_stand', (0, 2), 'beside:bed'),
+                Item('night_stand', (1, 2), 'beside:bed'),
                 Item('dresser', (0, 1), 'wall'),
                 Item('desk', (0, 1), 'wall'),
                 Item('chair', (0, 1), 'front:desk', ('office', 'dining')),
@@ -72,7 +72,7 @@ ROOM_TYPES: dict[str, RoomType] = {
                 Item('monitor', (0, 1), 'on'),
                 *_COMMON_SMALL,
             ),
-            0.20,
+            0.30,
         ),
         RoomType(
             'office',
