@@ -300,7 +300,12 @@ def run_node(node_factory: Callable[..., Node], node_name: str, args: list[str] 
             rclpy.init(args=argv)
         except Exception as err:  # rclpy's RCLError has no public name
             raise _BadRosArguments(str(err)) from err
-        node = node_factory()
+        try:
+            node = node_factory()
+        except Exception:
+            if not rclpy.ok():  # Ctrl-C while the node was being built: not an error
+                return
+            raise
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass

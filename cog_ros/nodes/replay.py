@@ -28,6 +28,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import String
 from tqdm import tqdm
 
@@ -119,7 +120,9 @@ def replay_bag(
     started = time.monotonic()
     topics = bag_topics(in_bag)
     context = Context()
-    rclpy.init(context=context, args=[])
+    # No rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt here (the CLI turns it into
+    # 'interrupted', exit 130, nothing written) instead of silently shutting the context down.
+    rclpy.init(context=context, args=[], signal_handler_options=SignalHandlerOptions.NO)
     executor = SingleThreadedExecutor(context=context)
     try:
         nodes = _make_nodes(node_names, context, params_file)
