@@ -216,6 +216,7 @@ def train_cog_command(
         seed=seed,
         progress=progress,
     )
+    empty = sorted(n for n, e in index.items() if e['points'] == 0)
     logs = {}
     for category in wanted:
         frames = category_frames(
@@ -227,7 +228,6 @@ def train_cog_command(
             negatives_per_positive=negatives_per_positive,
             seed=seed,
         )
-        empty = sorted(n for n, e in index.items() if e['points'] == 0)
         if empty:
             tqdm.write(
                 f'{category}: {len(empty)} frame(s) without valid depth points left out '
@@ -255,34 +255,24 @@ def train_cog_command(
         def on_epoch(entry: dict[str, Any], bar: tqdm = bar) -> None:
             bar.set_postfix(epoch=entry['epoch'], ws_gap=f'{entry["working_set_gap"]:.4f}')
 
+        run_dir = work / (f'{category}_binary' if solver == 'binary' else category)
+        common = dict(
+            params=params,
+            hypothesis_params=hypothesis_params,
+            seed=seed,
+            resume=resume,
+            on_frame=on_frame,
+        )
         if solver == 'binary':
+            binary = BinaryTrainingParams(lam=training.lam, rounds=training.rounds)
             outcome = train_binary_category(
-                frames,
-                category,
-                sizes,
-                work / f'{category}_binary',
-                params=params,
-                hypothesis_params=hypothesis_params,
-                training=BinaryTrainingParams(lam=training.lam, rounds=training.rounds),
-                seed=seed,
-                resume=resume,
-                on_frame=on_frame,
+                frames, category, sizes, run_dir, training=binary, **common
             )
         else:
             outcome = train_category(
-                frames,
-                category,
-                sizes,
-                work / category,
-                params=params,
-                hypothesis_params=hypothesis_params,
-                training=training,
-                seed=seed,
-                resume=resume,
-                on_frame=on_frame,
-                on_pass=on_pass,
-                on_epoch=on_epoch,
-            )
+                frames, category, sizes, run_dir, training=training, on_pass=on_pass,
+                on_epoch=on_epoch, **common,
+            )  # fmt: skip
         bar.close()
         log = {
             **outcome.log,
@@ -296,7 +286,6 @@ def train_cog_command(
             'finished_utc': datetime.now(UTC).isoformat(timespec='seconds'),
             'converged': outcome.converged,
         }
-        run_dir = work / (f'{category}_binary' if solver == 'binary' else category)
         (run_dir / 'log.json').write_text(json.dumps(log, indent=2) + '\n')
         summary = {k: v for k, v in log.items() if k != 'epochs'}
         model = CogModel(category, outcome.w, sizes, params, hypothesis_params, summary)

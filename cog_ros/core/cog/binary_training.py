@@ -36,9 +36,9 @@ from cog_ros.core.cog.mining import window_key, window_truth_ious
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.cog.training import TrainingFrame, TrainingOutcome
-from cog_ros.core.cog.working_set import _atomic_save
+from cog_ros.core.cog.working_set import atomic_save_npz
 from cog_ros.core.config import param, to_flat
-from cog_ros.core.errors import DatasetError, InputError
+from cog_ros.core.errors import InputError
 from cog_ros.core.scene3d import Cuboid
 
 BINARY_LOG_VERSION = 1
@@ -191,10 +191,7 @@ def train_binary_category(
         found, found_keys, pos = [], [], []
         for f, frame in enumerate(frames):
             t = time.perf_counter()
-            try:
-                scene, floor_z = frame.load()
-            except DatasetError as exc:
-                raise DatasetError(f'{frame.name}: {exc}') from exc
+            scene, floor_z = frame.loaded()
             if positives is None and frame.truths:
                 pos.append(cuboid_features(scene, frame.truths, params=params))
             feats, k = mine_negatives(
@@ -209,10 +206,10 @@ def train_binary_category(
                 on_frame(r, f, time.perf_counter() - t)
         if positives is None:
             positives = np.concatenate(pos).astype(np.float32)
-        new_keys = np.concatenate(found_keys)
-        violators = int(np.sum(np.concatenate(found).astype(np.float64) @ w > -1.0)) if r else 0
+        mined, new_keys = np.concatenate(found), np.concatenate(found_keys)
+        violators = int(np.sum(mined.astype(np.float64) @ w > -1.0)) if r else 0
         fresh = ~_rows_in(new_keys, keys)
-        negatives = np.concatenate([negatives, np.concatenate(found)[fresh]])
+        negatives = np.concatenate([negatives, mined[fresh]])
         keys = np.concatenate([keys, new_keys[fresh]])
         neg_alpha = np.zeros(len(negatives))
         if alpha is not None:
@@ -238,7 +235,7 @@ def train_binary_category(
             'seconds': time.perf_counter() - t0,
         })  # fmt: skip
         info['seconds'] += time.perf_counter() - t0
-        _atomic_save(state_file, {'w': w, 'alpha': alpha, 'positives': positives,
+        atomic_save_npz(state_file, {'w': w, 'alpha': alpha, 'positives': positives,
                                   'negatives': negatives, 'keys': keys})  # fmt: skip
         tmp = info_file.with_suffix('.tmp')
         tmp.write_text(json.dumps(info, indent=1))

@@ -59,6 +59,13 @@ class TrainingFrame:
     truths: tuple[Cuboid, ...]
     load: Callable[[], tuple[SceneFeatures, float]]
 
+    def loaded(self) -> tuple[SceneFeatures, float]:
+        """``load()``, with a failure naming this frame."""
+        try:
+            return self.load()
+        except DatasetError as exc:
+            raise DatasetError(f'{self.name}: {exc}') from exc
+
 
 @dataclass(frozen=True, slots=True, eq=False)
 class TrainingOutcome:
@@ -187,10 +194,7 @@ def train_category(
             for f in range(info['next_frame'], len(frames)):
                 t0 = time.perf_counter()
                 frame = frames[f]
-                try:
-                    scene, floor_z = frame.load()
-                except DatasetError as exc:
-                    raise DatasetError(f'{frame.name}: {exc}') from exc
+                scene, floor_z = frame.loaded()
                 mined = mine_frame(
                     scene,
                     floor_z,

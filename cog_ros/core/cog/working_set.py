@@ -35,7 +35,7 @@ _STATE = 'solver.npz'
 _TABLES = ('count', 'generation', 'loss', 'key', 'alpha')
 
 
-def _atomic_save(path: Path, arrays: dict[str, np.ndarray]) -> None:
+def atomic_save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     tmp = path.with_name(f'.{path.name}.{os.getpid()}.tmp')
     with open(tmp, 'wb') as f:
         np.savez(f, **arrays)
@@ -129,7 +129,7 @@ class WorkingSetSsvm:
             lam=np.array(self.lam),
             info=np.array(json.dumps(self.info)),
         )
-        _atomic_save(self.directory / _STATE, arrays)
+        atomic_save_npz(self.directory / _STATE, arrays)
         for path in self._stale:
             path.unlink(missing_ok=True)
         self._stale.clear()
