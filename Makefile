@@ -10,7 +10,7 @@ export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 endif
 
-.PHONY: demo test lint venv bags bench bench-accuracy clean
+.PHONY: demo test lint venv bags bench bench-accuracy bench-overload soak clean
 
 $(STAMP): requirements.txt setup.py scripts/bootstrap.sh
 	@bash scripts/bootstrap.sh
@@ -37,6 +37,14 @@ bench: $(STAMP)
 	@$(PYTHON) benchmarks/bench_scene_flow.py
 	@$(PYTHON) benchmarks/bench_markers.py
 	@$(PYTHON) benchmarks/bench_detection.py
+
+# 30 Hz into each node (separate processes) for 60 s: output rate, latency, RSS, diagnostics.
+bench-overload: $(STAMP)
+	@$(PYTHON) benchmarks/bench_overload.py
+
+# The fuzz suite at >= 10,000 malformed messages per node (minutes; not part of test).
+soak: $(STAMP)
+	@COG_ROS_FUZZ_MESSAGES=10000 $(PYTHON) -m pytest -s -q test/nodes/test_fuzz_nodes.py
 
 # Accuracy guard of the packaged detectors against benchmarks/detection_accuracy.json (minutes).
 bench-accuracy: $(STAMP)

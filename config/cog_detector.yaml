@@ -7,6 +7,7 @@
       exact_sync: false
       slop_s: 0.02            # colour image, depth image and camera_info
       reliable_inputs: false
+      process_every_set: false  # true: every set, in order (replay); false: newest only, worker thread
     diagnostics:
       period_s: 1.0
     gravity:

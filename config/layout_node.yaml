@@ -7,6 +7,7 @@
       exact_sync: false
       slop_s: 0.02            # depth image and its camera_info
       reliable_inputs: false
+      process_every_set: false  # true: every set, in order (replay); false: newest only, worker thread
     diagnostics:
       period_s: 1.0           # counters on /diagnostics (handled, published, dropped by reason)
     room:                     # heuristic Manhattan room box (cog_ros/core/layout/room_box.py)

@@ -8,15 +8,18 @@
       exact_sync: false       # true: identical stamps required (stereo drivers usually do this)
       slop_s: 0.02            # approximate sync: max stamp spread inside one stereo set
       reliable_inputs: false  # true: RELIABLE subscriptions (bag replay); false: sensor-data QoS
+      process_every_set: false  # true: every set, in order (replay); false: newest only, worker thread
     diagnostics:
       period_s: 1.0           # counters on /diagnostics (handled, published, dropped by reason)
     algorithm:
-      stereo:                 # OpenCV StereoSGBM on the rectified colour pair
+      method: cascade         # cascade (+ ego-motion rigid flow where static) | baseline
+      stereo:                 # OpenCV StereoSGBM on the rectified pair
         min_disparity_px: 0
         num_disparities_px: 192
         block_size_px: 5
-        p1_per_channel_px2: 8
-        p2_per_channel_px2: 32
+        match_on: grey        # grey | colour (grey: 10.0 % vs 15.8 % D1-all on KITTI dev frames)
+        p1_px2: 24            # P1 = p1_px2 * block_size^2 (the classic 8 * 3 channels)
+        p2_px2: 96            # P2 = p2_px2 * block_size^2 (32 * 3)
         uniqueness_ratio_pct: 10
         disp12_max_diff_px: 1
         speckle_window_px: 100
@@ -28,5 +31,16 @@
         method: dis           # dis | deepflow | farneback
         dis_preset: medium    # ultrafast | fast | medium
         dis_variational_iterations: 5
+        dis_finest_scale: 0   # full resolution (the medium preset stops at 1); -1 = preset
+      ego_motion:             # camera motion: PnP-RANSAC on first-frame points + flow matches
+        sample_step_px: 4
+        min_disparity_px: 1.0
+        ransac_reprojection_px: 1.5
+        ransac_iterations: 300
+        min_inliers: 50
+      fusion:                 # moving = flow trusted (forward-backward) but not rigid
+        moving_residual_px: 2.0   # chosen on procedural scenes (benchmarks), not on KITTI
+        forward_backward_px: 2.0
+        moving_open_px: 5
     max_frame_gap_s: 0.5      # no flow across gaps longer than this (dropouts, bag jumps)
     publish_color: true

@@ -14,6 +14,11 @@ import numpy as np
 
 from cog_ros.core.errors import InputError, check_shape
 
+# A focal length of a thousandth of a pixel (even a 1-px crop of a wide camera has more), or a
+# matrix entry of 10^7 px, is no real camera; such values would only overflow the back-projection.
+MIN_FOCAL_PX = 1e-3
+MAX_MATRIX_ENTRY = 1e7
+
 
 def _as_matrix(name: str, value: object, shape: tuple[int, int]) -> np.ndarray:
     array = np.asarray(value, dtype=np.float64).reshape(-1)
@@ -54,8 +59,18 @@ class PinholeCamera:
         d = np.asarray(self.d, dtype=np.float64).reshape(-1).copy()
         d.setflags(write=False)
         object.__setattr__(self, 'd', d)
-        if self.k[2, 2] == 0 or self.k[0, 0] <= 0 or self.k[1, 1] <= 0:
-            raise InputError(f'k must have positive focal lengths and k[2,2] != 0, got {self.k}')
+        for name, matrix in (('k', self.k), ('p', self.p)):
+            focal = (matrix[0, 0], matrix[1, 1])
+            if matrix[2, 2] == 0 or min(focal) < MIN_FOCAL_PX:
+                raise InputError(
+                    f'{name} must have focal lengths >= {MIN_FOCAL_PX:g} px and {name}[2,2] != 0, '
+                    f'got {matrix.tolist()}'
+                )
+            if np.abs(matrix).max() > MAX_MATRIX_ENTRY:
+                raise InputError(
+                    f'{name} has an entry beyond +-{MAX_MATRIX_ENTRY:g} (not a camera), '
+                    f'got {matrix.tolist()}'
+                )
 
     @classmethod
     def from_intrinsics(cls, k: np.ndarray, width_px: int, height_px: int) -> PinholeCamera:

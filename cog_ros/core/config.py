@@ -213,6 +213,12 @@ class SyncParams:
     reliable_inputs: bool = param(
         False, 'subscribe RELIABLE instead of sensor-data BEST_EFFORT (bag replay sets this)'
     )
+    process_every_set: bool = param(
+        False,
+        'true: compute every synchronized set in order in the executor thread (bag replay sets '
+        'this); false (sensor mode): a worker thread computes only the newest set, older '
+        'waiting sets are dropped as superseded',
+    )
 
 
 @dataclass(frozen=True, slots=True)

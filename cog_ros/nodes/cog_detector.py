@@ -27,7 +27,8 @@ from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.model_io import load_cog_model
 from cog_ros.core.cog.node_params import CogDetectorNodeParams
 from cog_ros.core.errors import InputError
-from cog_ros.nodes.framework import CogNode, run_node
+from cog_ros.nodes.console import run_node
+from cog_ros.nodes.framework import CogNode
 from cog_ros.nodes.gravity import GravityTracker
 from cog_ros.nodes.package_files import find_package_dir
 from msg_adapters.camera_info import camera_info_to_pinhole

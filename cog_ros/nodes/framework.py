@@ -9,23 +9,29 @@ messages such as an Imu), ``rejected`` (per reason: each rejected set or message
 replay uses ``handled`` to know when a message has been fully processed. Rejections are logged
 throttled per reason (:class:`~cog_ros.nodes.throttle.ReasonThrottle`), with the number of
 similar messages not logged.
+
+Overload policy (``sync.process_every_set``): in sensor mode (false) the executor thread only
+receives and synchronizes; each complete set goes to a one-slot mailbox and a worker thread
+computes the newest one (:class:`~cog_ros.nodes.latest_worker.LatestSetWorker`), so a set that
+waited while a newer one arrived is rejected as ``superseded`` and /diagnostics, timers and
+parameter services stay on time. In replay mode (true) every set is computed, in order, in the
+executor thread. Samples DDS lost before they reached a callback are estimated from publication
+sequence gaps (``lost``, per topic, see :mod:`~cog_ros.nodes.input_stats`). ``partial`` counts
+processed sets whose outputs were incomplete (e.g. no flow across a gap), per reason.
 """
 
 from __future__ import annotations
 
-import os
-import sys
+import functools
+import threading
 import time
 import traceback
 from collections import Counter
 from collections.abc import Callable
-from pathlib import Path
+from dataclasses import dataclass
 from typing import Any, TypeVar
 
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.exceptions import NameValidationException, ParameterException
-from rclpy.executors import ExternalShutdownException
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import (
@@ -38,7 +44,9 @@ from rclpy.qos import (
 from cog_ros.core.config import SyncParams
 from cog_ros.core.errors import CogError
 from cog_ros.nodes.bagio import msgtype_of
-from cog_ros.nodes.package_files import find_config_file
+from cog_ros.nodes.diagnostics import NodeSnapshot, diagnostic_status
+from cog_ros.nodes.input_stats import RateMeter, RecentTimes, SequenceGaps
+from cog_ros.nodes.latest_worker import LatestSetWorker
 from cog_ros.nodes.params import declare_params, unknown_parameter_overrides
 from cog_ros.nodes.throttle import ReasonThrottle
 from msg_adapters.errors import reason_of
@@ -52,6 +60,19 @@ OUTPUT_QOS = QoSProfile(
 )
 DROP_LOG_PERIOD_S = 5.0  # per reason
 INTERNAL_ERROR = 'internal_error'
+SUPERSEDED = 'superseded'  # sensor mode: a newer set arrived before the worker was free
+SHUTDOWN = 'shutdown'  # the node stopped before (or while) computing the set
+WORKER_JOIN_TIMEOUT_S = 30.0
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class _PendingSet:
+    """A synchronized set on its way to the compute."""
+
+    msgs: tuple
+    where: str  # for log lines: 'name @ stamp'
+    arrived_s: float  # time.monotonic() when the set completed
+    previous: tuple | None  # the set completed before it (with_previous only)
 
 
 class CountingPublisher:
@@ -89,9 +110,20 @@ class CogNode(Node):
         self.processed: Counter[str] = Counter()
         self.published: Counter[str] = Counter()
         self.rejected: Counter[str] = Counter()
-        self.busy_s = 0.0  # time spent in input callbacks (benchmarks, seconds per frame)
-        self._rejected_reported = 0
+        self.partial: Counter[str] = Counter()
+        self.lost = SequenceGaps()
+        self.busy_s = 0.0  # time spent in input callbacks and computes (seconds per frame)
+        self._books = threading.RLock()  # the counters: the worker thread updates them too
+        self._reported = (0, 0, 0)  # rejected, superseded and lost at the last /diagnostics
         self._drop_log = ReasonThrottle(DROP_LOG_PERIOD_S)
+        self._compute_times = RecentTimes()
+        self._latencies = RecentTimes()
+        self._input_rate = RateMeter()
+        self._output_rate = RateMeter()
+        self._synchronizers: list[TimeSynchronizer | ApproximateTimeSynchronizer] = []
+        self._set_names: list[str] = []
+        self._workers: list[LatestSetWorker] = []
+        self.context.on_shutdown(self._stop_workers)
         period_s = self.params.diagnostics.period_s
         if period_s > 0:
             self._diagnostics = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
@@ -125,7 +157,10 @@ class CogNode(Node):
         resolved = self.resolve_topic_name(topic)
         key = None if processed is None else self.resolve_topic_name(processed)
         self.create_subscription(
-            msg_type, topic, lambda msg: self._guarded(resolved, callback, msg, key), qos
+            msg_type,
+            topic,
+            lambda msg, info: self._guarded(resolved, callback, msg, key, info),
+            qos,
         )
         self.input_topics.append(resolved)
 
@@ -144,17 +179,50 @@ class CogNode(Node):
         callback: Callable[..., None],
         *,
         name: str = 'frames',
+        with_previous: bool = False,
     ) -> TimeSynchronizer | ApproximateTimeSynchronizer:
         """Subscribe to ``inputs`` ((type, topic) pairs) and call ``callback`` with one message
         of each once their stamps match (exactly, or within ``slop_s``). Messages evicted
         without a match are logged and counted (each message once); a set the callback rejects
-        (raises) counts once under its reason, one it accepts once in ``processed[name]``."""
+        (raises) counts once under its reason, one it accepts once in ``processed[name]``.
+
+        ``with_previous``: also pass ``previous=``, the set the synchronizer completed just
+        before this one (None for the first), whether or not it was computed: what frame-to-
+        frame algorithms need when sensor mode skips sets."""
         names = [topic for _, topic in inputs]
 
-        def on_set(*msgs: Any) -> None:
-            self._run_counted(
-                name, callback, msgs, f'{name} @ {header_stamp_ns(msgs[0]) * 1e-9:.3f} s'
+        def compute(pending: _PendingSet) -> None:
+            run = callback
+            if with_previous:
+                run = functools.partial(callback, previous=pending.previous)
+            self._compute_set(name, run, pending, in_worker=worker is not None)
+
+        worker = None
+        if not sync.process_every_set:
+            worker = LatestSetWorker(
+                compute,
+                on_superseded=lambda pending: self.reject(
+                    SUPERSEDED,
+                    f'{pending.where} superseded by a newer set while computing (sensor mode '
+                    'keeps only the newest set; process_every_set: true to compute all)',
+                ),
+                name=f'{self.get_name()}.{name}',
             )
+            self._workers.append(worker)
+        last_set: list[tuple | None] = [None]
+
+        def on_set(*msgs: Any) -> None:
+            previous, last_set[0] = last_set[0], msgs
+            pending = _PendingSet(
+                msgs,
+                f'{name} @ {header_stamp_ns(msgs[0]) * 1e-9:.3f} s',
+                time.monotonic(),
+                previous if with_previous else None,
+            )
+            if worker is None:
+                compute(pending)
+            else:
+                worker.submit(pending)
 
         def on_drop(index: int, stamp_ns: int, reason: str) -> None:
             self.reject(
@@ -177,36 +245,68 @@ class CogNode(Node):
                 synchronizer.add(index, msg, header_stamp_ns(msg))
 
             self.subscribe(msg_type, topic, add, qos)
+        self._synchronizers.append(synchronizer)
+        self._set_names.append(name)
         return synchronizer
 
+    @property
+    def sets_completed(self) -> int:
+        """Synchronized sets completed so far (each then computed, superseded or rejected)."""
+        return sum(s.fired for s in self._synchronizers)
+
+    # -- the worker threads ---------------------------------------------------------------------
+    def idle(self) -> bool:
+        """Nothing computing or waiting on a worker thread (always True in replay mode)."""
+        return all(worker.in_flight == 0 for worker in self._workers)
+
+    def wait_idle(self, timeout_s: float) -> bool:
+        """Block until every worker is idle (tests, benchmarks); False on timeout."""
+        deadline = time.monotonic() + timeout_s
+        return all(w.wait_idle(max(0.0, deadline - time.monotonic())) for w in self._workers)
+
+    def _stop_workers(self, join_timeout_s: float = 0.0) -> None:
+        for worker in self._workers:
+            if worker.stop(join_timeout_s=join_timeout_s) is not None:
+                with self._books:
+                    self.rejected[SHUTDOWN] += 1
+
+    def destroy_node(self) -> None:
+        self._stop_workers(WORKER_JOIN_TIMEOUT_S)
+        super().destroy_node()
+
     def publish_diagnostics(self) -> None:
-        """Counters on /diagnostics: WARN while inputs were dropped since the last report."""
-        total_rejected = sum(self.rejected.values())
-        fresh = total_rejected - self._rejected_reported
-        self._rejected_reported = total_rejected
-        values = (
-            [KeyValue(key=f'handled {t}', value=str(n)) for t, n in sorted(self.handled.items())]
-            + [
-                KeyValue(key=f'processed {k}', value=str(n))
-                for k, n in sorted(self.processed.items())
-            ]
-            + [
-                KeyValue(key=f'published {t}', value=str(n))
-                for t, n in sorted(self.published.items())
-            ]
-            + [
-                KeyValue(key=f'dropped {r}', value=str(n))
-                for r, n in sorted(self.rejected.items())
-            ]
-            + [KeyValue(key='busy_s', value=f'{self.busy_s:.3f}')]
-        )
-        status = DiagnosticStatus(
-            level=DiagnosticStatus.WARN if fresh else DiagnosticStatus.OK,
-            name=self.get_fully_qualified_name(),
-            message=f'dropped {fresh} input(s) since the last report' if fresh else 'ok',
-            hardware_id='',
-            values=values,
-        )
+        """Counters, rates and timings on /diagnostics; WARN while inputs were dropped or lost
+        since the last report (sensor mode: also when sets were superseded)."""
+        now_s = time.monotonic()
+        with self._books:
+            reported = (
+                sum(self.rejected.values()),
+                self.rejected[SUPERSEDED],
+                sum(self.lost.lost.values()),
+            )
+            fresh = [now - before for now, before in zip(reported, self._reported, strict=True)]
+            self._reported = reported
+            sets_in = self.sets_completed
+            sets_done = sum(self.processed[k] for k in self._set_names)
+            snapshot = NodeSnapshot(
+                handled=dict(self.handled),
+                processed=dict(self.processed),
+                published=dict(self.published),
+                rejected=dict(self.rejected),
+                partial=dict(self.partial),
+                lost=dict(self.lost.lost),
+                busy_s=self.busy_s,
+                policy='latest_set' if self._workers else 'every_set',
+                in_flight=sum(w.in_flight for w in self._workers),
+                input_rate_hz=self._input_rate.rate(sets_in, now_s),
+                output_rate_hz=self._output_rate.rate(sets_done, now_s),
+                compute_s=self._compute_times.summary(),
+                latency_s=self._latencies.summary(),
+                fresh_rejected=fresh[0],
+                fresh_superseded=fresh[1],
+                fresh_lost=fresh[2],
+            )
+        status = diagnostic_status(self.get_fully_qualified_name(), snapshot)
         self._diagnostics.publish(
             DiagnosticArray(
                 header=make_header(self.get_clock().now().nanoseconds), status=[status]
@@ -216,9 +316,11 @@ class CogNode(Node):
     # -- bookkeeping ----------------------------------------------------------------------------
     def reject(self, reason: str, detail: str) -> None:
         """Count a dropped input under ``reason`` and log it (throttled per reason); the node
-        continues."""
-        self.rejected[reason] += 1
-        suppressed = self._drop_log.admit(reason)
+        continues. Thread-safe."""
+        with self._books:
+            self.rejected[reason] += 1
+            so_far = self.rejected[reason]
+            suppressed = self._drop_log.admit(reason)
         if suppressed is None:
             return
         skipped = (
@@ -226,9 +328,30 @@ class CogNode(Node):
             if suppressed
             else ''
         )
-        self.get_logger().warning(
-            f'dropped input ({reason}, {self.rejected[reason]} so far{skipped}): {detail}'
+        log = self.get_logger()
+        # Superseded sets are the sensor-mode policy at work (diagnostics WARN), not bad input.
+        (log.info if reason == SUPERSEDED else log.warning)(
+            f'dropped input ({reason}, {so_far} so far{skipped}): {detail}'
         )
+
+    def _compute_set(
+        self, name: str, callback: Callable[..., None], pending: _PendingSet, *, in_worker: bool
+    ) -> None:
+        """One synchronized set: counted, timed (compute, and latency from the set's completion
+        to the end of its outputs)."""
+        started = time.perf_counter()
+        self._run_counted(name, callback, pending.msgs, pending.where)
+        elapsed = time.perf_counter() - started
+        with self._books:
+            self._compute_times.add(elapsed)
+            self._latencies.add(time.monotonic() - pending.arrived_s)
+            if in_worker:  # in replay mode the input callback's time already includes it
+                self.busy_s += elapsed
+
+    def note_partial(self, reason: str) -> None:
+        """Count a processed set whose outputs were incomplete (thread-safe)."""
+        with self._books:
+            self.partial[reason] += 1
 
     def _run_counted(
         self, name: str | None, callback: Callable[..., None], msgs: tuple, where: str
@@ -240,8 +363,13 @@ class CogNode(Node):
         except CogError as err:
             self.reject(reason_of(err), f'{where}: {err}')
         except Exception:
-            self.rejected[INTERNAL_ERROR] += 1
-            suppressed = self._drop_log.admit(INTERNAL_ERROR)
+            if not self.context.ok():  # shut down while computing: publishing fails
+                with self._books:
+                    self.rejected[SHUTDOWN] += 1
+                return
+            with self._books:
+                self.rejected[INTERNAL_ERROR] += 1
+                suppressed = self._drop_log.admit(INTERNAL_ERROR)
             if suppressed is not None:
                 skipped = f' ({suppressed} more since the last report)' if suppressed else ''
                 self.get_logger().error(
@@ -249,77 +377,24 @@ class CogNode(Node):
                 )
         else:
             if name is not None:
-                self.processed[name] += 1
+                with self._books:
+                    self.processed[name] += 1
 
     def _guarded(
-        self, topic: str, callback: Callable[[Any], None], msg: Any, processed: str | None
+        self,
+        topic: str,
+        callback: Callable[[Any], None],
+        msg: Any,
+        processed: str | None,
+        info: dict[str, Any] | None = None,
     ) -> None:
         started = time.perf_counter()
+        if info is not None:
+            with self._books:
+                self.lost.observe(topic, info.get('publication_sequence_number'))
         try:
             self._run_counted(processed, callback, (msg,), f'on {topic}')
         finally:
-            self.handled[topic] += 1
-            self.busy_s += time.perf_counter() - started
-
-
-def default_params_file(node_name: str) -> Path | None:
-    """``config/<node>.yaml`` from the work tree or the installed share/cog_ros/config."""
-    return find_config_file(f'{node_name}.yaml')
-
-
-def _debug_requested(argv: list[str]) -> bool:
-    """``--log-level debug`` (or ``NAME:=debug``) among the ROS arguments, or COG_ROS_DEBUG=1."""
-    if os.environ.get('COG_ROS_DEBUG', '') not in ('', '0'):
-        return True
-    levels = [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == '--log-level']
-    return any(level.rpartition(':=')[2].lower() == 'debug' for level in levels)
-
-
-class _BadRosArguments(Exception):
-    """rclpy.init refused the command line (a malformed -p, -r or --params-file)."""
-
-
-# What a user can cause at start-up (arguments, parameter values, files): one line, exit code 2.
-STARTUP_ERRORS = (CogError, ParameterException, NameValidationException, _BadRosArguments)
-
-
-def run_node(node_factory: Callable[..., Node], node_name: str, args: list[str] | None) -> None:
-    """Console-script main: spin one node with the package's default params file applied first.
-
-    A start-up error caused by the user (a bad parameter value or file) prints one line and
-    exits with code 2; the traceback only with ``--ros-args --log-level debug``.
-    """
-    argv = list(sys.argv if args is None else args)
-    params_file = default_params_file(node_name)
-    if params_file is not None:
-        # The packaged YAML goes first so that a user's --params-file / -p override it.
-        argv = [argv[0], '--ros-args', '--params-file', str(params_file), *argv[1:]]
-    node = None
-    try:
-        try:
-            rclpy.init(args=argv)
-        except Exception as err:  # rclpy's RCLError has no public name
-            raise _BadRosArguments(str(err)) from err
-        try:
-            node = node_factory()
-        except Exception:
-            if not rclpy.ok():  # Ctrl-C while the node was being built: not an error
-                return
-            raise
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except STARTUP_ERRORS as err:
-        if _debug_requested(argv):
-            traceback.print_exc()
-        message = ' '.join(str(err).split()) or type(err).__name__
-        print(
-            f'{node_name}: error: {message} (--ros-args --log-level debug for the traceback)',
-            file=sys.stderr,
-        )
-        raise SystemExit(2) from None
-    finally:
-        if node is not None:
-            node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+            with self._books:
+                self.handled[topic] += 1
+                self.busy_s += time.perf_counter() - started

@@ -24,7 +24,8 @@ from visualization_msgs.msg import MarkerArray
 
 from cog_ros.core.layout.node_params import LayoutNodeParams
 from cog_ros.core.layout.room_box import estimate_room_box_from_depth
-from cog_ros.nodes.framework import CogNode, run_node
+from cog_ros.nodes.console import run_node
+from cog_ros.nodes.framework import CogNode
 from cog_ros.nodes.gravity import GravityTracker
 from msg_adapters.camera_info import camera_info_to_pinhole
 from msg_adapters.errors import MessageContentError

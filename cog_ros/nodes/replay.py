@@ -34,7 +34,8 @@ from tqdm import tqdm
 
 from cog_ros.core.errors import CogError
 from cog_ros.nodes.bagio import McapWriter, bag_topics, message_class, read_raw_messages
-from cog_ros.nodes.framework import CogNode, default_params_file
+from cog_ros.nodes.console import default_params_file
+from cog_ros.nodes.framework import CogNode
 from cog_ros.nodes.registry import NODES
 
 _QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
@@ -66,7 +67,10 @@ def _make_nodes(names: Sequence[str], context: Context, params_file: Path | None
                 context=context,
                 namespace=entry.replay_namespace,
                 cli_args=cli_args,
-                parameter_overrides=[Parameter('sync.reliable_inputs', value=True)],
+                parameter_overrides=[
+                    Parameter('sync.reliable_inputs', value=True),
+                    Parameter('sync.process_every_set', value=True),
+                ],
             )
         )
     return nodes

@@ -7,12 +7,24 @@ exactly or approximately (``sync.*`` parameters).
 Publishes for every synchronized stereo frame t:
 - ``disparity`` (stereo_msgs/DisparityImage, stereo_image_proc conventions), stamped t;
 - ``disparity_color`` (rgb8 view), when ``publish_color``.
-And, once frame t+1 has arrived (at most ``max_frame_gap_s`` later), stamped with frame t (the
-reference frame, as KITTI):
+And, once frame t+1 (the next synchronized set) has arrived, at most ``max_frame_gap_s`` later,
+stamped with frame t (the reference frame, as KITTI):
 - ``flow`` (32FC2 Image, u/v in pixels from left t to left t+1);
 - ``flow_color`` (rgb8 colour-wheel view), when ``publish_color``;
-- ``disparity_next`` (DisparityImage): the disparity of pair t+1 sampled at p + flow(p), i.e. at
-  the reference pixel (KITTI's ``disp_1``).
+- ``disparity_next`` (DisparityImage): the disparity of pair t+1 of each reference pixel
+  (KITTI's ``disp_1``);
+- ``ego_motion`` (geometry_msgs/TransformStamped, ``algorithm.method: cascade``, when the fit
+  succeeds): the pose of the left camera at t+1 (``<frame>_next``) in the left camera frame at t.
+
+``algorithm.method``: ``cascade`` (default) = SGBM + DIS, then the ego-motion's rigid flow and
+second-frame disparity wherever the scene is static (``cog_ros.core.scene_flow.cascade``);
+``baseline`` = SGBM + DIS only, with ``disparity_next`` the pair t+1 disparity sampled at
+p + flow(p).
+
+Flow always joins consecutive synchronized sets. In sensor mode (``sync.process_every_set``
+false) the worker computes only the newest set; when the set before it was skipped, that set's
+disparity is computed too (so an output costs up to two disparities and one flow). Frames
+without flow are counted on /diagnostics (``partial no_flow_*``).
 """
 
 from __future__ import annotations
@@ -21,28 +33,30 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import TransformStamped
 from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
 
 from cog_ros.core.camera import StereoCamera
+from cog_ros.core.errors import CogError
 from cog_ros.core.render import disparity_to_color
-from cog_ros.core.scene_flow.baseline import (
-    compute_disparity,
-    estimate_baseline_scene_flow,
-    flow_size_problem,
-)
+from cog_ros.core.scene_flow.baseline import compute_disparity, flow_size_problem
+from cog_ros.core.scene_flow.cascade import estimate_scene_flow
 from cog_ros.core.scene_flow.node_params import SceneFlowNodeParams
-from cog_ros.nodes.framework import CogNode, run_node
+from cog_ros.nodes.console import run_node
+from cog_ros.nodes.framework import CogNode
 from msg_adapters.camera_info import camera_infos_to_stereo
 from msg_adapters.disparity import disparity_to_msg
 from msg_adapters.errors import MessageContentError
 from msg_adapters.flow import flow_color_image, flow_to_image
-from msg_adapters.header import stamp_to_ns
+from msg_adapters.header import header_stamp_ns, stamp_to_ns
 from msg_adapters.image import array_to_image
 from msg_adapters.rgb import image_to_rgb
+from msg_adapters.transform import rigid_to_transform
 
 NODE_NAME = 'scene_flow_node'
 REPLAY_NAMESPACE = '/stereo'
+NEXT_FRAME_SUFFIX = '_next'  # child frame of ego_motion: the left camera at t+1
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -62,6 +76,7 @@ class SceneFlowNode(CogNode):
         self._pub_disparity = self.advertise(DisparityImage, 'disparity')
         self._pub_disparity_next = self.advertise(DisparityImage, 'disparity_next')
         self._pub_flow = self.advertise(Image, 'flow')
+        self._pub_ego_motion = self.advertise(TransformStamped, 'ego_motion')
         if params.publish_color:
             self._pub_disparity_color = self.advertise(Image, 'disparity_color')
             self._pub_flow_color = self.advertise(Image, 'flow_color')
@@ -71,11 +86,105 @@ class SceneFlowNode(CogNode):
             (CameraInfo, 'left/camera_info'),
             (CameraInfo, 'right/camera_info'),
         ]
-        self.subscribe_synchronized(params.sync, inputs, self._on_stereo, name='stereo')
+        self.subscribe_synchronized(
+            params.sync, inputs, self._on_stereo, name='stereo', with_previous=True
+        )
 
     def _on_stereo(
-        self, left_msg: Image, right_msg: Image, left_info: CameraInfo, right_info: CameraInfo
+        self,
+        left_msg: Image,
+        right_msg: Image,
+        left_info: CameraInfo,
+        right_info: CameraInfo,
+        *,
+        previous: tuple | None,
     ) -> None:
+        params: SceneFlowNodeParams = self.params
+        current = self._stereo_frame(left_msg, right_msg, left_info, right_info)
+        self._publish_disparity(
+            self._pub_disparity, current.disparity, current.stereo, current.header
+        )
+        if params.publish_color:
+            self._pub_disparity_color.publish(
+                array_to_image(
+                    disparity_to_color(current.disparity), 'rgb8', header=left_msg.header
+                )
+            )
+        partner = self._partner(previous)
+        self._previous = current
+        if partner is None:
+            return
+        gap_s = (stamp_to_ns(current.header.stamp) - stamp_to_ns(partner.header.stamp)) * 1e-9
+        why = None
+        if not 0.0 < gap_s <= params.max_frame_gap_s:
+            why = (
+                'frame_gap',
+                f'frames {gap_s:.3f} s apart (max_frame_gap_s={params.max_frame_gap_s})',
+            )
+        elif partner.left.shape != current.left.shape:
+            why = (
+                'size_changed',
+                f'image size changed from {partner.left.shape} to {current.left.shape}',
+            )
+        if why is not None:
+            self.note_partial(f'no_flow_{why[0]}')
+            self.get_logger().info(
+                f'no flow: {why[1]}; starting a new sequence', throttle_duration_sec=5.0
+            )
+            return
+        result = estimate_scene_flow(
+            partner.left,
+            partner.right,
+            current.left,
+            current.right,
+            partner.stereo,
+            params=params.algorithm,
+            rng=np.random.default_rng(stamp_to_ns(partner.header.stamp)),  # same frames, same flow
+            disparity_0=partner.disparity,
+            disparity_1=current.disparity,
+        )
+        self._pub_flow.publish(flow_to_image(result.flow, header=partner.header))
+        if params.publish_color:
+            self._pub_flow_color.publish(flow_color_image(result.flow, header=partner.header))
+        self._publish_disparity(
+            self._pub_disparity_next, result.disparity_1_ref, partner.stereo, partner.header
+        )
+        motion = result.ego_motion
+        if motion is None:
+            if params.algorithm.method == 'cascade':
+                self.note_partial('no_ego_motion')
+            return
+        # The camera at t+1 in the camera frame at t: the inverse of X_1 = r X_0 + t.
+        self._pub_ego_motion.publish(
+            rigid_to_transform(
+                motion.r.T,
+                -motion.r.T @ motion.t,
+                header=partner.header,
+                child_frame_id=f'{partner.header.frame_id}{NEXT_FRAME_SUFFIX}',
+            )
+        )
+
+    def _partner(self, previous: tuple | None) -> _StereoFrame | None:
+        """Frame t-1 for the flow of frame t: the set completed just before this one. Reused
+        when it was computed; in sensor mode, when it was skipped, its disparity is computed
+        now, so flow always joins consecutive camera frames. None (counted) when there is
+        none or it was invalid."""
+        if previous is None:
+            self.note_partial('no_flow_first_frame')
+            return None
+        cached = self._previous
+        if cached is not None and stamp_to_ns(cached.header.stamp) == header_stamp_ns(previous[0]):
+            return cached
+        try:
+            return self._stereo_frame(*previous)
+        except CogError:  # counted when that set itself was computed or superseded
+            self.note_partial('no_flow_previous_invalid')
+            return None
+
+    def _stereo_frame(
+        self, left_msg: Image, right_msg: Image, left_info: CameraInfo, right_info: CameraInfo
+    ) -> _StereoFrame:
+        """Validated images and their disparity; MessageContentError with a reason."""
         params: SceneFlowNodeParams = self.params
         stereo = camera_infos_to_stereo(left_info, right_info)
         left, right = image_to_rgb(left_msg), image_to_rgb(right_msg)
@@ -98,45 +207,7 @@ class SceneFlowNode(CogNode):
         if too_small is not None:
             raise MessageContentError(too_small, reason='image_too_small')
         disparity = compute_disparity(left, right, params=params.algorithm.stereo)
-        self._publish_disparity(self._pub_disparity, disparity, stereo, left_msg.header)
-        if params.publish_color:
-            self._pub_disparity_color.publish(
-                array_to_image(disparity_to_color(disparity), 'rgb8', header=left_msg.header)
-            )
-        current = _StereoFrame(left_msg.header, left, right, disparity, stereo)
-        previous, self._previous = self._previous, current
-        if previous is None:
-            return
-        gap_s = (stamp_to_ns(current.header.stamp) - stamp_to_ns(previous.header.stamp)) * 1e-9
-        if not 0.0 < gap_s <= params.max_frame_gap_s:
-            self.get_logger().info(
-                f'no flow between frames {gap_s:.3f} s apart (max_frame_gap_s='
-                f'{params.max_frame_gap_s}); starting a new sequence',
-                throttle_duration_sec=5.0,
-            )
-            return
-        if previous.left.shape != left.shape:
-            self.get_logger().info(
-                f'no flow: image size changed from {previous.left.shape} to {left.shape}; '
-                'starting a new sequence',
-                throttle_duration_sec=5.0,
-            )
-            return
-        result = estimate_baseline_scene_flow(
-            previous.left,
-            previous.right,
-            left,
-            right,
-            params=params.algorithm,
-            disparity_0=previous.disparity,
-            disparity_1=disparity,
-        )
-        self._pub_flow.publish(flow_to_image(result.flow, header=previous.header))
-        if params.publish_color:
-            self._pub_flow_color.publish(flow_color_image(result.flow, header=previous.header))
-        self._publish_disparity(
-            self._pub_disparity_next, result.disparity_1_ref, previous.stereo, previous.header
-        )
+        return _StereoFrame(left_msg.header, left, right, disparity, stereo)
 
     def _publish_disparity(
         self, publisher: Any, disparity: np.ndarray, stereo: StereoCamera, header: Any

@@ -151,7 +151,11 @@ def _add_eval_inputs(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--calib', type=Path, help='calib_cam_to_cam for frames without one')
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument('--results', type=Path, help='results bag from `cog-ros replay`')
-    source.add_argument('--method', choices=['baseline'], help='compute in process')
+    source.add_argument(
+        '--method',
+        choices=['baseline', 'cascade'],
+        help="compute in process with scene_flow_node's core and packaged parameters",
+    )
 
 
 def _safe_environment(out_dir: Path) -> None:

@@ -1,23 +1,28 @@
 """Scene-flow evaluation inputs: ground truth from KITTI files or a bag, estimates from a results
-bag (what the nodes published) or computed in process with the baseline core."""
+bag (what the nodes published) or computed in process with scene_flow_node's core and its
+packaged parameters (``--method`` picks baseline or cascade)."""
 
 from __future__ import annotations
 
 import json
 import time
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
+from cog_ros.core.config import load_ros_yaml
 from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
 from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.kitti import SceneFlowEstimate, SceneFlowGroundTruth
-from cog_ros.core.scene_flow.baseline import compute_disparity, estimate_baseline_scene_flow
-from cog_ros.core.scene_flow.params import BaselineSceneFlowParams
+from cog_ros.core.scene_flow.baseline import compute_disparity
+from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
+from cog_ros.core.scene_flow.node_params import SceneFlowNodeParams
+from cog_ros.core.scene_flow.params import StereoParams
 from cog_ros.nodes.bagio import read_raw_messages
-from cog_ros.tools.convert import KITTI_GT_TOPICS, select_frames
+from cog_ros.nodes.package_files import find_config_file
+from cog_ros.tools.convert import KITTI_GT_TOPICS, frame_stamp_ns, select_frames
 from msg_adapters.disparity import disparity_msg_to_array
 from msg_adapters.flow import image_to_flow
 from msg_adapters.header import header_stamp_ns
@@ -110,22 +115,41 @@ def left_images_from_bag(bag: Path, *, namespace: str = '/stereo') -> dict[str, 
     return images
 
 
-def baseline_frames(
+def node_algorithm_params(method: str) -> SceneFlowParams:
+    """scene_flow_node's ``algorithm`` parameters from its packaged config, with ``method``."""
+    path = find_config_file('scene_flow_node.yaml')
+    params = (
+        SceneFlowNodeParams()
+        if path is None
+        else load_ros_yaml(path, 'scene_flow_node', SceneFlowNodeParams)
+    )
+    return replace(params.algorithm, method=method)
+
+
+def in_process_frames(
     root: Path,
     frames: Sequence[str] | None,
     *,
-    params: BaselineSceneFlowParams,
+    params: SceneFlowParams,
     calib: Path | None = None,
 ) -> Iterator[tuple[EvalFrame, float]]:
-    """Run the baseline in process on KITTI frames; yields each frame and its compute seconds."""
-    for frame_id in select_frames(find_kitti_frames(root), frames):
+    """Run the node's core in process on KITTI frames; yields each frame and its compute
+    seconds. Each frame's RANSAC is seeded with the stamp ``convert kitti`` gives it, as the
+    node seeds it, so a replay of the converted frames computes the same numbers."""
+    for index, frame_id in enumerate(select_frames(find_kitti_frames(root), frames)):
         frame = read_kitti_frame(root, frame_id, calib_fallback=calib)
         started = time.perf_counter()
         if frame.left_1 is None or frame.right_1 is None:
-            from_core = estimate_stereo_only(frame.left_0, frame.right_0, params)
+            from_core = estimate_stereo_only(frame.left_0, frame.right_0, params.stereo)
         else:
-            result = estimate_baseline_scene_flow(
-                frame.left_0, frame.right_0, frame.left_1, frame.right_1, params=params
+            result = estimate_scene_flow(
+                frame.left_0,
+                frame.right_0,
+                frame.left_1,
+                frame.right_1,
+                frame.stereo,
+                params=params,
+                rng=np.random.default_rng(frame_stamp_ns(index)),
             )
             from_core = SceneFlowEstimate(result.disparity_0, result.disparity_1_ref, result.flow)
         seconds = time.perf_counter() - started
@@ -138,6 +162,6 @@ def baseline_frames(
 
 
 def estimate_stereo_only(
-    left: np.ndarray, right: np.ndarray, params: BaselineSceneFlowParams
+    left: np.ndarray, right: np.ndarray, params: StereoParams
 ) -> SceneFlowEstimate:
-    return SceneFlowEstimate(compute_disparity(left, right, params=params.stereo))
+    return SceneFlowEstimate(compute_disparity(left, right, params=params))

@@ -13,15 +13,15 @@ from cog_ros.core.datasets.kitti import read_kitti_frame
 from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.kitti import evaluate_scene_flow, format_table
 from cog_ros.core.render import result_panel, save_png
-from cog_ros.core.scene_flow.params import BaselineSceneFlowParams
 from cog_ros.nodes.replay import replay_bag
 from cog_ros.tools.evaluate import (
     EvalFrame,
-    baseline_frames,
     estimates_from_results_bag,
     ground_truth_from_bag,
     ground_truth_from_maps,
+    in_process_frames,
     left_images_from_bag,
+    node_algorithm_params,
 )
 
 
@@ -42,12 +42,11 @@ def replay_command(
 def collect_frames(args: argparse.Namespace) -> tuple[list[EvalFrame], float | None]:
     """Ground truth + estimates for the eval/render commands."""
     frames = [f.strip() for f in args.frames.split(',')] if args.frames else None
-    if args.method == 'baseline':
+    if args.method is not None:
         if args.data is None:
-            raise InputError('--method baseline needs --data KITTI_ROOT')
-        pairs = list(
-            baseline_frames(args.data, frames, params=BaselineSceneFlowParams(), calib=args.calib)
-        )
+            raise InputError(f'--method {args.method} needs --data KITTI_ROOT')
+        params = node_algorithm_params(args.method)
+        pairs = list(in_process_frames(args.data, frames, params=params, calib=args.calib))
         return [f for f, _ in pairs], median(s for _, s in pairs) if pairs else None
     estimates, seconds = estimates_from_results_bag(args.results)
     if args.data is not None:

@@ -111,7 +111,26 @@ def test_empty_size_is_rejected():
 def test_invalid_k_is_a_content_error():
     msg = pinhole_to_camera_info(full_camera())
     msg.k = [-600.0, 0, 320, 0, 600, 240, 0, 0, 1]
-    with pytest.raises(MessageContentError, match='positive focal lengths'):
+    with pytest.raises(MessageContentError, match=r'k must have focal lengths >= 0.001 px'):
+        camera_info_to_pinhole(msg)
+
+
+@pytest.mark.parametrize(
+    ('index', 'value', 'expected'),
+    [
+        # K fine but P's fx zero: found by the soak.
+        (0, 0.0, r'p must have focal lengths >= 0.001 px'),
+        (5, 5e-324, r'p must have focal lengths >= 0.001 px'),
+        (10, 0.0, r'p\[2,2\] != 0'),
+        (2, 1e300, r'p has an entry beyond'),
+    ],
+)
+def test_invalid_p_is_a_content_error(index, value, expected):
+    msg = pinhole_to_camera_info(full_camera())
+    p = list(msg.p)
+    p[index] = value
+    msg.p = p
+    with pytest.raises(MessageContentError, match=expected):
         camera_info_to_pinhole(msg)
 
 

@@ -59,6 +59,9 @@ def test_interpolation_of_a_row_known_answer():
     np.testing.assert_array_equal(interpolate_background_disparity(row), [[4, 4, 2, 2, 2, 2]])
     row = np.array([[3.0, NAN, 5.0, -1.0, 9.0]])  # negative = invalid, as in the devkit
     np.testing.assert_array_equal(interpolate_background_disparity(row), [[3, 3, 5, 5, 9]])
+    # Exactly 0 too: a KITTI PNG cannot store it (0 there means "no estimate").
+    row = np.array([[3.0, 0.0, 5.0]])
+    np.testing.assert_array_equal(interpolate_background_disparity(row), [[3, 3, 5]])
 
 
 def test_interpolation_of_columns_leaves_inner_empty_rows():

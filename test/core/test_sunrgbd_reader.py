@@ -304,7 +304,7 @@ def test_missing_parts_name_the_path(tmp_path, missing):
     [
         ('intrinsics.txt', '1 0 2\n0 1 2\n0 0', r'intrinsics\.txt: expected 9 numbers'),
         ('intrinsics.txt', '1 0 2 0 1 2 0 0 one', r'intrinsics\.txt: expected a 3x3 intrinsic'),
-        ('intrinsics.txt', '0 0 2 0 1 2 0 0 1', r'intrinsics\.txt: .*positive focal'),
+        ('intrinsics.txt', '0 0 2 0 1 2 0 0 1', r'intrinsics\.txt: .*focal lengths >= '),
         ('annotation3Dfinal/index.json', '{"objects": [', r'index\.json: malformed JSON'),
         (
             'annotation3Dfinal/index.json',

@@ -61,7 +61,7 @@ def _image_mutations(rng: np.random.Generator) -> dict[str, Callable[[Any], None
         msg.width = int(rng.choice([0, 1, max(msg.width - 1, 0), msg.width * 3, 2**20]))
 
     def flip_endianness(msg: Any) -> None:
-        msg.is_bigendian = 1 - int(msg.is_bigendian)
+        msg.is_bigendian = 0 if msg.is_bigendian else 1
 
     def swap_to_big_endian(msg: Any) -> None:  # valid: the same pixels, big-endian
         enc = ENCODINGS.get(msg.encoding)
@@ -82,6 +82,8 @@ def _image_mutations(rng: np.random.Generator) -> dict[str, Callable[[Any], None
         if enc is None:
             return
         count = len(msg.data) // enc.dtype.itemsize
+        if count == 0:  # an earlier mutation emptied it
+            return
         if enc.dtype.kind == 'f':
             choices = [math.nan, math.inf, -math.inf, -1.0, 0.0, 1e30, 5e-324, 1e-40]
             pixels = rng.choice(np.array(choices), size=count).astype(enc.dtype)

@@ -157,6 +157,8 @@ class NodeRig:
                     self.node.handled[f'{self.namespace}/{topic}'] > before
                 ),
             ), f'{topic} was never handled'
+        # Sensor mode computes on a worker thread: wait for it, so no set supersedes another.
+        assert spin_until(self.executor, self.node.idle, timeout_s=60.0), 'node never idle'
 
     def received(self, topic: str) -> list:
         return self.out.messages[f'{self.namespace}/{topic}']

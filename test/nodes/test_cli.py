@@ -32,7 +32,7 @@ TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 pytestmark = pytest.mark.usefixtures('restore_environment')
 
 
-def test_eval_of_replayed_results_equals_in_process_baseline(tmp_path: Path) -> None:
+def test_eval_of_replayed_results_equals_in_process_cascade(tmp_path: Path) -> None:
     bag, results = tmp_path / 'k.mcap', tmp_path / 'r.mcap'
     assert main(['convert', 'kitti', str(KITTI), '-o', str(bag), '--frames', '000002']) == 0
     assert main(['replay', str(bag), '-o', str(results), '--nodes', 'scene_flow_node']) == 0
@@ -43,7 +43,8 @@ def test_eval_of_replayed_results_equals_in_process_baseline(tmp_path: Path) -> 
         assert main([*command, *source, '--json', str(out)]) == 0
         return json.loads(out.read_text())
 
-    a, b = evaluate('--results', str(results)), evaluate('--method', 'baseline')
+    # The node runs the cascade by default; in process, the same core with the same seeds.
+    a, b = evaluate('--results', str(results)), evaluate('--method', 'cascade')
     assert set(a) == {'frames', 'mean', 'seconds_per_frame'}
     for key in ('D1-all', 'D2-all', 'Fl-all', 'SF-all', 'D1-all-noc'):
         assert a['mean'][key] == pytest.approx(b['mean'][key], abs=0.05), key

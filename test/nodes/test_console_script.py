@@ -20,8 +20,8 @@ from rcl_interfaces.srv import GetParameters
 from rclpy.node import Node
 from ros_harness import ros_context, spin_until
 
+from cog_ros.nodes.console import default_params_file
 from cog_ros.nodes.dds_env import unsafe_dds_settings
-from cog_ros.nodes.framework import default_params_file
 
 pytestmark = pytest.mark.ros
 BIN = Path(sys.executable).parent

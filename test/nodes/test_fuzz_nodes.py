@@ -5,10 +5,15 @@ mutations (``fuzz_mutations``) or, now and then, images too small for the algori
 no crash and no internal error; every set and Imu is accounted for (processed + rejected ==
 sent, in the node and on /diagnostics); the node still answers, and a valid frame afterwards
 gives the same output as before the fuzzing.
+
+The soak (``make soak``, not in CI) runs the same tests with COG_ROS_FUZZ_MESSAGES=10000: at
+least that many malformed messages per node.
 """
 
 from __future__ import annotations
 
+import os
+import resource
 from collections import Counter
 from typing import Any
 
@@ -41,6 +46,7 @@ from msg_adapters.markers import marker_array_to_cuboids, marker_array_to_room
 pytestmark = pytest.mark.ros
 SEED = 20181205
 S = 1_000_000_000
+MIN_MESSAGES = int(os.environ.get('COG_ROS_FUZZ_MESSAGES', '0'))  # per node (make soak)
 COMMON = [Parameter('diagnostics.period_s', value=0.2), Parameter('sync.exact_sync', value=True)]
 
 
@@ -63,9 +69,9 @@ def _tiny(arrays: dict[str, Any], rng: np.random.Generator) -> dict[str, Any]:
 def _fuzz(rig: NodeRig, make, arrays, trials: int, rng) -> dict[str, Any]:
     """``trials`` mutated sets (stamps from 10 s, 0.1 s apart), then a valid frame at a fresh
     stamp; returns the counts for the assertions and the summary."""
-    units = messages_sent = 0
+    units = messages_sent = trial = 0
     mutations: Counter[str] = Counter()
-    for trial in range(trials):
+    while trial < trials or messages_sent < MIN_MESSAGES:
         stamp = 10 * S + trial * (S // 10)
         source = _tiny(arrays, rng) if rng.random() < 0.08 else arrays
         messages = {t: m for t, m in make(source, trial % 2, stamp).items() if t in rig.pubs}
@@ -73,8 +79,10 @@ def _fuzz(rig: NodeRig, make, arrays, trials: int, rng) -> dict[str, Any]:
         rig.send(messages)
         units += 1 + ('imu' in messages)  # one synchronized set, plus its Imu
         messages_sent += len(messages)
+        trial += 1
     before = len(rig.received(reference_topic(rig)))
-    good = {t: m for t, m in make(arrays, 0, 100 * S).items() if t in rig.pubs}
+    after_s = 10 + trial // 10 + 10  # newer than every fuzzed set
+    good = {t: m for t, m in make(arrays, 0, after_s * S).items() if t in rig.pubs}
     rig.send(good)
     rig.wait_for(reference_topic(rig), before + 1, timeout_s=30.0)
     units += 1 + ('imu' in good)
@@ -103,10 +111,12 @@ def _check_accounting(rig: NodeRig, result: dict[str, Any]) -> None:
         return counts == expected
 
     assert rig.wait_until(reported), (rig.diagnostics(), dict(node.rejected))
+    peak_rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss >> 10
     print(
         f'{node.get_name()}: {result["messages"]} messages in {result["units"]} units '
         f'({len(result["mutations"])} kinds of mutation), '
-        f'processed {dict(node.processed)}, rejected {dict(sorted(node.rejected.items()))}'
+        f'processed {dict(node.processed)}, rejected {dict(sorted(node.rejected.items()))}; '
+        f'peak RSS of the test process {peak_rss_mb} MB'
     )
 
 

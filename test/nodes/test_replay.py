@@ -13,13 +13,13 @@ from ros_harness import ros_context
 
 from cog_ros.core.config import to_flat
 from cog_ros.core.datasets.kitti import read_kitti_frame
-from cog_ros.core.scene_flow.baseline import estimate_baseline_scene_flow
+from cog_ros.core.scene_flow.cascade import estimate_scene_flow
 from cog_ros.core.scene_flow.node_params import SceneFlowNodeParams
 from cog_ros.nodes.bagio import read_raw_messages
-from cog_ros.nodes.framework import default_params_file
+from cog_ros.nodes.console import default_params_file
 from cog_ros.nodes.replay import replay_bag
 from cog_ros.nodes.scene_flow_node import SceneFlowNode
-from cog_ros.tools.convert import convert_kitti
+from cog_ros.tools.convert import convert_kitti, frame_stamp_ns
 from cog_ros.tools.evaluate import estimates_from_results_bag
 
 pytestmark = pytest.mark.ros
@@ -53,12 +53,14 @@ def test_replay_matches_core_and_is_deterministic(kitti_bag: Path, tmp_path: Pat
     assert stats['nodes']['scene_flow_node']['processed'] == {'stereo': 2}
 
     frame = read_kitti_frame(KITTI, '000002')
-    core = estimate_baseline_scene_flow(
+    core = estimate_scene_flow(
         frame.left_0,
         frame.right_0,
         frame.left_1,
         frame.right_1,
+        frame.stereo,
         params=SceneFlowNodeParams().algorithm,
+        rng=np.random.default_rng(frame_stamp_ns(0)),  # the node seeds with the pair's stamp
     )
     estimates, seconds = estimates_from_results_bag(first)
     estimate = estimates['000002']

@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from geometry_msgs.msg import TransformStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from ros_harness import Collector, ros_context, spin_until
 from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
 
-from cog_ros.core.scene_flow.baseline import compute_disparity, estimate_baseline_scene_flow
-from cog_ros.core.scene_flow.params import BaselineSceneFlowParams
+from cog_ros.core.scene_flow.baseline import compute_disparity
+from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
 from cog_ros.core.synthetic.stereo_scenes import StereoSceneParams, render_stereo_scene
 from cog_ros.nodes.scene_flow_node import SceneFlowNode
 from msg_adapters.camera_info import pinhole_to_camera_info
@@ -34,10 +35,11 @@ OUTPUTS = {
     'flow': Image,
     'flow_color': Image,
     'disparity_color': Image,
+    'ego_motion': TransformStamped,
 }
 # Small search range for the small procedural frames (the node reads it like any parameter).
 OVERRIDES = [Parameter('algorithm.stereo.num_disparities_px', value=64)]
-PARAMS = BaselineSceneFlowParams()
+PARAMS = SceneFlowParams()
 
 
 def _scene(seed: int):
@@ -86,6 +88,8 @@ class Rig:
         assert spin_until(
             self.executor, lambda: sum(self.node.handled.values()) >= before + len(messages)
         )
+        # Sensor mode computes on a worker thread: wait, so that no set supersedes another.
+        assert spin_until(self.executor, self.node.idle, timeout_s=60.0)
 
     def received(self, topic: str) -> list:
         return self.out.messages[f'{NS}/{topic}']
@@ -115,8 +119,14 @@ def test_outputs_match_core_and_conventions() -> None:
         for topic in ('flow', 'disparity_next', 'flow_color'):
             rig.wait_for(topic, 1)
         params = _core_params()
-        core = estimate_baseline_scene_flow(
-            scene.left_0, scene.right_0, scene.left_1, scene.right_1, params=params
+        core = estimate_scene_flow(
+            scene.left_0,
+            scene.right_0,
+            scene.left_1,
+            scene.right_1,
+            scene.stereo,
+            params=params,
+            rng=np.random.default_rng(t0),  # the node seeds each pair with its first stamp
         )
         first, second = rig.received('disparity')
         assert [header_stamp_ns(first), header_stamp_ns(second)] == [t0, t1]
@@ -197,3 +207,4 @@ def test_no_flow_across_a_gap() -> None:
         rig.wait_for('disparity', 2)
         executor.spin_once(timeout_sec=0.2)
         assert rig.received('flow') == []
+        assert rig.node.partial == {'no_flow_first_frame': 1, 'no_flow_frame_gap': 1}

@@ -60,10 +60,11 @@ def _interpolate_channels(values: np.ndarray, valid: np.ndarray) -> np.ndarray:
 
 
 def disparity_estimate_valid(disparity_px: np.ndarray) -> np.ndarray:
-    """Valid estimate pixels as the devkit sees them: finite and ``>= 0`` (negative = invalid)."""
+    """Valid estimate pixels as the devkit sees them: finite and ``> 0``. A disparity of exactly
+    0 cannot be written to a KITTI PNG (0 there means "no estimate"), so it is missing too."""
     d = np.asarray(disparity_px)
     with np.errstate(invalid='ignore'):
-        return np.isfinite(d) & (d >= 0)
+        return np.isfinite(d) & (d > 0)
 
 
 def flow_estimate_valid(flow_px: np.ndarray) -> np.ndarray:

@@ -65,16 +65,18 @@ def _grey(image: np.ndarray) -> np.ndarray:
 
 
 def compute_disparity(left: np.ndarray, right: np.ndarray, *, params: StereoParams) -> np.ndarray:
-    """SGBM disparity of a rectified pair: (H, W) float32 pixels, NaN where invalid."""
+    """SGBM disparity of a rectified pair: (H, W) float32 pixels, NaN where invalid (a matched
+    disparity of exactly 0 too: KITTI's PNGs cannot hold it, and it means infinite depth)."""
     _check_pair('left', left, 'right', right)
-    channels = 1 if left.ndim == 2 else 3
+    if params.match_on == 'grey':
+        left, right = _grey(left), _grey(right)
     block = params.block_size_px
     matcher = cv2.StereoSGBM_create(
         minDisparity=params.min_disparity_px,
         numDisparities=params.num_disparities_px,
         blockSize=block,
-        P1=params.p1_per_channel_px2 * channels * block * block,
-        P2=params.p2_per_channel_px2 * channels * block * block,
+        P1=params.p1_px2 * block * block,
+        P2=params.p2_px2 * block * block,
         disp12MaxDiff=params.disp12_max_diff_px,
         uniquenessRatio=params.uniqueness_ratio_pct,
         speckleWindowSize=params.speckle_window_px,
@@ -94,6 +96,7 @@ def compute_disparity(left: np.ndarray, right: np.ndarray, *, params: StereoPara
     raw = matcher.compute(left_in, right_in)[:, pad:]
     disparity = raw.astype(np.float32) / 16.0
     disparity[raw < params.min_disparity_px * 16] = np.nan
+    disparity[disparity <= 0] = np.nan
     return disparity
 
 
@@ -109,6 +112,8 @@ def compute_optical_flow(
     if params.method == 'dis':
         dis = cv2.DISOpticalFlow_create(_DIS_PRESET[params.dis_preset])
         dis.setVariationalRefinementIterations(params.dis_variational_iterations)
+        if params.dis_finest_scale >= 0:
+            dis.setFinestScale(params.dis_finest_scale)
         flow = dis.calc(a, b, None)
     elif params.method == 'deepflow':
         flow = cv2.optflow.createOptFlow_DeepFlow().calc(a, b, None)

@@ -5,14 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from cog_ros.core.config import DiagnosticsParams, SyncParams, param
-from cog_ros.core.scene_flow.params import BaselineSceneFlowParams
+from cog_ros.core.scene_flow.cascade import SceneFlowParams
 
 
 @dataclass(frozen=True, slots=True)
 class SceneFlowNodeParams:
     sync: SyncParams = SyncParams()
     diagnostics: DiagnosticsParams = DiagnosticsParams()
-    algorithm: BaselineSceneFlowParams = BaselineSceneFlowParams()
+    algorithm: SceneFlowParams = SceneFlowParams()
     max_frame_gap_s: float = param(
         0.5,
         'flow is computed only between consecutive stereo frames closer than this',

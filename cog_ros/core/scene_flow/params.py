@@ -8,22 +8,31 @@ from cog_ros.core.config import param
 from cog_ros.core.errors import InputError
 
 SGBM_MODES = ('sgbm', 'hh', 'sgbm_3way', 'hh4')
+MATCH_ON = ('grey', 'colour')
 FLOW_METHODS = ('dis', 'deepflow', 'farneback')
 DIS_PRESETS = ('ultrafast', 'fast', 'medium')
 
 
 @dataclass(frozen=True, slots=True)
 class StereoParams:
-    """OpenCV semi-global block matching (Hirschmüller 2008) on the rectified colour pair."""
+    """OpenCV semi-global block matching (Hirschmüller 2008) on the rectified pair.
+
+    Defaults measured on the KITTI 2015 dev frames (``benchmarks/bench_scene_flow.py``): matching
+    the grey pair with the classic penalties 8·3 and 32·3 per block pixel gives D1-all 10.0 %
+    against 15.8 % for the colour pair with 8 and 32 per channel (denser too: 91 % vs 79 %).
+    """
 
     min_disparity_px: int = param(0, 'smallest disparity searched', (-2048, 2048))
     num_disparities_px: int = param(192, 'disparity search range, multiple of 16', (16, 4096))
     block_size_px: int = param(5, 'matching block size (odd)', (1, 31))
-    p1_per_channel_px2: int = param(
-        8, 'SGM penalty P1 = this * channels * block_size^2 (small disparity steps)', (0, 1000)
+    match_on: str = param(
+        'grey', 'grey (the luma of colour images) or colour (costs summed over 3 channels)'
     )
-    p2_per_channel_px2: int = param(
-        32, 'SGM penalty P2 = this * channels * block_size^2 (large disparity jumps)', (0, 4000)
+    p1_px2: int = param(
+        24, 'SGM penalty P1 = this * block_size^2 (disparity steps of 1 px)', (0, 10000)
+    )
+    p2_px2: int = param(
+        96, 'SGM penalty P2 = this * block_size^2 (larger disparity jumps)', (0, 40000)
     )
     uniqueness_ratio_pct: int = param(10, 'best cost must beat the 2nd best by this %', (0, 100))
     disp12_max_diff_px: int = param(1, 'left-right check tolerance; negative disables', (-1, 128))
@@ -45,11 +54,10 @@ class StereoParams:
             raise InputError(f'block_size_px must be odd and >= 1, got {self.block_size_px}')
         if self.mode not in SGBM_MODES:
             raise InputError(f'mode must be one of {SGBM_MODES}, got {self.mode!r}')
-        if self.p2_per_channel_px2 < self.p1_per_channel_px2:
-            raise InputError(
-                f'p2_per_channel_px2 ({self.p2_per_channel_px2}) must be >= '
-                f'p1_per_channel_px2 ({self.p1_per_channel_px2})'
-            )
+        if self.p2_px2 < self.p1_px2:
+            raise InputError(f'p2_px2 ({self.p2_px2}) must be >= p1_px2 ({self.p1_px2})')
+        if self.match_on not in MATCH_ON:
+            raise InputError(f'match_on must be one of {MATCH_ON}, got {self.match_on!r}')
 
     @property
     def max_disparity_px(self) -> int:
@@ -64,6 +72,12 @@ class FlowParams:
     dis_preset: str = param('medium', 'DIS preset: ultrafast, fast or medium')
     dis_variational_iterations: int = param(
         5, 'DIS variational refinement iterations per scale', (0, 100)
+    )
+    dis_finest_scale: int = param(
+        0,
+        'finest pyramid level DIS estimates (0 = full resolution; the presets stop at 1 or 2); '
+        "-1 keeps the preset's",
+        (-1, 10),
     )
 
     def __post_init__(self) -> None:

@@ -1,0 +1,175 @@
+"""The scene-flow cascade's first stages: ego-motion, rigid flow, motion segmentation, fusion.
+
+Synthetic ground truth (an exact rigid motion, procedural road-like scenes with moving boxes),
+invariants (a static camera gives zero flow), and the real KITTI dev frames, where the cascade
+must beat its own initializer on every scene-flow metric.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from cog_ros.core.camera import StereoCamera
+from cog_ros.core.metrics.kitti import (
+    SceneFlowEstimate,
+    SceneFlowGroundTruth,
+    evaluate_scene_flow,
+)
+from cog_ros.core.scene_flow.cascade import (
+    FusionParams,
+    SceneFlowParams,
+    estimate_scene_flow,
+    forward_backward_error,
+    moving_mask,
+)
+from cog_ros.core.scene_flow.ego_motion import EgoMotion, estimate_ego_motion, rigid_flow
+from cog_ros.core.synthetic.stereo_scenes import StereoSceneParams, render_stereo_scene
+from cog_ros.tools.evaluate import in_process_frames, node_algorithm_params
+
+DATA = Path(__file__).resolve().parents[3] / 'shared' / 'data'
+STEREO = StereoCamera.from_focal_baseline(720.0, 0.54, 310.0, 95.0, 620, 190)
+SMALL = replace(SceneFlowParams(), stereo=replace(SceneFlowParams().stereo, num_disparities_px=64))
+
+
+def _road_disparity(rng: np.random.Generator) -> np.ndarray:
+    """A ground plane below the horizon and fronto-parallel walls above it, plus noise-free
+    gaps (NaN) like stereo holes."""
+    h, w = STEREO.left.height_px, STEREO.left.width_px
+    rows = np.arange(h, dtype=np.float64)[:, None]
+    ground = np.maximum(rows - STEREO.left.cy, 0.0) * 0.54 / 1.65  # camera 1.65 m up
+    walls = np.repeat(rng.uniform(4.0, 40.0, size=(1, w // 62 + 1)), 62, axis=1)[:, :w]
+    disparity = np.where(ground > 4.0, ground, walls).astype(np.float32)
+    disparity[rng.random((h, w)) < 0.1] = np.nan
+    return disparity
+
+
+def _motion(yaw_deg: float, t: tuple[float, float, float]) -> EgoMotion:
+    return EgoMotion(
+        r=Rotation.from_euler('y', yaw_deg, degrees=True).as_matrix(),
+        t=np.array(t),
+        inliers=0,
+        matches=0,
+    )
+
+
+def test_ego_motion_recovers_a_known_camera_motion_despite_moving_pixels() -> None:
+    rng = np.random.default_rng(4)
+    disparity = _road_disparity(rng)
+    truth = _motion(1.5, (0.05, -0.01, -0.9))
+    flow = rigid_flow(disparity, STEREO, truth).flow.copy()
+    movers = np.zeros(disparity.shape, dtype=bool)
+    movers[60:140, 100:260] = True  # a 'car' with its own motion: 30 % of the matches
+    flow[movers] += np.array([12.0, -3.0], dtype=np.float32)
+    found = estimate_ego_motion(disparity, flow, STEREO, rng=np.random.default_rng(0))
+    assert found is not None and 0.5 < found.inlier_fraction < 0.95
+    angle = Rotation.from_matrix(found.r @ truth.r.T).magnitude()
+    assert np.degrees(angle) < 0.05
+    np.testing.assert_allclose(found.t, truth.t, atol=0.01)
+    again = estimate_ego_motion(disparity, flow, STEREO, rng=np.random.default_rng(0))
+    np.testing.assert_array_equal(found.t, again.t)  # seeded: the same frames, the same fit
+
+
+def test_too_few_points_give_no_ego_motion() -> None:
+    disparity = np.full((STEREO.left.height_px, STEREO.left.width_px), np.nan, np.float32)
+    disparity[:5, :5] = 10.0
+    flow = np.zeros((*disparity.shape, 2), np.float32)
+    assert estimate_ego_motion(disparity, flow, STEREO, rng=np.random.default_rng(0)) is None
+
+
+def test_a_static_camera_gives_zero_rigid_flow_and_the_same_disparity() -> None:
+    disparity = _road_disparity(np.random.default_rng(1))
+    rigid = rigid_flow(disparity, STEREO, _motion(0.0, (0.0, 0.0, 0.0)))
+    valid = np.isfinite(disparity)
+    np.testing.assert_allclose(rigid.flow[valid], 0.0, atol=1e-4)
+    np.testing.assert_allclose(rigid.disparity_1_ref[valid], disparity[valid], rtol=1e-5)
+    assert np.isnan(rigid.flow[~valid]).all() and np.isnan(rigid.disparity_1_ref[~valid]).all()
+
+
+def test_driving_forward_makes_the_road_flow_down_and_disparities_grow() -> None:
+    disparity = _road_disparity(np.random.default_rng(2))
+    rigid = rigid_flow(disparity, STEREO, _motion(0.0, (0.0, 0.0, -1.0)))  # points 1 m closer
+    ground = np.isfinite(disparity[150:, :])
+    assert (rigid.flow[150:, :, 1][ground] > 0).all()
+    assert (rigid.disparity_1_ref[150:, :][ground] > disparity[150:, :][ground]).all()
+
+
+def test_moving_mask_keeps_trusted_flow_that_the_ego_motion_does_not_explain() -> None:
+    h, w = 60, 80
+    rigid = np.zeros((h, w, 2), np.float32)
+    flow = rigid.copy()
+    flow[10:30, 10:40] = (6.0, 0.0)  # an object
+    flow[50, 70] = (9.0, 0.0)  # a one-pixel speck
+    fb_error = np.zeros((h, w), np.float32)
+    fb_error[10:30, 30:40] = 5.0  # part of the object is occluded in frame 2: not trusted
+    mask = moving_mask(flow, rigid, fb_error, FusionParams())
+    assert mask[10:30, 10:30].all()
+    assert not mask[10:30, 30:40].any() and not mask[50, 70]
+    assert mask.sum() == 20 * 20
+
+
+def test_forward_backward_error_is_zero_for_consistent_flow() -> None:
+    forward = np.full((20, 30, 2), (2.0, 1.0), np.float32)
+    backward = -forward
+    error = forward_backward_error(forward, backward)
+    assert np.nanmax(error) < 1e-5 and np.isnan(error[:, -2:]).all()  # leaves the image
+
+
+def test_static_stereo_pair_gives_zero_flow_everywhere() -> None:
+    scene = render_stereo_scene(StereoSceneParams(), rng=np.random.default_rng(5))
+    result = estimate_scene_flow(
+        scene.left_0, scene.right_0, scene.left_0, scene.right_0, scene.stereo,
+        params=SMALL, rng=np.random.default_rng(0),
+    )  # fmt: skip
+    assert result.ego_motion is not None
+    np.testing.assert_allclose(result.ego_motion.t, 0.0, atol=1e-3)
+    assert not result.moving.any()
+    assert np.nanmax(np.abs(result.flow)) < 1e-3
+    valid = np.isfinite(result.disparity_0)
+    np.testing.assert_allclose(
+        result.disparity_1_ref[valid], result.disparity_0[valid], rtol=1e-4, atol=1e-4
+    )
+
+
+def _evaluate(method: str, scenes) -> dict[str, float]:
+    rows = []
+    for index, scene in enumerate(scenes):
+        result = estimate_scene_flow(
+            scene.left_0, scene.right_0, scene.left_1, scene.right_1, scene.stereo,
+            params=replace(SMALL, method=method), rng=np.random.default_rng(index),
+        )  # fmt: skip
+        estimate = SceneFlowEstimate(result.disparity_0, result.disparity_1_ref, result.flow)
+        rows.append((str(index), SceneFlowGroundTruth(**scene.ground_truth), estimate))
+    return evaluate_scene_flow(rows).mean
+
+
+def test_cascade_beats_the_initializer_on_procedural_road_scenes() -> None:
+    scenes = [
+        render_stereo_scene(StereoSceneParams(), rng=np.random.default_rng(s)) for s in (7, 8)
+    ]
+    baseline, cascade = _evaluate('baseline', scenes), _evaluate('cascade', scenes)
+    assert cascade['D1-all'] == baseline['D1-all']  # same initializer
+    for key in ('D2-bg', 'Fl-bg', 'SF-bg', 'SF-all'):
+        assert cascade[key] < 0.5 * baseline[key], (key, baseline[key], cascade[key])
+
+
+@pytest.mark.skipif(not (DATA / 'kitti_scene_flow_2015').is_dir(), reason='no KITTI samples')
+def test_cascade_beats_the_initializer_on_real_kitti_frames() -> None:
+    root = DATA / 'kitti_scene_flow_2015'
+    frames = {}
+    for method in ('baseline', 'cascade'):
+        run = in_process_frames(root, None, params=node_algorithm_params(method))
+        frames[method] = [f for f, _ in run]
+    scores = {
+        method: evaluate_scene_flow([(f.name, f.ground_truth, f.estimate) for f in found])
+        for method, found in frames.items()
+    }
+    for base_row, row in zip(scores['baseline'].frames, scores['cascade'].frames, strict=True):
+        assert row['D1-all'] == base_row['D1-all']
+        for key in ('D2-all', 'Fl-all', 'SF-all'):
+            assert row[key] < base_row[key], (row['frame'], key, base_row[key], row[key])
+    assert scores['cascade'].mean['SF-all'] < 0.8 * scores['baseline'].mean['SF-all']
