@@ -129,6 +129,10 @@ class Record:
     arrivals: dict[str, list[tuple[int, int]]] = field(default_factory=dict)  # (wall, stamp) ns
     diagnostics: list[tuple[float, dict[str, str]]] = field(default_factory=list)
     rss: list[tuple[float, float]] = field(default_factory=list)
+    # When publishing stopped: the last set then waits for the running compute with no newer
+    # set to replace it, so latencies are taken only over the steady state before.
+    stop_wall_ns: int = 0
+    stop_monotonic: float = 0.0
 
 
 def run_case(case: NodeCase, frames, seconds: float, rate_hz: float, log_dir: Path) -> Record:
@@ -214,6 +218,7 @@ def run_case(case: NodeCase, frames, seconds: float, rate_hz: float, log_dir: Pa
     while time.monotonic() - started < seconds:
         executor.spin_once(timeout_sec=0.05)
     stop.set()
+    record.stop_wall_ns, record.stop_monotonic = time.time_ns(), time.monotonic()
     for thread in threads:
         thread.join()
     drain = time.monotonic() + 5.0  # the last compute, and a report of the final counters
@@ -245,8 +250,21 @@ def report(case: NodeCase, record: Record, seconds: float) -> None:
     ]
     compute_s = statistics.median(computes) if computes else float('nan')
     print(f'node compute per set (median of its /diagnostics): {compute_s:.3f} s')
+    ratios = [
+        float(d['latency_per_compute_max'])
+        for t, d in record.diagnostics
+        if d.get('latency_per_compute_max', 'n/a') != 'n/a' and t < record.stop_monotonic
+    ]
+    if ratios:
+        print(
+            "in the node, each set's latency (set complete -> published) / its own compute: "
+            f'max while publishing {max(ratios):.2f} (target <= 1.5)'
+        )
     for topic, arrivals in record.arrivals.items():
-        latencies = [(wall - stamp) * 1e-9 for wall, stamp in arrivals]
+        # Outputs of sets stamped while publishing went on, and that arrived before it stopped.
+        latencies = [
+            (wall - stamp) * 1e-9 for wall, stamp in arrivals if wall < record.stop_wall_ns
+        ]
         line = f'{topic}: {len(arrivals)} outputs ({len(arrivals) / seconds:.2f} Hz)'
         if latencies:
             q = _quantiles(latencies)

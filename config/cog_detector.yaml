@@ -25,3 +25,4 @@
       threads: 2              # yaws scored in parallel (the boxes do not depend on it)
       max_depth_m: 8.0        # depth clamped here, as the SUN RGB-D toolbox does
       refine_iterations: 0    # local size/position/yaw refinement rounds per kept box
+      time_budget_s: 5.0      # past this, remaining yaws are skipped (counted partial time_budget)

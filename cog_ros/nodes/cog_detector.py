@@ -93,9 +93,23 @@ class CogDetectorNode(CogNode):
                 reason='image_size_mismatch',
             )
         r_world_camera = self._gravity.r_world_camera(header_stamp_ns(color_msg))
+        skipped: list[float] = []
         detections = detect_rgbd(
-            rgb, depth_m, camera, r_world_camera, self._models, params=params.detection
+            rgb,
+            depth_m,
+            camera,
+            r_world_camera,
+            self._models,
+            params=params.detection,
+            skipped_yaws=skipped,
         )
+        if skipped:
+            self.note_partial('time_budget')
+            self.get_logger().warning(
+                f'frame over detection.time_budget_s={params.detection.time_budget_s}: '
+                f'{len(skipped)} yaw(s) not searched',
+                throttle_duration_sec=5.0,
+            )
         self._pub_cuboids.publish(
             cuboids_to_marker_array(
                 detections, header=color_msg.header, r_frame_box=r_world_camera.T

@@ -24,6 +24,7 @@ class NodeSnapshot:
     output_rate_hz: float | None  # sets computed per second since the last report
     compute_s: tuple[float, float] | None  # median, max over the recent sets
     latency_s: tuple[float, float] | None  # set complete -> outputs published
+    latency_per_compute: tuple[float, float] | None  # per set: latency / its compute time
     fresh_rejected: int  # since the last report (superseded included)
     fresh_superseded: int
     fresh_lost: int
@@ -66,6 +67,7 @@ def diagnostic_status(name: str, snapshot: NodeSnapshot) -> DiagnosticStatus:
     ]
     compute = snapshot.compute_s or (None, None)
     latency = snapshot.latency_s or (None, None)
+    ratio = snapshot.latency_per_compute or (None, None)
     values += [
         KeyValue(key='busy_s', value=f'{snapshot.busy_s:.3f}'),
         KeyValue(key='overload_policy', value=snapshot.policy),
@@ -76,6 +78,8 @@ def diagnostic_status(name: str, snapshot: NodeSnapshot) -> DiagnosticStatus:
         KeyValue(key='compute_s_max', value=_fmt(compute[1])),
         KeyValue(key='latency_s_median', value=_fmt(latency[0])),
         KeyValue(key='latency_s_max', value=_fmt(latency[1])),
+        KeyValue(key='latency_per_compute_median', value=_fmt(ratio[0], 2)),
+        KeyValue(key='latency_per_compute_max', value=_fmt(ratio[1], 2)),
     ]
     problems = _problems(snapshot)
     return DiagnosticStatus(

@@ -118,6 +118,7 @@ class CogNode(Node):
         self._drop_log = ReasonThrottle(DROP_LOG_PERIOD_S)
         self._compute_times = RecentTimes()
         self._latencies = RecentTimes()
+        self._latency_ratios = RecentTimes()  # each set's latency / its own compute time
         self._input_rate = RateMeter()
         self._output_rate = RateMeter()
         self._synchronizers: list[TimeSynchronizer | ApproximateTimeSynchronizer] = []
@@ -302,6 +303,7 @@ class CogNode(Node):
                 output_rate_hz=self._output_rate.rate(sets_done, now_s),
                 compute_s=self._compute_times.summary(),
                 latency_s=self._latencies.summary(),
+                latency_per_compute=self._latency_ratios.summary(),
                 fresh_rejected=fresh[0],
                 fresh_superseded=fresh[1],
                 fresh_lost=fresh[2],
@@ -344,7 +346,9 @@ class CogNode(Node):
         elapsed = time.perf_counter() - started
         with self._books:
             self._compute_times.add(elapsed)
-            self._latencies.add(time.monotonic() - pending.arrived_s)
+            latency_s = time.monotonic() - pending.arrived_s
+            self._latencies.add(latency_s)
+            self._latency_ratios.add(latency_s / max(elapsed, 1e-9))
             if in_worker:  # in replay mode the input callback's time already includes it
                 self.busy_s += elapsed
 

@@ -95,6 +95,10 @@ def _parser() -> argparse.ArgumentParser:
     indoor.add_argument('--scenes', type=int, required=True)
     indoor.add_argument('--seed', type=int, default=0)
     indoor.add_argument('--split', help='sub-folder name, e.g. train or val')
+    road = kinds.add_parser('road', help='road scenes in the KITTI 2015 scene-flow layout')
+    road.add_argument('-o', '--out', type=Path, required=True, help='new output folder')
+    road.add_argument('--frames', type=int, required=True)
+    road.add_argument('--seed', type=int, default=0)
     stats = kinds.add_parser('stats', help='statistics of SUN RGB-D-layout frames vs real ones')
     stats.add_argument('root', type=Path)
     stats.add_argument('--reference', type=Path, help='real frames (default: ../shared/data)')
@@ -183,6 +187,11 @@ def _synth(args: argparse.Namespace) -> None:
         from cog_ros.tools.synth_indoor import synth_indoor_command
 
         synth_indoor_command(args.out, args.scenes, args.seed, args.split, True)
+    elif args.kind == 'road':
+        from cog_ros.tools.synth_road import write_road_dataset
+
+        ids = write_road_dataset(args.out, n_frames=args.frames, seed=args.seed)
+        print(f'wrote {len(ids)} road scene(s) in the KITTI layout to {args.out}')
     elif args.kind == 'stats':
         from cog_ros.tools.synth_report import synth_stats_command
 

@@ -433,3 +433,31 @@ def test_training_leaves_out_frames_without_depth_points(tmp_path: Path, capsys)
     assert sorted(e['points'] == 0 for e in index.values()) == [False, False, True]
     assert logs['bed']['frames'] <= 2
     assert '1 frame(s) without valid depth points left out' in capsys.readouterr().out
+
+
+def test_coarse_to_fine_yaw_order_spreads_every_prefix() -> None:
+    from cog_ros.core.cog.detection import coarse_to_fine
+
+    assert coarse_to_fine(16)[:4] == [0, 8, 4, 12]
+    assert sorted(coarse_to_fine(16)) == list(range(16))
+    assert sorted(coarse_to_fine(12)) == list(range(12)) and coarse_to_fine(1) == [0]
+
+
+def test_time_budget_skips_the_finer_yaws_and_says_which(
+    bed_model: CogModel, frames: list[SunRgbdFrame]
+) -> None:
+    from cog_ros.core.cog.detection import detect_rgbd
+    from cog_ros.core.cog.scene_features import sunrgbd_rgbd
+
+    inputs = sunrgbd_rgbd(frames[-1])
+    yaws = bed_model.hypothesis_params.yaws_rad()
+    unlimited: list[float] = []
+    full = detect_rgbd(*inputs, [bed_model], params=DetectionParams(time_budget_s=0.0),
+                       skipped_yaws=unlimited)  # fmt: skip
+    assert unlimited == [] and full
+    skipped: list[float] = []
+    hurried = detect_rgbd(
+        *inputs, [bed_model], params=DetectionParams(time_budget_s=1e-9), skipped_yaws=skipped
+    )
+    assert sorted(skipped) == sorted(float(y) for y in yaws[1:])  # only the first yaw ran
+    assert hurried and {b.yaw_rad for b in hurried} <= {float(yaws[0]), float(yaws[0]) + np.pi}

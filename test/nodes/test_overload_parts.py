@@ -93,6 +93,7 @@ def _snapshot(**changes) -> NodeSnapshot:
         'output_rate_hz': 3.0,
         'compute_s': (0.3, 0.4),
         'latency_s': (0.32, 0.45),
+        'latency_per_compute': (1.05, 1.2),
         'fresh_rejected': 0,
         'fresh_superseded': 0,
         'fresh_lost': 0,
@@ -107,6 +108,7 @@ def test_diagnostics_warn_names_superseded_sets_drops_and_dds_losses() -> None:
     values = {v.key: v.value for v in ok.values}
     assert values['overload_policy'] == 'latest_set'
     assert values['latency_s_max'] == '0.450'
+    assert values['latency_per_compute_max'] == '1.20'
     assert values['lost_in_dds /cam/image'] == '0'
     warn = diagnostic_status(
         '/n',

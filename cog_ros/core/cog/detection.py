@@ -63,6 +63,12 @@ class DetectionParams:
         'local refinement rounds (size, position, yaw) of every kept box; 0 = grid boxes only',
         (0, 50),
     )
+    time_budget_s: float = param(
+        5.0,
+        'past this many seconds in a frame, the yaws not yet scored are skipped (coarse to '
+        'fine order, the first always runs): fewer hypotheses instead of a stall; 0 = no limit',
+        (0.0, 3600.0),
+    )
 
 
 def greedy_nms_arrays(
@@ -162,6 +168,8 @@ def detect_models(
     threads: int = 1,
     refine_iterations: int = 0,
     timings: dict[str, float] | None = None,
+    deadline_s: float | None = None,
+    skipped_yaws: list[float] | None = None,
 ) -> list[Cuboid]:
     """Detections of every model (model order, highest score first within a model;
     ``Cuboid.score = w · φ``; windows scoring at most ``score_threshold``, one for all models or
@@ -171,7 +179,10 @@ def detect_models(
     parallel (results do not depend on it). ``refine_iterations`` > 0: every kept box is
     refined (:func:`~cog_ros.core.cog.refinement.refine_cuboids`) and the NMS runs again on the
     refined boxes. ``timings``: seconds per stage (``yaw_bins``, ``grids``, ``scores`` summed
-    over threads, ``nms``, ``refine``) are added to it (for benchmarks).
+    over threads, ``nms``, ``refine``) are added to it (for benchmarks). ``deadline_s``
+    (``time.monotonic()``): yaws not started by then are skipped, in the coarse-to-fine order of
+    :func:`coarse_to_fine`, the first one always runs; their angles are appended to
+    ``skipped_yaws``.
     """
     clock = _StageClock(timings)
     if max_detections < 0 or pre_nms < 1:
@@ -193,7 +204,9 @@ def detect_models(
     thresholds = np.broadcast_to(np.asarray(score_threshold, np.float64), (len(models),))
     best = [_Best(pre_nms) for _ in models]
 
-    def one_yaw(yaw: float) -> tuple[list[list[tuple]], dict[str, float]]:
+    def one_yaw(yaw: float, first: bool) -> tuple[list[list[tuple]], dict[str, float]] | None:
+        if not first and deadline_s is not None and time.monotonic() > deadline_s:
+            return None
         stages: dict[str, float] = {}
         yaw_clock = _StageClock(stages)
         points = yaw_points(scene, yaw)
@@ -222,12 +235,22 @@ def detect_models(
         return found, stages
 
     yaws = [float(y) for y in hyp.yaws_rad()]
+    order = coarse_to_fine(len(yaws))
+    firsts = [i == order[0] for i in order]
     if threads > 1:
         with ThreadPoolExecutor(threads) as pool:  # the compiled kernels release the GIL
-            per_yaw = list(pool.map(one_yaw, yaws))
+            done = list(pool.map(one_yaw, [yaws[i] for i in order], firsts))
     else:
-        per_yaw = [one_yaw(y) for y in yaws]
-    for found, stages in per_yaw:  # in yaw order: the same boxes for any thread count
+        done = [one_yaw(yaws[i], f) for i, f in zip(order, firsts)]
+    per_yaw = [None] * len(yaws)
+    for i, result in zip(order, done):
+        per_yaw[i] = result
+    for index, result in enumerate(per_yaw):  # in yaw order: the same boxes for any thread count
+        if result is None:
+            if skipped_yaws is not None:
+                skipped_yaws.append(yaws[index])
+            continue
+        found, stages = result
         for keep, offers in zip(best, found):
             for offer in offers:
                 keep.offer(*offer)
@@ -244,6 +267,14 @@ def detect_models(
             clock.stop('refine')
         out += kept
     return out
+
+
+def coarse_to_fine(n: int) -> list[int]:
+    """0..n-1 so that every prefix spreads over the range (bit-reversed order for powers of
+    two: 16 yaws -> 0, 8, 4, 12, 2, 10, ...), so a cut-off leaves evenly spaced yaws."""
+    bits = max(1, (n - 1).bit_length())
+    reversed_index = [int(f'{i:0{bits}b}'[::-1], 2) for i in range(2**bits)]
+    return [i for i in reversed_index if i < n]
 
 
 def _refined(
@@ -276,14 +307,17 @@ def detect_rgbd(
     params: DetectionParams = DetectionParams(),
     confidence: bool = True,
     timings: dict[str, float] | None = None,
+    skipped_yaws: list[float] | None = None,
 ) -> list[Cuboid]:
     """The detector pipeline on one registered RGB-D frame (module docstring); box scores are
     confidences in [0, 1] (``confidence`` False: raw S-SVM scores, for calibrating).
     ``timings``: seconds per stage are added to it (``prepare`` and :func:`detect_models`').
+    Past ``params.time_budget_s`` the remaining yaws are skipped and listed in ``skipped_yaws``.
 
     ``depth_m``: metres, NaN / <= 0 invalid; ``camera``: 0-based; ``r_upright_optical``:
     optical -> gravity-aligned upright frame. Deterministic (fixed subsampling seed).
     """
+    deadline_s = time.monotonic() + params.time_budget_s if params.time_budget_s > 0 else None
     depth = toolbox_depth_m(depth_m, max_depth_m=params.max_depth_m)
     groups: dict[tuple, list[CogModel]] = {}
     for model in models:
@@ -312,6 +346,8 @@ def detect_rgbd(
             threads=params.threads,
             refine_iterations=params.refine_iterations,
             timings=timings,
+            deadline_s=deadline_s,
+            skipped_yaws=skipped_yaws,
         )
         calibration = {m.category: m.calibration for m in members}
         for b in boxes:
