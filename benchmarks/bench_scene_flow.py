@@ -115,7 +115,7 @@ def flow_table(frames, repeats: int) -> None:
 def method_table(frames, repeats: int) -> None:
     print(f'\n{"method (one frame pair)":32s} {"s":>7s} {"ratio":>6s}  D1 / D2 / Fl / SF-all %')
     base = None
-    for method in ('baseline', 'cascade'):
+    for method in ('baseline', 'ego_motion', 'cascade'):
         params = SceneFlowParams(method=method)
 
         def run(f, params=params):
@@ -143,7 +143,7 @@ def procedural_table(n_scenes: int) -> None:
     ]
     keys = ('D1-bg', 'D1-fg', 'D2-bg', 'D2-fg', 'Fl-bg', 'Fl-fg', 'SF-bg', 'SF-fg', 'SF-all')
     print(f'\nprocedural scenes ({n_scenes}, 384x128, 64 disparities) ' + ' '.join(keys))
-    for method in ('baseline', 'cascade'):
+    for method in ('baseline', 'ego_motion', 'cascade'):
         params = SceneFlowParams(method=method)
         params = replace(params, stereo=replace(params.stereo, num_disparities_px=64))
         rows = []

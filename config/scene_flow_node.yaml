@@ -12,7 +12,7 @@
     diagnostics:
       period_s: 1.0           # counters on /diagnostics (handled, published, dropped by reason)
     algorithm:
-      method: cascade         # cascade (+ ego-motion rigid flow where static) | baseline
+      method: cascade         # cascade (ego-motion + per-object motions) | ego_motion | baseline
       stereo:                 # OpenCV StereoSGBM on the rectified pair
         min_disparity_px: 0
         num_disparities_px: 192
@@ -42,5 +42,12 @@
         moving_residual_px: 2.0   # chosen on procedural scenes (benchmarks), not on KITTI
         forward_backward_px: 2.0
         moving_open_px: 5
+      objects:                # rigid motion per moving segment (thesis Eq. 4.5)
+        min_object_px: 400
+        max_fit_points: 3000
+        ransac_reprojection_px: 2.0
+        charbonnier_nu: 1.0
+        grow_px: 8            # grow into unexplained pixels of the object's disparity (+-5 %)
+        grow_disparity_ratio: 0.05
     max_frame_gap_s: 0.5      # no flow across gaps longer than this (dropouts, bag jumps)
     publish_color: true

@@ -157,7 +157,7 @@ def _add_eval_inputs(parser: argparse.ArgumentParser) -> None:
     source.add_argument('--results', type=Path, help='results bag from `cog-ros replay`')
     source.add_argument(
         '--method',
-        choices=['baseline', 'cascade'],
+        choices=['baseline', 'ego_motion', 'cascade'],
         help="compute in process with scene_flow_node's core and packaged parameters",
     )
 

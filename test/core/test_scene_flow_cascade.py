@@ -173,3 +173,38 @@ def test_cascade_beats_the_initializer_on_real_kitti_frames() -> None:
         for key in ('D2-all', 'Fl-all', 'SF-all'):
             assert row[key] < base_row[key], (row['frame'], key, base_row[key], row[key])
     assert scores['cascade'].mean['SF-all'] < 0.8 * scores['baseline'].mean['SF-all']
+
+
+def test_object_motion_recovers_a_moving_block_and_its_second_frame_disparity() -> None:
+    from cog_ros.core.scene_flow.object_motion import (
+        ObjectMotionParams,
+        apply_object_motions,
+        estimate_object_motions,
+    )
+
+    disparity = _road_disparity(np.random.default_rng(6))
+    disparity[np.isnan(disparity)] = 20.0
+    block = np.zeros(disparity.shape, dtype=bool)
+    block[40:120, 200:330] = True
+    disparity[block] = 30.0  # a car 13 m ahead
+    ego, car = _motion(0.5, (0.0, 0.0, -1.0)), _motion(-3.0, (0.4, 0.0, 1.2))
+    truth_flow = rigid_flow(disparity, STEREO, ego).flow.copy()
+    car_rigid = rigid_flow(disparity, STEREO, car)
+    truth_flow[block] = car_rigid.flow[block]
+    trusted = np.ones(disparity.shape, dtype=bool)
+    trusted[40:120, 324:330] = False  # the car's leading edge: optical flow failed there
+    moving = block & trusted
+    objects = estimate_object_motions(
+        moving, ~block, disparity, disparity, truth_flow, trusted, STEREO,
+        params=ObjectMotionParams(), rng=np.random.default_rng(0),
+    )  # fmt: skip
+    assert len(objects) == 1
+    (found,) = objects
+    np.testing.assert_allclose(found.t, car.t, atol=0.02)
+    assert np.degrees(Rotation.from_matrix(found.r @ car.r.T).magnitude()) < 0.1
+    assert found.mask[40:120, 324:330].all() and not found.mask[~block].any()  # grown to the edge
+    broken = truth_flow.copy()
+    broken[~trusted] = 0.0
+    flow, d1 = apply_object_motions(objects, disparity, STEREO, broken, np.zeros_like(disparity))
+    np.testing.assert_allclose(flow[block], truth_flow[block], atol=0.05)
+    np.testing.assert_allclose(d1[block], car_rigid.disparity_1_ref[block], rtol=1e-3)

@@ -39,9 +39,15 @@ from cog_ros.core.scene_flow.ego_motion import (
     estimate_ego_motion,
     rigid_flow,
 )
+from cog_ros.core.scene_flow.object_motion import (
+    ObjectMotion,
+    ObjectMotionParams,
+    apply_object_motions,
+    estimate_object_motions,
+)
 from cog_ros.core.scene_flow.params import BaselineSceneFlowParams, FlowParams, StereoParams
 
-METHODS = ('baseline', 'cascade')
+METHODS = ('baseline', 'ego_motion', 'cascade')
 
 
 @dataclass(frozen=True, slots=True)
@@ -61,13 +67,15 @@ class FusionParams:
 
 @dataclass(frozen=True, slots=True)
 class SceneFlowParams:
-    """``method``: baseline (initializer only) or cascade (initializer + ego-motion + fusion)."""
+    """``method``: baseline (initializer only), ego_motion (+ ego-motion and fusion) or cascade
+    (+ per-object rigid motions)."""
 
-    method: str = param('cascade', 'baseline or cascade')
+    method: str = param('cascade', 'baseline, ego_motion or cascade')
     stereo: StereoParams = StereoParams()
     flow: FlowParams = FlowParams()
     ego_motion: EgoMotionParams = EgoMotionParams()
     fusion: FusionParams = FusionParams()
+    objects: ObjectMotionParams = ObjectMotionParams()
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -89,6 +97,7 @@ class SceneFlow:
         flow: (H, W, 2) float32 flow from the first to the second left image.
         moving: (H, W) bool pixels judged to move independently (cascade), else all False.
         ego_motion: the camera motion (cascade, when one was found), else None.
+        objects: the rigid motions of the large moving segments (cascade).
     """
 
     disparity_0: np.ndarray
@@ -97,6 +106,7 @@ class SceneFlow:
     flow: np.ndarray
     moving: np.ndarray
     ego_motion: EgoMotion | None
+    objects: tuple[ObjectMotion, ...] = ()
 
 
 def _from_baseline(result: BaselineSceneFlow) -> SceneFlow:
@@ -173,6 +183,19 @@ def estimate_scene_flow(
     flow = np.where(use_rigid[..., None], rigid.flow, initial.flow).astype(np.float32)
     rigid_d1 = use_rigid & np.isfinite(rigid.disparity_1_ref) & (rigid.disparity_1_ref > 0)
     disparity_1_ref = np.where(rigid_d1, rigid.disparity_1_ref, initial.disparity_1_ref)
+    objects: list[ObjectMotion] = []
+    if params.method == 'cascade':
+        with np.errstate(invalid='ignore'):
+            trusted = fb_error < params.fusion.forward_backward_px
+            residual = np.hypot(*(initial.flow - rigid.flow).transpose(2, 0, 1))
+            explained = trusted & (residual <= params.fusion.moving_residual_px)
+        objects = estimate_object_motions(
+            moving, explained, initial.disparity_0, filled, initial.flow, trusted, stereo,
+            params=params.objects, rng=rng,
+        )  # fmt: skip
+        flow, disparity_1_ref = apply_object_motions(
+            objects, filled, stereo, flow, disparity_1_ref
+        )
     return SceneFlow(
         disparity_0=initial.disparity_0,
         disparity_1=initial.disparity_1,
@@ -180,4 +203,5 @@ def estimate_scene_flow(
         flow=flow,
         moving=moving,
         ego_motion=motion,
+        objects=tuple(objects),
     )

@@ -49,13 +49,13 @@ class EgoMotion:
         return self.inliers / self.matches if self.matches else 0.0
 
 
-def _points(disparity_px: np.ndarray, stereo: StereoCamera) -> np.ndarray:
-    """(H, W, 3) left-camera points of a disparity map (NaN where the disparity is missing)."""
+def points_at(
+    xs: np.ndarray, ys: np.ndarray, disparity_px: np.ndarray, stereo: StereoCamera
+) -> np.ndarray:
+    """(N, 3) left-camera points of pixels (xs, ys) with (positive) disparities."""
     camera = stereo.left
-    with np.errstate(divide='ignore', invalid='ignore'):
-        depth_m = stereo.focal_px * stereo.baseline_m / disparity_px
-    depth_m[~(disparity_px > 0)] = np.nan
-    return camera.backproject(depth_m)
+    z = stereo.focal_px * stereo.baseline_m / np.asarray(disparity_px, dtype=np.float64)
+    return np.stack([(xs - camera.cx) * z / camera.fx, (ys - camera.cy) * z / camera.fy, z], -1)
 
 
 def estimate_ego_motion(
@@ -77,11 +77,7 @@ def estimate_ego_motion(
     ok = np.isfinite(d) & (d > params.min_disparity_px) & np.isfinite(f).all(axis=-1)
     if np.count_nonzero(ok) < params.min_inliers:
         return None
-    camera = stereo.left
-    z = stereo.focal_px * stereo.baseline_m / d[ok].astype(np.float64)
-    points = np.stack(
-        [(xs[ok] - camera.cx) * z / camera.fx, (ys[ok] - camera.cy) * z / camera.fy, z], axis=-1
-    )
+    points = points_at(xs[ok], ys[ok], d[ok], stereo)
     seen = np.stack([xs[ok] + f[ok][:, 0], ys[ok] + f[ok][:, 1]], axis=-1).astype(np.float64)
     k = stereo.left.p[:, :3].astype(np.float64)
     cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
@@ -112,6 +108,23 @@ class RigidFlow:
     disparity_1_ref: np.ndarray  # (H, W) float32: the second-frame disparity of the same point
 
 
+def project_points(
+    disparity_0: np.ndarray, stereo: StereoCamera, motion: EgoMotion, mask: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 2) flow and (N,) second-frame disparity of the ``mask`` pixels' points moved by
+    ``motion`` (NaN where the disparity is missing or the point ends behind the camera)."""
+    camera = stereo.left
+    ys, xs = np.nonzero(mask)
+    d = disparity_0[ys, xs].astype(np.float64)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        moved = points_at(xs, ys, np.where(d > 0, d, np.nan), stereo) @ motion.r.T + motion.t
+        z = np.where(moved[:, 2] > 1e-6, moved[:, 2], np.nan)  # behind the camera: no flow
+        u = camera.fx * moved[:, 0] / z + camera.cx - xs
+        v = camera.fy * moved[:, 1] / z + camera.cy - ys
+        disparity_1 = stereo.focal_px * stereo.baseline_m / z
+    return np.stack([u, v], axis=-1).astype(np.float32), disparity_1.astype(np.float32)
+
+
 def rigid_flow(disparity_0: np.ndarray, stereo: StereoCamera, motion: EgoMotion) -> RigidFlow:
     """Flow and second-frame disparity of every pixel if the scene were static."""
     check_shape('disparity_0', disparity_0, (None, None))
@@ -120,16 +133,7 @@ def rigid_flow(disparity_0: np.ndarray, stereo: StereoCamera, motion: EgoMotion)
             f'disparity_0 is {disparity_0.shape}, camera is '
             f'{(stereo.left.height_px, stereo.left.width_px)}'
         )
-    moved = _points(disparity_0, stereo).astype(np.float64) @ motion.r.T + motion.t
-    camera = stereo.left
+    everywhere = np.ones(disparity_0.shape, dtype=bool)
+    flow, disparity_1 = project_points(disparity_0, stereo, motion, everywhere)
     h, w = disparity_0.shape
-    ys, xs = np.mgrid[0:h, 0:w]
-    with np.errstate(divide='ignore', invalid='ignore'):
-        z = np.where(moved[..., 2] > 1e-6, moved[..., 2], np.nan)  # behind the camera: no flow
-        u = camera.fx * moved[..., 0] / z + camera.cx - xs
-        v = camera.fy * moved[..., 1] / z + camera.cy - ys
-        disparity_1 = stereo.focal_px * stereo.baseline_m / z
-    return RigidFlow(
-        flow=np.stack([u, v], axis=-1).astype(np.float32),
-        disparity_1_ref=disparity_1.astype(np.float32),
-    )
+    return RigidFlow(flow=flow.reshape(h, w, 2), disparity_1_ref=disparity_1.reshape(h, w))

@@ -1,0 +1,172 @@
+"""Per-object rigid motion (thesis §4.2.3) for the moving segments of the cascade.
+
+Each connected segment of moving pixels is one object. Its 6-DoF motion M = (R, t) is fitted to
+the segment's first-frame points and trusted flow: PnP inside RANSAC for a start, then the
+thesis' energy (Eq. 4.5) — the L1 distance between the motion flow x(M, d) and the optical flow,
+plus a Charbonnier penalty nu * rho(angle) on each rotation component — minimised with a smooth
+L1 (soft_l1) least-squares solver. The segment is then grown into neighbouring pixels that the
+ego-motion does not explain and whose disparity is close to the object's (where optical flow
+failed on the object, e.g. at its leading edge or leaving the image), and every segment pixel
+gets the motion flow and the second-frame disparity of its point under M.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy.optimize import least_squares
+
+from cog_ros.core.camera import StereoCamera
+from cog_ros.core.config import param
+from cog_ros.core.scene_flow.ego_motion import EgoMotion, points_at, project_points
+
+
+@dataclass(frozen=True, slots=True)
+class ObjectMotionParams:
+    """Segments, fitting and growth of the per-object rigid motions."""
+
+    min_object_px: int = param(
+        400, 'moving segments smaller than this keep their optical flow', (1, 10**7)
+    )
+    max_fit_points: int = param(3000, 'points per object in the motion fit', (10, 10**6))
+    ransac_reprojection_px: float = param(2.0, 'PnP-RANSAC inlier threshold', (0.01, 100.0))
+    charbonnier_nu: float = param(
+        1.0, 'weight of the Charbonnier penalty on the rotation angles (Eq. 4.5)', (0.0, 1e6)
+    )
+    grow_px: int = param(
+        8, 'grow each object this far into pixels the ego-motion does not explain', (0, 200)
+    )
+    grow_disparity_ratio: float = param(
+        0.05, 'grown pixels must be within this fraction of the object disparity', (0.0, 10.0)
+    )
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class ObjectMotion:
+    """One object: X_1 = r @ X_0 + t for its points; ``mask`` its (grown) pixels."""
+
+    r: np.ndarray
+    t: np.ndarray
+    mask: np.ndarray
+    inliers: int
+    points: int
+
+
+def _charbonnier_fit(
+    points: np.ndarray,
+    seen: np.ndarray,
+    k: np.ndarray,
+    rvec: np.ndarray,
+    tvec: np.ndarray,
+    nu: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Minimise sum |proj(R X + t) - seen|_1 + nu * sum rho(angle) (soft_l1 losses)."""
+    weight = np.sqrt(nu / max(len(points), 1))
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        projected, _ = cv2.projectPoints(points, x[:3], x[3:], k, None)
+        return np.concatenate([(projected[:, 0, :] - seen).ravel(), weight * x[:3]])
+
+    start = np.concatenate([rvec.ravel(), tvec.ravel()])
+    found = least_squares(residuals, start, loss='soft_l1', f_scale=1.0, max_nfev=50)
+    return found.x[:3], found.x[3:]
+
+
+def fit_object_motion(
+    points: np.ndarray,
+    seen: np.ndarray,
+    stereo: StereoCamera,
+    *,
+    params: ObjectMotionParams,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, int] | None:
+    """(r, t, inliers) of one object from its (N, 3) points and (N, 2) second-frame pixels."""
+    if len(points) < 6:
+        return None
+    if len(points) > params.max_fit_points:
+        pick = rng.choice(len(points), params.max_fit_points, replace=False)
+        points, seen = points[pick], seen[pick]
+    k = stereo.left.p[:, :3].astype(np.float64)
+    cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
+    found, rvec, tvec, inliers = cv2.solvePnPRansac(
+        points, seen, k, None,
+        reprojectionError=params.ransac_reprojection_px, iterationsCount=200,
+        confidence=0.999, flags=cv2.SOLVEPNP_EPNP,
+    )  # fmt: skip
+    if not found or inliers is None or len(inliers) < 6:
+        return None
+    index = inliers[:, 0]
+    rvec, tvec = _charbonnier_fit(points[index], seen[index], k, rvec, tvec, params.charbonnier_nu)
+    return cv2.Rodrigues(rvec)[0], tvec.copy(), len(index)
+
+
+def estimate_object_motions(
+    moving: np.ndarray,
+    explained: np.ndarray,
+    disparity_0: np.ndarray,
+    filled_disparity_0: np.ndarray,
+    flow: np.ndarray,
+    trusted: np.ndarray,
+    stereo: StereoCamera,
+    *,
+    params: ObjectMotionParams,
+    rng: np.random.Generator,
+) -> list[ObjectMotion]:
+    """The rigid motion of every large moving segment.
+
+    ``moving``: pixels judged moving; ``explained``: pixels whose flow the ego-motion explains
+    (never grown into); ``disparity_0`` the estimate (NaN holes), ``filled_disparity_0`` with
+    holes filled; ``trusted``: pixels whose flow passed the forward-backward check.
+    """
+    count, labels = cv2.connectedComponents(moving.astype(np.uint8), connectivity=8)
+    h, w = moving.shape
+    ys, xs = np.mgrid[0:h, 0:w]
+    objects = []
+    for label in range(1, count):
+        segment = labels == label
+        if np.count_nonzero(segment) < params.min_object_px:
+            continue
+        use = segment & trusted & np.isfinite(disparity_0) & (disparity_0 > 0)
+        use &= np.isfinite(flow).all(axis=-1)
+        points = points_at(xs[use], ys[use], disparity_0[use], stereo)
+        seen = np.stack([xs[use] + flow[use][:, 0], ys[use] + flow[use][:, 1]], axis=-1)
+        fit = fit_object_motion(points, seen.astype(np.float64), stereo, params=params, rng=rng)
+        if fit is None:
+            continue
+        mask = segment
+        if params.grow_px > 0:
+            median = float(np.nanmedian(filled_disparity_0[segment]))
+            kernel = cv2.getStructuringElement(
+                cv2.MORPH_ELLIPSE, (2 * params.grow_px + 1, 2 * params.grow_px + 1)
+            )
+            band = cv2.dilate(segment.astype(np.uint8), kernel).astype(bool)
+            with np.errstate(invalid='ignore'):
+                close = np.abs(filled_disparity_0 - median) <= params.grow_disparity_ratio * median
+            mask = segment | (band & close & ~explained)
+        objects.append(ObjectMotion(fit[0], fit[1], mask, fit[2], len(points)))
+    return objects
+
+
+def apply_object_motions(
+    objects: list[ObjectMotion],
+    filled_disparity_0: np.ndarray,
+    stereo: StereoCamera,
+    flow: np.ndarray,
+    disparity_1_ref: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Flow and second-frame disparity with every object's pixels moved by its motion."""
+    flow, disparity_1_ref = flow.copy(), disparity_1_ref.copy()
+    for obj in objects:
+        motion = EgoMotion(r=obj.r, t=obj.t, inliers=obj.inliers, matches=obj.points)
+        object_flow, object_d1 = project_points(filled_disparity_0, stereo, motion, obj.mask)
+        moved = np.isfinite(object_flow).all(axis=-1)
+        target = np.zeros(obj.mask.shape, dtype=bool)
+        target[obj.mask] = moved
+        flow[target] = object_flow[moved]
+        moved_d1 = moved & np.isfinite(object_d1) & (object_d1 > 0)
+        target[:] = False
+        target[obj.mask] = moved_d1
+        disparity_1_ref[target] = object_d1[moved_d1]
+    return flow, disparity_1_ref
