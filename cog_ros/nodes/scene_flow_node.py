@@ -13,8 +13,11 @@ stamped with frame t (the reference frame, as KITTI):
 - ``flow_color`` (rgb8 colour-wheel view), when ``publish_color``;
 - ``disparity_next`` (DisparityImage): the disparity of pair t+1 of each reference pixel
   (KITTI's ``disp_1``);
-- ``ego_motion`` (geometry_msgs/TransformStamped, ``algorithm.method: cascade``, when the fit
-  succeeds): the pose of the left camera at t+1 (``<frame>_next``) in the left camera frame at t.
+- ``ego_motion`` (geometry_msgs/TransformStamped, methods ego_motion and cascade, when the fit
+  succeeds): the pose of the left camera at t+1 (``<frame>_next``) in the left camera frame at t;
+- ``segmentation`` (16UC1, cascade): 0 static background, k the k-th moving object;
+- ``object_motions`` (MarkerArray, cascade): per object an arrow from its centre at t to its
+  centre at t+1 (both in the camera frame at t: the object's own motion) and its speed.
 
 ``algorithm.method``: ``cascade`` (default) = SGBM + DIS, then the ego-motion's rigid flow and
 second-frame disparity wherever the scene is static (``cog_ros.core.scene_flow.cascade``);
@@ -36,6 +39,7 @@ import numpy as np
 from geometry_msgs.msg import TransformStamped
 from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
+from visualization_msgs.msg import MarkerArray
 
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.errors import CogError
@@ -43,6 +47,7 @@ from cog_ros.core.render import disparity_to_color
 from cog_ros.core.scene_flow.baseline import compute_disparity, flow_size_problem
 from cog_ros.core.scene_flow.cascade import estimate_scene_flow
 from cog_ros.core.scene_flow.node_params import SceneFlowNodeParams
+from cog_ros.core.scene_flow.object_motion import object_travel, segmentation_image
 from cog_ros.nodes.console import run_node
 from cog_ros.nodes.framework import CogNode
 from msg_adapters.camera_info import camera_infos_to_stereo
@@ -51,6 +56,7 @@ from msg_adapters.errors import MessageContentError
 from msg_adapters.flow import flow_color_image, flow_to_image
 from msg_adapters.header import header_stamp_ns, stamp_to_ns
 from msg_adapters.image import array_to_image
+from msg_adapters.motion_markers import object_motions_to_marker_array
 from msg_adapters.rgb import image_to_rgb
 from msg_adapters.transform import rigid_to_transform
 
@@ -77,6 +83,8 @@ class SceneFlowNode(CogNode):
         self._pub_disparity_next = self.advertise(DisparityImage, 'disparity_next')
         self._pub_flow = self.advertise(Image, 'flow')
         self._pub_ego_motion = self.advertise(TransformStamped, 'ego_motion')
+        self._pub_segmentation = self.advertise(Image, 'segmentation')
+        self._pub_objects = self.advertise(MarkerArray, 'object_motions')
         if params.publish_color:
             self._pub_disparity_color = self.advertise(Image, 'disparity_color')
             self._pub_flow_color = self.advertise(Image, 'flow_color')
@@ -151,9 +159,20 @@ class SceneFlowNode(CogNode):
         )
         motion = result.ego_motion
         if motion is None:
-            if params.algorithm.method == 'cascade':
+            if params.algorithm.method != 'baseline':
                 self.note_partial('no_ego_motion')
             return
+        if params.algorithm.method == 'cascade':
+            ids = segmentation_image(result.objects, current.disparity.shape)
+            self._pub_segmentation.publish(array_to_image(ids, '16UC1', header=partner.header))
+            self._pub_objects.publish(
+                object_motions_to_marker_array(
+                    [o.centre_m for o in result.objects],
+                    [object_travel(o, motion) for o in result.objects],
+                    gap_s,
+                    header=partner.header,
+                )
+            )
         # The camera at t+1 in the camera frame at t: the inverse of X_1 = r X_0 + t.
         self._pub_ego_motion.publish(
             rigid_to_transform(

@@ -10,16 +10,18 @@ from rclpy.parameter import Parameter
 from ros_harness import Collector, ros_context, spin_until
 from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
+from visualization_msgs.msg import MarkerArray
 
 from cog_ros.core.scene_flow.baseline import compute_disparity
 from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
+from cog_ros.core.scene_flow.object_motion import segmentation_image
 from cog_ros.core.synthetic.stereo_scenes import StereoSceneParams, render_stereo_scene
 from cog_ros.nodes.scene_flow_node import SceneFlowNode
 from msg_adapters.camera_info import pinhole_to_camera_info
 from msg_adapters.disparity import disparity_msg_to_array
 from msg_adapters.flow import image_to_flow
 from msg_adapters.header import header_stamp_ns, make_header
-from msg_adapters.image import array_to_image
+from msg_adapters.image import array_to_image, image_to_array
 
 pytestmark = pytest.mark.ros
 NS = '/stereo'
@@ -36,6 +38,8 @@ OUTPUTS = {
     'flow_color': Image,
     'disparity_color': Image,
     'ego_motion': TransformStamped,
+    'segmentation': Image,
+    'object_motions': MarkerArray,
 }
 # Small search range for the small procedural frames (the node reads it like any parameter).
 OVERRIDES = [Parameter('algorithm.stereo.num_disparities_px', value=64)]
@@ -148,6 +152,15 @@ def test_outputs_match_core_and_conventions() -> None:
             equal_nan=True,
         )
         assert rig.received('flow_color')[0].encoding == 'rgb8'
+        # The cascade's objects: instance ids and one arrow + label per object.
+        rig.wait_for('segmentation', 1)
+        rig.wait_for('object_motions', 1)
+        segmentation = rig.received('segmentation')[0]
+        assert segmentation.encoding == '16UC1' and header_stamp_ns(segmentation) == t0
+        ids = segmentation_image(core.objects, scene.left_0.shape[:2])
+        np.testing.assert_array_equal(image_to_array(segmentation), ids)
+        markers = rig.received('object_motions')[0].markers
+        assert len(markers) == 1 + 2 * len(core.objects)
         # The baseline is a real estimator: most disparities are right on exact ground truth.
         gt = scene.ground_truth['disp_noc_0']
         both = np.isfinite(gt) & np.isfinite(core.disparity_0)

@@ -12,6 +12,7 @@ gets the motion flow and the second-frame disparity of its point under M.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -45,13 +46,15 @@ class ObjectMotionParams:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class ObjectMotion:
-    """One object: X_1 = r @ X_0 + t for its points; ``mask`` its (grown) pixels."""
+    """One object: X_1 = r @ X_0 + t for its points; ``mask`` its (grown) pixels;
+    ``centre_m`` the mean of its fitted points at t (left camera frame at t)."""
 
     r: np.ndarray
     t: np.ndarray
     mask: np.ndarray
     inliers: int
     points: int
+    centre_m: np.ndarray
 
 
 def _charbonnier_fit(
@@ -145,7 +148,7 @@ def estimate_object_motions(
             with np.errstate(invalid='ignore'):
                 close = np.abs(filled_disparity_0 - median) <= params.grow_disparity_ratio * median
             mask = segment | (band & close & ~explained)
-        objects.append(ObjectMotion(fit[0], fit[1], mask, fit[2], len(points)))
+        objects.append(ObjectMotion(fit[0], fit[1], mask, fit[2], len(points), points.mean(0)))
     return objects
 
 
@@ -170,3 +173,18 @@ def apply_object_motions(
         target[obj.mask] = moved_d1
         disparity_1_ref[target] = object_d1[moved_d1]
     return flow, disparity_1_ref
+
+
+def segmentation_image(objects: Sequence[ObjectMotion], shape: tuple[int, int]) -> np.ndarray:
+    """(H, W) uint16 instance ids: 0 static background, k the k-th object (later ones win)."""
+    ids = np.zeros(shape, dtype=np.uint16)
+    for index, obj in enumerate(objects, start=1):
+        ids[obj.mask] = index
+    return ids
+
+
+def object_travel(obj: ObjectMotion, ego: EgoMotion) -> np.ndarray:
+    """Where the object's centre is at t+1, in the camera frame at t (so that start -> end is
+    the object's own motion, not the camera's)."""
+    moved = obj.r @ obj.centre_m + obj.t  # camera frame at t+1
+    return ego.r.T @ (moved - ego.t)
