@@ -260,11 +260,6 @@ class CogNode(Node):
         """Nothing computing or waiting on a worker thread (always True in replay mode)."""
         return all(worker.in_flight == 0 for worker in self._workers)
 
-    def wait_idle(self, timeout_s: float) -> bool:
-        """Block until every worker is idle (tests, benchmarks); False on timeout."""
-        deadline = time.monotonic() + timeout_s
-        return all(w.wait_idle(max(0.0, deadline - time.monotonic())) for w in self._workers)
-
     def _stop_workers(self, join_timeout_s: float = 0.0) -> None:
         for worker in self._workers:
             if worker.stop(join_timeout_s=join_timeout_s) is not None:

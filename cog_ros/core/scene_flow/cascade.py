@@ -127,17 +127,28 @@ def forward_backward_error(forward: np.ndarray, backward: np.ndarray) -> np.ndar
     return np.hypot(forward[..., 0] + back_u, forward[..., 1] + back_v)
 
 
+def motion_evidence(
+    flow: np.ndarray, rigid: np.ndarray, fb_error: np.ndarray, params: FusionParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(trusted, explained, moving) pixels: flow that passes the forward-backward check; trusted
+    flow within ``moving_residual_px`` of the rigid flow; trusted flow further from it, with
+    specks opened away (see the module doc)."""
+    with np.errstate(invalid='ignore'):
+        residual = np.hypot(flow[..., 0] - rigid[..., 0], flow[..., 1] - rigid[..., 1])
+        trusted = fb_error < params.forward_backward_px
+        explained = trusted & (residual <= params.moving_residual_px)
+        moving = trusted & (residual > params.moving_residual_px)
+    if params.moving_open_px > 1:
+        kernel = np.ones((params.moving_open_px, params.moving_open_px), np.uint8)
+        moving = cv2.morphologyEx(moving.astype(np.uint8), cv2.MORPH_OPEN, kernel).astype(bool)
+    return trusted, explained, moving
+
+
 def moving_mask(
     flow: np.ndarray, rigid: np.ndarray, fb_error: np.ndarray, params: FusionParams
 ) -> np.ndarray:
     """Trusted flow that the ego-motion does not explain (see the module doc)."""
-    with np.errstate(invalid='ignore'):
-        residual = np.hypot(flow[..., 0] - rigid[..., 0], flow[..., 1] - rigid[..., 1])
-        moving = (fb_error < params.forward_backward_px) & (residual > params.moving_residual_px)
-    if params.moving_open_px > 1:
-        kernel = np.ones((params.moving_open_px, params.moving_open_px), np.uint8)
-        moving = cv2.morphologyEx(moving.astype(np.uint8), cv2.MORPH_OPEN, kernel).astype(bool)
-    return moving
+    return motion_evidence(flow, rigid, fb_error, params)[2]
 
 
 def estimate_scene_flow(
@@ -178,17 +189,13 @@ def estimate_scene_flow(
     rigid = rigid_flow(filled, stereo, motion)
     backward = compute_optical_flow(left_1, left_0, params=params.flow)
     fb_error = forward_backward_error(initial.flow, backward)
-    moving = moving_mask(initial.flow, rigid.flow, fb_error, params.fusion)
+    trusted, explained, moving = motion_evidence(initial.flow, rigid.flow, fb_error, params.fusion)
     use_rigid = ~moving & np.isfinite(rigid.flow).all(axis=-1)
     flow = np.where(use_rigid[..., None], rigid.flow, initial.flow).astype(np.float32)
     rigid_d1 = use_rigid & np.isfinite(rigid.disparity_1_ref) & (rigid.disparity_1_ref > 0)
     disparity_1_ref = np.where(rigid_d1, rigid.disparity_1_ref, initial.disparity_1_ref)
     objects: list[ObjectMotion] = []
     if params.method == 'cascade':
-        with np.errstate(invalid='ignore'):
-            trusted = fb_error < params.fusion.forward_backward_px
-            residual = np.hypot(*(initial.flow - rigid.flow).transpose(2, 0, 1))
-            explained = trusted & (residual <= params.fusion.moving_residual_px)
         objects = estimate_object_motions(
             moving, explained, initial.disparity_0, filled, initial.flow, trusted, stereo,
             params=params.objects, rng=rng,

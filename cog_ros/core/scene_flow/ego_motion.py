@@ -58,6 +58,34 @@ def points_at(
     return np.stack([(xs - camera.cx) * z / camera.fx, (ys - camera.cy) * z / camera.fy, z], -1)
 
 
+def pnp_ransac(
+    points: np.ndarray,
+    seen: np.ndarray,
+    k: np.ndarray,
+    *,
+    reprojection_px: float,
+    iterations: int,
+    min_inliers: int,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """EPnP inside RANSAC (OpenCV's, seeded from ``rng``): (rvec, tvec, inlier indices) of the
+    motion taking (N, 3) ``points`` to the (N, 2) pixels ``seen``; None below ``min_inliers``."""
+    cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
+    found, rvec, tvec, inliers = cv2.solvePnPRansac(
+        points,
+        seen,
+        k,
+        None,
+        reprojectionError=reprojection_px,
+        iterationsCount=iterations,
+        confidence=0.999,
+        flags=cv2.SOLVEPNP_EPNP,
+    )
+    if not found or inliers is None or len(inliers) < min_inliers:
+        return None
+    return rvec, tvec, inliers[:, 0]
+
+
 def estimate_ego_motion(
     disparity_0: np.ndarray,
     flow: np.ndarray,
@@ -80,20 +108,18 @@ def estimate_ego_motion(
     points = points_at(xs[ok], ys[ok], d[ok], stereo)
     seen = np.stack([xs[ok] + f[ok][:, 0], ys[ok] + f[ok][:, 1]], axis=-1).astype(np.float64)
     k = stereo.left.p[:, :3].astype(np.float64)
-    cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-    found, rvec, tvec, inliers = cv2.solvePnPRansac(
+    found = pnp_ransac(
         points,
         seen,
         k,
-        None,
-        reprojectionError=params.ransac_reprojection_px,
-        iterationsCount=params.ransac_iterations,
-        confidence=0.999,
-        flags=cv2.SOLVEPNP_EPNP,
+        reprojection_px=params.ransac_reprojection_px,
+        iterations=params.ransac_iterations,
+        min_inliers=params.min_inliers,
+        rng=rng,
     )
-    if not found or inliers is None or len(inliers) < params.min_inliers:
+    if found is None:
         return None
-    index = inliers[:, 0]
+    rvec, tvec, index = found
     rvec, tvec = cv2.solvePnPRefineLM(points[index], seen[index], k, None, rvec, tvec)
     return EgoMotion(
         r=cv2.Rodrigues(rvec)[0], t=tvec[:, 0].copy(), inliers=len(index), matches=len(points)

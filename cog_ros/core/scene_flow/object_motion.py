@@ -21,7 +21,7 @@ from scipy.optimize import least_squares
 
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
-from cog_ros.core.scene_flow.ego_motion import EgoMotion, points_at, project_points
+from cog_ros.core.scene_flow.ego_motion import EgoMotion, pnp_ransac, points_at, project_points
 
 
 @dataclass(frozen=True, slots=True)
@@ -92,15 +92,18 @@ def fit_object_motion(
         pick = rng.choice(len(points), params.max_fit_points, replace=False)
         points, seen = points[pick], seen[pick]
     k = stereo.left.p[:, :3].astype(np.float64)
-    cv2.setRNGSeed(int(rng.integers(0, 2**31 - 1)))
-    found, rvec, tvec, inliers = cv2.solvePnPRansac(
-        points, seen, k, None,
-        reprojectionError=params.ransac_reprojection_px, iterationsCount=200,
-        confidence=0.999, flags=cv2.SOLVEPNP_EPNP,
-    )  # fmt: skip
-    if not found or inliers is None or len(inliers) < 6:
+    found = pnp_ransac(
+        points,
+        seen,
+        k,
+        reprojection_px=params.ransac_reprojection_px,
+        iterations=200,
+        min_inliers=6,
+        rng=rng,
+    )
+    if found is None:
         return None
-    index = inliers[:, 0]
+    rvec, tvec, index = found
     rvec, tvec = _charbonnier_fit(points[index], seen[index], k, rvec, tvec, params.charbonnier_nu)
     return cv2.Rodrigues(rvec)[0], tvec.copy(), len(index)
 
@@ -123,14 +126,16 @@ def estimate_object_motions(
     (never grown into); ``disparity_0`` the estimate (NaN holes), ``filled_disparity_0`` with
     holes filled; ``trusted``: pixels whose flow passed the forward-backward check.
     """
-    count, labels = cv2.connectedComponents(moving.astype(np.uint8), connectivity=8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(
+        moving.astype(np.uint8), connectivity=8
+    )
     h, w = moving.shape
     ys, xs = np.mgrid[0:h, 0:w]
     objects = []
     for label in range(1, count):
-        segment = labels == label
-        if np.count_nonzero(segment) < params.min_object_px:
+        if stats[label, cv2.CC_STAT_AREA] < params.min_object_px:
             continue
+        segment = labels == label
         use = segment & trusted & np.isfinite(disparity_0) & (disparity_0 > 0)
         use &= np.isfinite(flow).all(axis=-1)
         points = points_at(xs[use], ys[use], disparity_0[use], stereo)
