@@ -250,16 +250,20 @@ def report(case: NodeCase, record: Record, seconds: float) -> None:
     ]
     compute_s = statistics.median(computes) if computes else float('nan')
     print(f'node compute per set (median of its /diagnostics): {compute_s:.3f} s')
-    ratios = [
-        float(d['latency_per_compute_max'])
-        for t, d in record.diagnostics
-        if d.get('latency_per_compute_max', 'n/a') != 'n/a' and t < record.stop_monotonic
-    ]
-    if ratios:
-        print(
-            "in the node, each set's latency (set complete -> published) / its own compute: "
-            f'max while publishing {max(ratios):.2f} (target <= 1.5)'
-        )
+    for key, what in (
+        ('latency_per_compute_max', 'latency (set complete -> published)'),
+        ('age_per_compute_max', 'age (newest input stamp -> published)'),
+    ):
+        ratios = [
+            float(d[key])
+            for t, d in record.diagnostics
+            if d.get(key, 'n/a') != 'n/a' and t < record.stop_monotonic
+        ]
+        if ratios:
+            print(
+                f"in the node, each set's {what} / its own compute: "
+                f'max while publishing {max(ratios):.2f} (target <= 1.5)'
+            )
     for topic, arrivals in record.arrivals.items():
         # Outputs of sets stamped while publishing went on, and that arrived before it stopped.
         latencies = [

@@ -25,6 +25,8 @@ class NodeSnapshot:
     compute_s: tuple[float, float] | None  # median, max over the recent sets
     latency_s: tuple[float, float] | None  # set complete -> outputs published
     latency_per_compute: tuple[float, float] | None  # per set: latency / its compute time
+    age_s: tuple[float, float] | None  # newest input stamp -> outputs published (sensor mode)
+    age_per_compute: tuple[float, float] | None  # per set: age / its compute time
     fresh_rejected: int  # since the last report (superseded included)
     fresh_superseded: int
     fresh_lost: int
@@ -68,6 +70,8 @@ def diagnostic_status(name: str, snapshot: NodeSnapshot) -> DiagnosticStatus:
     compute = snapshot.compute_s or (None, None)
     latency = snapshot.latency_s or (None, None)
     ratio = snapshot.latency_per_compute or (None, None)
+    age = snapshot.age_s or (None, None)
+    age_ratio = snapshot.age_per_compute or (None, None)
     values += [
         KeyValue(key='busy_s', value=f'{snapshot.busy_s:.3f}'),
         KeyValue(key='overload_policy', value=snapshot.policy),
@@ -80,6 +84,10 @@ def diagnostic_status(name: str, snapshot: NodeSnapshot) -> DiagnosticStatus:
         KeyValue(key='latency_s_max', value=_fmt(latency[1])),
         KeyValue(key='latency_per_compute_median', value=_fmt(ratio[0], 2)),
         KeyValue(key='latency_per_compute_max', value=_fmt(ratio[1], 2)),
+        KeyValue(key='age_s_median', value=_fmt(age[0])),
+        KeyValue(key='age_s_max', value=_fmt(age[1])),
+        KeyValue(key='age_per_compute_median', value=_fmt(age_ratio[0], 2)),
+        KeyValue(key='age_per_compute_max', value=_fmt(age_ratio[1], 2)),
     ]
     problems = _problems(snapshot)
     return DiagnosticStatus(

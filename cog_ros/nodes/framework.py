@@ -119,6 +119,8 @@ class CogNode(Node):
         self._compute_times = RecentTimes()
         self._latencies = RecentTimes()
         self._latency_ratios = RecentTimes()  # each set's latency / its own compute time
+        self._age_ratios = RecentTimes()  # each set's age at publishing / its own compute time
+        self._ages = RecentTimes()
         self._input_rate = RateMeter()
         self._output_rate = RateMeter()
         self._synchronizers: list[TimeSynchronizer | ApproximateTimeSynchronizer] = []
@@ -299,6 +301,8 @@ class CogNode(Node):
                 compute_s=self._compute_times.summary(),
                 latency_s=self._latencies.summary(),
                 latency_per_compute=self._latency_ratios.summary(),
+                age_s=self._ages.summary(),
+                age_per_compute=self._age_ratios.summary(),
                 fresh_rejected=fresh[0],
                 fresh_superseded=fresh[1],
                 fresh_lost=fresh[2],
@@ -334,16 +338,25 @@ class CogNode(Node):
     def _compute_set(
         self, name: str, callback: Callable[..., None], pending: _PendingSet, *, in_worker: bool
     ) -> None:
-        """One synchronized set: counted, timed (compute, and latency from the set's completion
-        to the end of its outputs)."""
+        """One synchronized set: counted, timed (compute; latency from the set's completion to
+        the end of its outputs; in sensor mode also the age of its newest stamp by then)."""
         started = time.perf_counter()
         self._run_counted(name, callback, pending.msgs, pending.where)
         elapsed = time.perf_counter() - started
+        # Age needs stamps on the node's clock (a live sensor); replayed stamps are old.
+        age_s = (
+            (self.get_clock().now().nanoseconds - max(map(header_stamp_ns, pending.msgs))) * 1e-9
+            if in_worker
+            else None
+        )
         with self._books:
             self._compute_times.add(elapsed)
             latency_s = time.monotonic() - pending.arrived_s
             self._latencies.add(latency_s)
             self._latency_ratios.add(latency_s / max(elapsed, 1e-9))
+            if age_s is not None:
+                self._ages.add(age_s)
+                self._age_ratios.add(age_s / max(elapsed, 1e-9))
             if in_worker:  # in replay mode the input callback's time already includes it
                 self.busy_s += elapsed
 

@@ -94,6 +94,8 @@ def _snapshot(**changes) -> NodeSnapshot:
         'compute_s': (0.3, 0.4),
         'latency_s': (0.32, 0.45),
         'latency_per_compute': (1.05, 1.2),
+        'age_s': (0.33, 0.47),
+        'age_per_compute': (1.1, 1.25),
         'fresh_rejected': 0,
         'fresh_superseded': 0,
         'fresh_lost': 0,
@@ -109,6 +111,7 @@ def test_diagnostics_warn_names_superseded_sets_drops_and_dds_losses() -> None:
     assert values['overload_policy'] == 'latest_set'
     assert values['latency_s_max'] == '0.450'
     assert values['latency_per_compute_max'] == '1.20'
+    assert values['age_s_median'] == '0.330' and values['age_per_compute_max'] == '1.25'
     assert values['lost_in_dds /cam/image'] == '0'
     warn = diagnostic_status(
         '/n',
