@@ -10,7 +10,7 @@ export OMP_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 endif
 
-.PHONY: demo test lint venv bags bench bench-accuracy bench-overload soak clean
+.PHONY: demo test lint venv bags bench bench-accuracy bench-overload bench-dask soak clean
 
 $(STAMP): requirements.txt setup.py scripts/bootstrap.sh
 	@bash scripts/bootstrap.sh
@@ -41,6 +41,10 @@ bench: $(STAMP)
 # 30 Hz into each node (separate processes) for 60 s: output rate, latency, RSS, diagnostics.
 bench-overload: $(STAMP)
 	@$(PYTHON) benchmarks/bench_overload.py
+
+# 1 vs 2 Dask workers on synth -> train -> eval of 120 synthetic frames (~15 min).
+bench-dask: $(STAMP)
+	@$(PYTHON) benchmarks/bench_dask.py
 
 # The fuzz suite at >= 10,000 malformed messages per node (minutes; not part of test).
 soak: $(STAMP)

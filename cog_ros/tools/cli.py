@@ -41,6 +41,7 @@ def _parser() -> argparse.ArgumentParser:
     sceneflow = tasks.add_parser('sceneflow', help='KITTI 2015 scene-flow metrics')
     _add_eval_inputs(sceneflow)
     sceneflow.add_argument('--json', type=Path, help='write the metrics here')
+    _add_executor(sceneflow, workers_default=1, strict=True)
     detection = tasks.add_parser('detection', help='3D detection AP (SUN RGB-D toolbox rules)')
     detection.add_argument('--data', type=Path, required=True, help='SUN RGB-D frames (any form)')
     detection.add_argument(
@@ -57,6 +58,7 @@ def _parser() -> argparse.ArgumentParser:
     detection.add_argument(
         '--refine-iterations', type=int, help="override the node's detection.refine_iterations"
     )
+    _add_executor(detection, workers_default=1, strict=True)
 
     render = sub.add_parser('render', help='PNG pictures of results next to ground truth')
     pictures = render.add_subparsers(dest='task', required=True)
@@ -95,10 +97,12 @@ def _parser() -> argparse.ArgumentParser:
     indoor.add_argument('--scenes', type=int, required=True)
     indoor.add_argument('--seed', type=int, default=0)
     indoor.add_argument('--split', help='sub-folder name, e.g. train or val')
+    _add_executor(indoor, workers_default=2, strict=False)
     road = kinds.add_parser('road', help='road scenes in the KITTI 2015 scene-flow layout')
     road.add_argument('-o', '--out', type=Path, required=True, help='new output folder')
     road.add_argument('--frames', type=int, required=True)
     road.add_argument('--seed', type=int, default=0)
+    _add_executor(road, workers_default=1, strict=False)
     stats = kinds.add_parser('stats', help='statistics of SUN RGB-D-layout frames vs real ones')
     stats.add_argument('root', type=Path)
     stats.add_argument('--reference', type=Path, help='real frames (default: ../shared/data)')
@@ -128,8 +132,8 @@ def _parser() -> argparse.ArgumentParser:
         default='ssvm',
         help='ssvm: the structural SVM; binary: the binary SVM + hard negatives baseline',
     )
-    train.add_argument('--workers', type=int, default=2, help='processes preparing features')
     train.add_argument('--seed', type=int, default=0)
+    _add_executor(train, workers_default=2, strict=True)
 
     calibrate = sub.add_parser('calibrate', help='fit score -> confidence maps on held-out frames')
     calibrate.add_argument('model_kind', choices=['cog'])
@@ -147,6 +151,37 @@ def _parser() -> argparse.ArgumentParser:
         help='folder with kitti_scene_flow_2015/ and sunrgbd/ (each used when present)',
     )
     return parser
+
+
+def _add_executor(parser: argparse.ArgumentParser, *, workers_default: int, strict: bool) -> None:
+    group = parser.add_argument_group('where the per-frame work runs')
+    group.add_argument(
+        '--executor',
+        choices=['local', 'dask'],
+        help='local processes (default) or a Dask cluster (default when '
+        '$COG_ROS_DASK_SCHEDULER is set)',
+    )
+    group.add_argument(
+        '--workers',
+        type=int,
+        default=workers_default,
+        help=f'local processes, or local Dask workers without --scheduler ({workers_default})',
+    )
+    group.add_argument(
+        '--scheduler',
+        help='Dask scheduler address, e.g. tcp://10.0.0.5:8786 (or $COG_ROS_DASK_SCHEDULER); '
+        'without it --executor dask starts a local cluster on 127.0.0.1',
+    )
+    if strict:
+        group.add_argument(
+            '--strict', action='store_true', help='stop at a frame that cannot be read'
+        )
+
+
+def _executor(args: argparse.Namespace):
+    from cog_ros.tools.executor import ExecutorSpec
+
+    return ExecutorSpec.from_cli(args.executor, args.workers, args.scheduler)
 
 
 def _add_eval_inputs(parser: argparse.ArgumentParser) -> None:
@@ -186,11 +221,15 @@ def _synth(args: argparse.Namespace) -> None:
     elif args.kind == 'indoor':
         from cog_ros.tools.synth_indoor import synth_indoor_command
 
-        synth_indoor_command(args.out, args.scenes, args.seed, args.split, True)
+        synth_indoor_command(
+            args.out, args.scenes, args.seed, args.split, True, executor=_executor(args)
+        )
     elif args.kind == 'road':
         from cog_ros.tools.synth_road import write_road_dataset
 
-        ids = write_road_dataset(args.out, n_frames=args.frames, seed=args.seed)
+        ids = write_road_dataset(
+            args.out, n_frames=args.frames, seed=args.seed, executor=_executor(args)
+        )
         print(f'wrote {len(ids)} road scene(s) in the KITTI layout to {args.out}')
     elif args.kind == 'stats':
         from cog_ros.tools.synth_report import synth_stats_command
@@ -226,6 +265,8 @@ def _eval_detection(args: argparse.Namespace) -> None:
         json_out=args.json,
         progress=True,
         detection=detection,
+        executor=_executor(args),
+        strict=args.strict,
     )
     print(format_detection_table(report))
     print(f'report: {args.json}')
@@ -275,6 +316,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             from cog_ros.tools.run import eval_command, render_command
 
             if args.command == 'eval':
+                args.executor = _executor(args)
                 eval_command(args)
             else:
                 render_command(args)
@@ -313,7 +355,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 resume=args.resume,
                 max_frames=args.max_frames,
                 seed=args.seed,
-                workers=args.workers,
+                executor=_executor(args),
+                strict=args.strict,
                 negatives_per_positive=args.negatives_per_positive,
                 templates=args.templates,
                 solver=args.solver,

@@ -25,6 +25,7 @@ import json
 import math
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +48,7 @@ from cog_ros.core.metrics.sunrgbd import (
 )
 from cog_ros.core.scene3d import Cuboid
 from cog_ros.nodes.package_files import find_config_file, find_package_dir
+from cog_ros.tools.executor import ExecutorSpec, Failures, FrameExecutor, open_executor
 
 
 def packaged_model_dir() -> Path:
@@ -107,6 +109,18 @@ def frame_loaders(
     return [(name, sources[name]) for name in names]
 
 
+def _detect_one(
+    job: tuple[Callable[[], SunRgbdFrame], list[CogModel], DetectionParams, bool],
+) -> tuple[list[Cuboid], list[Cuboid], float] | None:
+    load, models, detection, confidence = job
+    start = time.perf_counter()
+    frame = load()
+    if not frame.annotated:
+        return None
+    found = detect_sunrgbd_frame(frame, models, params=detection, confidence=confidence)
+    return found, list(frame.objects), time.perf_counter() - start
+
+
 def run_detection(
     loaders: list[tuple[str, Callable[[], SunRgbdFrame]]],
     models: list[CogModel],
@@ -114,24 +128,29 @@ def run_detection(
     detection: DetectionParams,
     progress: bool,
     confidence: bool = True,
+    pool: FrameExecutor | None = None,
+    failures: Failures | None = None,
 ) -> tuple[dict[str, list[Cuboid]], dict[str, list[Cuboid]], dict[str, float]]:
     """The node's pipeline on every annotated frame: detections, ground truth and seconds per
     frame (read + detect), keyed by frame name; ``confidence`` False keeps raw S-SVM scores.
     Frames without any box annotation (``SunRgbdFrame.annotated`` False: unlabelled, not
-    empty) are left out, since every detection there would wrongly count as false."""
+    empty) are left out, since every detection there would wrongly count as false.
+    ``pool``: where the frames run (default: here); a frame that cannot be read is left out
+    and recorded in ``failures`` (default: it raises)."""
+    pool = pool or FrameExecutor(ExecutorSpec(workers=1))
+    failures = failures or Failures(strict=True, warn=tqdm.write)
     detections: dict[str, list[Cuboid]] = {}
     truth: dict[str, list[Cuboid]] = {}
     seconds: dict[str, float] = {}
-    for name, load in tqdm(loaders, desc='detect', unit='frame', disable=not progress):
-        start = time.perf_counter()
-        frame = load()
-        if not frame.annotated:
+    if pool.client is not None or pool.workers > 1:  # a worker per core: no yaw threads on top
+        detection = replace(detection, threads=1)
+    jobs = [(load, models, detection, confidence) for _, load in loaders]
+    results = pool.imap(_detect_one, jobs)
+    bar = tqdm(results, total=len(jobs), desc='detect', unit='frame', disable=not progress)
+    for (name, _), result in zip(loaders, bar, strict=True):
+        if result is None or not failures.ok(name, result):
             continue
-        detections[name] = detect_sunrgbd_frame(
-            frame, models, params=detection, confidence=confidence
-        )
-        truth[name] = list(frame.objects)
-        seconds[name] = time.perf_counter() - start
+        detections[name], truth[name], seconds[name] = result
     return detections, truth, seconds
 
 
@@ -191,6 +210,8 @@ def eval_cog_command(
     progress: bool = False,
     iou_threshold: float = 0.25,
     detection: DetectionParams | None = None,
+    executor: ExecutorSpec | None = None,
+    strict: bool = False,
 ) -> dict[str, Any]:
     """AP (percent, IoU ``iou_threshold``, toolbox rules) of the models on the frames under
     ``data`` (sorted by name, the first ``max_frames``); the report of the module docstring.
@@ -204,15 +225,20 @@ def eval_cog_command(
         iou_threshold: 3D IoU a detection needs to match a GT box.
         detection: what the pipeline keeps; None = the node's defaults
             (:func:`node_detection_params`).
+        executor: where the frames run (default: this process).
+        strict: stop at a frame that cannot be read (default: leave it out, named in the
+            report's ``failed_frames``).
     """
     detection = node_detection_params() if detection is None else detection
     model = packaged_model_dir() if model is None else Path(model)
     models = load_models(model)
     categories = [normalize_category(m.category) for m in models]
     loaders = frame_loaders(data, max_frames)
-    detections, truth, seconds_per_frame = run_detection(
-        loaders, models, detection=detection, progress=progress
-    )
+    failures = Failures(strict, tqdm.write)
+    with open_executor(executor or ExecutorSpec(workers=1)) as pool:
+        detections, truth, seconds_per_frame = run_detection(
+            loaders, models, detection=detection, progress=progress, pool=pool, failures=failures
+        )
     per_frame = [
         {
             'frame': name,
@@ -222,13 +248,17 @@ def eval_cog_command(
         for name in detections
     ]
     seconds = sum(seconds_per_frame.values())
+    unreadable = {f['frame'] for f in failures.failed}
     aps, details, _ = ap_summary(detections, truth, categories, iou_threshold)
     scored = [ap for ap in aps.values() if ap is not None]
     report = {
         'mAP': float(np.mean(scored)) if scored else None,
         'AP': aps,
         'frames': len(detections),
-        'skipped_unannotated': [name for name, _ in loaders if name not in detections],
+        'skipped_unannotated': [
+            name for name, _ in loaders if name not in detections and name not in unreadable
+        ],
+        'failed_frames': failures.failed,
         'seconds_per_frame': seconds / max(len(detections), 1),
         'iou_threshold': iou_threshold,
         'data': str(Path(data).resolve()),

@@ -15,7 +15,12 @@ import numpy as np
 from cog_ros.core.config import load_ros_yaml
 from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
 from cog_ros.core.errors import InputError
-from cog_ros.core.metrics.kitti import SceneFlowEstimate, SceneFlowGroundTruth
+from cog_ros.core.metrics.kitti import (
+    OutlierCount,
+    SceneFlowEstimate,
+    SceneFlowGroundTruth,
+    count_scene_flow_frame,
+)
 from cog_ros.core.scene_flow.baseline import compute_disparity
 from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
 from cog_ros.core.scene_flow.node_params import SceneFlowNodeParams
@@ -126,6 +131,49 @@ def node_algorithm_params(method: str) -> SceneFlowParams:
     return replace(params.algorithm, method=method)
 
 
+def in_process_frame(
+    job: tuple[Path, str, int, SceneFlowParams, Path | None],
+) -> tuple[EvalFrame, float]:
+    """One frame of :func:`in_process_frames`: ``(root, frame_id, index in the converted bag,
+    params, calib)`` -> the frame and its compute seconds."""
+    root, frame_id, index, params, calib = job
+    frame = read_kitti_frame(root, frame_id, calib_fallback=calib)
+    started = time.perf_counter()
+    if frame.left_1 is None or frame.right_1 is None:
+        from_core = estimate_stereo_only(frame.left_0, frame.right_0, params.stereo)
+    else:
+        result = estimate_scene_flow(
+            frame.left_0,
+            frame.right_0,
+            frame.left_1,
+            frame.right_1,
+            frame.stereo,
+            params=params,
+            rng=np.random.default_rng(frame_stamp_ns(index)),
+        )
+        from_core = SceneFlowEstimate(result.disparity_0, result.disparity_1_ref, result.flow)
+    seconds = time.perf_counter() - started
+    truth = ground_truth_from_maps(frame.ground_truth)
+    return EvalFrame(frame_id, truth, from_core, frame.left_0), seconds
+
+
+def in_process_counts(
+    job: tuple[Path, str, int, SceneFlowParams, Path | None],
+) -> tuple[dict[str, OutlierCount], float]:
+    """:func:`in_process_frame` reduced to the frame's outlier counts (small enough to travel
+    back from a remote worker) and its compute seconds."""
+    frame, seconds = in_process_frame(job)
+    return count_scene_flow_frame(frame.ground_truth, frame.estimate), seconds
+
+
+def in_process_jobs(
+    root: Path, frames: Sequence[str] | None, *, params: SceneFlowParams, calib: Path | None
+) -> list[tuple[Path, str, int, SceneFlowParams, Path | None]]:
+    """The jobs of :func:`in_process_frame` for the selected KITTI frames, in bag order."""
+    selected = select_frames(find_kitti_frames(root), frames)
+    return [(Path(root), frame_id, i, params, calib) for i, frame_id in enumerate(selected)]
+
+
 def in_process_frames(
     root: Path,
     frames: Sequence[str] | None,
@@ -136,29 +184,8 @@ def in_process_frames(
     """Run the node's core in process on KITTI frames; yields each frame and its compute
     seconds. Each frame's RANSAC is seeded with the stamp ``convert kitti`` gives it, as the
     node seeds it, so a replay of the converted frames computes the same numbers."""
-    for index, frame_id in enumerate(select_frames(find_kitti_frames(root), frames)):
-        frame = read_kitti_frame(root, frame_id, calib_fallback=calib)
-        started = time.perf_counter()
-        if frame.left_1 is None or frame.right_1 is None:
-            from_core = estimate_stereo_only(frame.left_0, frame.right_0, params.stereo)
-        else:
-            result = estimate_scene_flow(
-                frame.left_0,
-                frame.right_0,
-                frame.left_1,
-                frame.right_1,
-                frame.stereo,
-                params=params,
-                rng=np.random.default_rng(frame_stamp_ns(index)),
-            )
-            from_core = SceneFlowEstimate(result.disparity_0, result.disparity_1_ref, result.flow)
-        seconds = time.perf_counter() - started
-        yield (
-            EvalFrame(
-                frame_id, ground_truth_from_maps(frame.ground_truth), from_core, frame.left_0
-            ),
-            seconds,
-        )
+    for job in in_process_jobs(root, frames, params=params, calib=calib):
+        yield in_process_frame(job)
 
 
 def estimate_stereo_only(

@@ -8,10 +8,16 @@ from pathlib import Path
 from statistics import median
 
 import numpy as np
+from tqdm import tqdm
 
 from cog_ros.core.datasets.kitti import read_kitti_frame
 from cog_ros.core.errors import InputError
-from cog_ros.core.metrics.kitti import evaluate_scene_flow, format_table
+from cog_ros.core.metrics.kitti import (
+    SceneFlowReport,
+    evaluate_scene_flow,
+    format_table,
+    report_from_counts,
+)
 from cog_ros.core.render import result_panel, save_png
 from cog_ros.nodes.replay import replay_bag
 from cog_ros.tools.evaluate import (
@@ -19,10 +25,13 @@ from cog_ros.tools.evaluate import (
     estimates_from_results_bag,
     ground_truth_from_bag,
     ground_truth_from_maps,
+    in_process_counts,
     in_process_frames,
+    in_process_jobs,
     left_images_from_bag,
     node_algorithm_params,
 )
+from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
 
 
 def replay_command(
@@ -71,13 +80,40 @@ def collect_frames(args: argparse.Namespace) -> tuple[list[EvalFrame], float | N
     return [EvalFrame(n, truths[n], estimates[n], images.get(n)) for n in names], seconds
 
 
+def _eval_in_process(args: argparse.Namespace) -> tuple[SceneFlowReport, float | None, list]:
+    """``--method``: the frames on ``args.executor``, only their outlier counts sent back."""
+    if args.data is None:
+        raise InputError(f'--method {args.method} needs --data KITTI_ROOT')
+    frames = [f.strip() for f in args.frames.split(',')] if args.frames else None
+    params = node_algorithm_params(args.method)
+    jobs = in_process_jobs(args.data, frames, params=params, calib=args.calib)
+    failures = Failures(getattr(args, 'strict', False), tqdm.write)
+    counted, seconds = [], []
+    with open_executor(getattr(args, 'executor', None) or ExecutorSpec(workers=1)) as pool:
+        results = pool.imap(in_process_counts, jobs)
+        bar = tqdm(results, total=len(jobs), desc='scene flow', unit='frame', disable=None)
+        for job, result in zip(jobs, bar, strict=True):
+            if failures.ok(job[1], result):
+                counted.append((job[1], result[0]))
+                seconds.append(result[1])
+    if not counted:
+        raise InputError(f'{args.data}: no frame could be evaluated')
+    return report_from_counts(counted), median(seconds), failures.failed
+
+
 def eval_command(args: argparse.Namespace) -> dict:
-    frames, seconds = collect_frames(args)
-    report = evaluate_scene_flow([(f.name, f.ground_truth, f.estimate) for f in frames])
+    failed: list = []
+    if args.method is not None:
+        report, seconds, failed = _eval_in_process(args)
+    else:
+        frames, seconds = collect_frames(args)
+        report = evaluate_scene_flow([(f.name, f.ground_truth, f.estimate) for f in frames])
     print(format_table(report))
     if seconds is not None:
         print(f'seconds per frame: {seconds:.3f}')
     result = report.to_json_dict(seconds if seconds is not None else float('nan'))
+    if args.method is not None:
+        result['failed_frames'] = failed
     if args.json is not None:
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(result, indent=2))

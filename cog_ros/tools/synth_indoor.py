@@ -7,10 +7,8 @@ half-written frame folders are regenerated.
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 import shutil
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from tqdm import tqdm
@@ -23,6 +21,7 @@ from cog_ros.core.synthetic.indoor.generate import (
     synthesize_indoor_frame,
     write_synthetic_indoor_frame,
 )
+from cog_ros.tools.executor import ExecutorSpec, Failed, open_executor
 
 DEFAULT_WORKERS = 2
 
@@ -58,9 +57,11 @@ def synth_indoor_command(
     progress: bool,
     *,
     workers: int | None = None,
+    executor: ExecutorSpec | None = None,
 ) -> None:
     """Write frames 0..scenes-1 of dataset ``seed`` under ``out`` (``out/[split/]<sensor>/
-    synthetic/synth_<seed>_<index>/``), with ``workers`` processes (default 2)."""
+    synthetic/synth_<seed>_<index>/``), on ``executor`` (default: 2 local processes;
+    ``workers`` overrides its count). The output does not depend on the executor."""
     if scenes < 1:
         raise InputError(f'--scenes: expected >= 1, got {scenes}')
     if seed < 0:
@@ -69,19 +70,20 @@ def synth_indoor_command(
         raise InputError(f'--split: expected a plain folder name (not a sensor), got {split!r}')
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    workers = min(workers or DEFAULT_WORKERS, os.cpu_count() or 1, scenes)
-    threads = 0 if workers <= 1 else 1  # one process per core: no ray-casting threads on top
+    spec = executor or ExecutorSpec(workers=DEFAULT_WORKERS)
+    if workers is not None:
+        spec = ExecutorSpec(spec.kind, workers, spec.scheduler)
+    if spec.kind == 'local':
+        spec = ExecutorSpec('local', min(spec.workers, os.cpu_count() or 1, scenes))
+    # One process per core: no ray-casting threads on top (threads do not change the output).
+    threads = 0 if spec.kind == 'local' and spec.workers <= 1 else 1
     jobs = [(out, seed, i, split, threads) for i in range(scenes)]
     bar = tqdm(total=scenes, desc='synth indoor', unit='frame', disable=not progress)
     try:
-        if workers <= 1:
-            for job in jobs:
-                _job(job)
+        with open_executor(spec) as pool:
+            for job, result in zip(jobs, pool.imap(_job, jobs), strict=True):
+                if isinstance(result, Failed):  # nothing is read: a failure here is a bug
+                    raise RuntimeError(f'frame {frame_name(seed, job[2])}: {result.error}')
                 bar.update()
-        else:
-            context = multiprocessing.get_context('spawn')
-            with ProcessPoolExecutor(workers, mp_context=context) as pool:
-                for _ in pool.map(_job, jobs, chunksize=1):
-                    bar.update()
     finally:
         bar.close()

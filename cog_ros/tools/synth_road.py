@@ -22,6 +22,7 @@ from tqdm import tqdm
 from cog_ros.core.datasets.kitti_png import write_kitti_disparity_png, write_kitti_flow_png
 from cog_ros.core.errors import InputError
 from cog_ros.core.synthetic.stereo_scenes import StereoSceneParams, render_stereo_scene
+from cog_ros.tools.executor import ExecutorSpec, Failed, open_executor
 
 # KITTI 2015's colour cameras: 1242 x 375 px, f = 721.5 px, baseline 0.54 m.
 KITTI_ROAD = StereoSceneParams(width_px=1242, height_px=375, focal_px=721.5377, baseline_m=0.54)
@@ -72,6 +73,13 @@ def write_road_frame(root: Path, frame_id: str, scene) -> None:
     (base / 'calib_cam_to_cam' / f'{frame_id}.txt').write_text(_calib_text(scene))
 
 
+def _road_frame(job: tuple[Path, str, int, int, StereoSceneParams]) -> str:
+    partial, frame_id, seed, index, params = job
+    scene = render_stereo_scene(params, rng=np.random.default_rng([seed, index]))
+    write_road_frame(partial, frame_id, scene)
+    return frame_id
+
+
 def write_road_dataset(
     out: Path,
     *,
@@ -79,8 +87,10 @@ def write_road_dataset(
     seed: int,
     params: StereoSceneParams = KITTI_ROAD,
     progress: bool = True,
+    executor: ExecutorSpec | None = None,
 ) -> list[str]:
-    """Write ``n_frames`` scenes to the new folder ``out``; returns the frame ids."""
+    """Write ``n_frames`` scenes to the new folder ``out`` on ``executor`` (default: this
+    process; the output does not depend on it); returns the frame ids."""
     out = Path(out)
     if n_frames < 1:
         raise InputError(f'--frames must be >= 1, got {n_frames}')
@@ -94,9 +104,14 @@ def write_road_dataset(
     for folder in folders:
         (partial / 'training' / folder).mkdir(parents=True)
     ids = [f'{i:06d}' for i in range(n_frames)]
-    for index, frame_id in enumerate(tqdm(ids, desc='road', disable=not progress)):
-        scene = render_stereo_scene(params, rng=np.random.default_rng([seed, index]))
-        write_road_frame(partial, frame_id, scene)
+    jobs = [(partial, frame_id, seed, index, params) for index, frame_id in enumerate(ids)]
+    with open_executor(executor or ExecutorSpec(workers=1)) as pool:
+        for job, result in zip(
+            jobs, tqdm(pool.imap(_road_frame, jobs), total=len(jobs), desc='road',
+                       disable=not progress), strict=True,
+        ):  # fmt: skip
+            if isinstance(result, Failed):  # nothing is read: a failure here is a bug
+                raise RuntimeError(f'road frame {job[1]}: {result.error}')
     (partial / 'synthetic.json').write_text(
         json.dumps({'format': FORMAT, 'seed': seed, 'frames': n_frames}, indent=2) + '\n'
     )

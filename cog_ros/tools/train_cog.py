@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import os
 import re
-from concurrent.futures import ProcessPoolExecutor
 from datetime import UTC, datetime
 from functools import partial
 from pathlib import Path
@@ -38,10 +37,11 @@ from cog_ros.core.cog.scene_cache import (
 from cog_ros.core.cog.scene_features import SceneFeatures, prepare_sunrgbd_scene
 from cog_ros.core.cog.training import TrainingFrame, TrainingParams, train_category
 from cog_ros.core.config import to_flat
-from cog_ros.core.errors import CogError, DatasetError, InputError
+from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.metrics.sunrgbd import normalize_category
 from cog_ros.core.scene3d import Cuboid
 from cog_ros.tools.eval_detection import frame_loaders
+from cog_ros.tools.executor import ExecutorSpec, Failures, FrameExecutor, open_executor
 
 _INDEX = 'index.json'
 
@@ -80,14 +80,14 @@ def prepare_frames(
     *,
     params: CogParams,
     max_frames: int | None,
-    workers: int,
+    pool: FrameExecutor,
     seed: int,
     progress: bool,
-) -> dict[str, dict[str, Any]]:
+    strict: bool = False,
+) -> tuple[dict[str, dict[str, Any]], list[dict[str, str]]]:
     """``{frame name: {'file', 'boxes'}}`` of the (first ``max_frames``) frames under ``data``,
-    their features cached under ``work/scenes`` (module docstring)."""
-    if workers < 1:
-        raise InputError(f'--workers: expected >= 1, got {workers}')
+    their features cached under ``work/scenes`` (module docstring), and the frames that could
+    not be read (``[{'frame', 'error'}]``, each warned about; ``strict``: raise instead)."""
     sources = dict(frame_loaders(data, max_frames))
     names = list(sources)
     folder = Path(work) / 'scenes'
@@ -106,44 +106,31 @@ def prepare_frames(
         if name not in todo and 'points' not in index[name]:
             index[name]['points'] = cached_point_count(folder / index[name]['file'])
 
-    def record(name: str, entry: dict[str, Any]) -> None:
-        index[name] = {'file': _cache_name(name), **entry}
-
     def flush() -> None:
         tmp = index_path.with_name(f'.{_INDEX}.tmp')
         tmp.write_text(json.dumps({'cog_params': to_flat(params), 'frames': index}))
         os.replace(tmp, index_path)
 
     bar = tqdm(total=len(todo), desc='prepare features', unit='frame', disable=not progress)
-    jobs = [
-        (n, partial(_prepare_one, sources[n], folder / _cache_name(n), params, seed)) for n in todo
-    ]
+    jobs = [partial(_prepare_one, sources[n], folder / _cache_name(n), params, seed) for n in todo]
+
+    failures = Failures(strict, tqdm.write)
     try:
-        if workers == 1 or len(jobs) < 2:
-            for k, (name, job) in enumerate(jobs):
-                record(name, _run_named(name, job))
-                bar.update()
-                if k % 20 == 19:
-                    flush()
-        else:
-            with ProcessPoolExecutor(workers) as pool:
-                futures = [(name, pool.submit(_run_named, name, job)) for name, job in jobs]
-                for k, (name, future) in enumerate(futures):
-                    record(name, future.result())
-                    bar.update()
-                    if k % 20 == 19:
-                        flush()
+        for k, (name, entry) in enumerate(zip(todo, pool.imap(_run_job, jobs), strict=True)):
+            if failures.ok(name, entry):
+                index[name] = {'file': _cache_name(name), **entry}
+            bar.update()
+            if k % 20 == 19:
+                flush()
     finally:
         flush()
         bar.close()
-    return {n: index[n] for n in names}
+    unreadable = {f['frame'] for f in failures.failed}
+    return {n: index[n] for n in names if n not in unreadable}, failures.failed
 
 
-def _run_named(name: str, job) -> dict[str, Any]:
-    try:
-        return job()
-    except CogError as exc:
-        raise DatasetError(f'frame {name}: {exc}') from exc
+def _run_job(job) -> dict[str, Any]:
+    return job()
 
 
 def _load_cached(path: Path, params: CogParams, quantile: float) -> tuple[SceneFeatures, float]:
@@ -197,8 +184,13 @@ def train_cog_command(
     params: CogParams = CogParams(),
     hypothesis_params: HypothesisParams = HypothesisParams(),
     progress: bool = True,
+    executor: ExecutorSpec | None = None,
+    strict: bool = False,
 ) -> dict[str, dict[str, Any]]:
-    """Train one model per category (module docstring); returns each category's log."""
+    """Train one model per category (module docstring); returns each category's log.
+    ``executor`` (default: ``workers`` local processes) prepares the features and runs the
+    mining passes; the solver's epochs stay here. ``strict``: stop at an unreadable frame
+    instead of leaving it out (named in the log's ``frames_unreadable``)."""
     if solver not in ('ssvm', 'binary'):
         raise InputError(f"solver: expected 'ssvm' or 'binary', got {solver!r}")
     wanted = sorted({normalize_category(c) for c in categories})
@@ -207,96 +199,102 @@ def train_cog_command(
     out = Path(out)
     work = out / '.work' if work is None else Path(work)
     started = datetime.now(UTC).isoformat(timespec='seconds')
-    index = prepare_frames(
-        data,
-        work,
-        params=params,
-        max_frames=max_frames,
-        workers=workers,
-        seed=seed,
-        progress=progress,
-    )
-    empty = sorted(n for n, e in index.items() if e['points'] == 0)
-    logs = {}
-    for category in wanted:
-        frames = category_frames(
-            index,
-            work / 'scenes',
-            category,
+    spec = executor or ExecutorSpec(workers=workers)
+    with open_executor(spec) as pool:
+        index, unreadable = prepare_frames(
+            data,
+            work,
             params=params,
-            hypothesis_params=hypothesis_params,
-            negatives_per_positive=negatives_per_positive,
+            max_frames=max_frames,
+            pool=pool,
             seed=seed,
+            progress=progress,
+            strict=strict,
         )
-        if empty:
-            tqdm.write(
-                f'{category}: {len(empty)} frame(s) without valid depth points left out '
-                f'({", ".join(empty[:3])}{", ..." if len(empty) > 3 else ""})'
+        empty = sorted(n for n, e in index.items() if e['points'] == 0)
+        logs = {}
+        for category in wanted:
+            frames = category_frames(
+                index,
+                work / 'scenes',
+                category,
+                params=params,
+                hypothesis_params=hypothesis_params,
+                negatives_per_positive=negatives_per_positive,
+                seed=seed,
             )
-        boxes = [b for f in frames for b in f.truths]
-        if not boxes:
-            raise DatasetError(f'{data}: no {category!r} box in the {len(index)} frames read')
-        sizes = SizeTemplates.clustered(category, boxes, count=templates)
-        bar = tqdm(desc=f'{category} pass', unit='frame', total=len(frames), disable=not progress)
-
-        def on_frame(r: int, f: int, _s: float, bar: tqdm = bar, category: str = category) -> None:
-            if f == 0 or bar.n > f:
-                bar.reset()
-            bar.set_description(f'{category} pass {r}', refresh=False)
-            bar.update(f + 1 - bar.n)  # a resumed pass starts at its checkpoint
-
-        def on_pass(entry: dict[str, Any], category: str = category) -> None:
-            tqdm.write(
-                f'{category}: pass {entry["round"]}: duality gap {entry["duality_gap"]:.5f} '
-                f'(primal {entry["primal"]:.5f}), {entry["constraints"]} constraints, '
-                f'{entry["seconds"]:.0f} s'
+            if empty:
+                tqdm.write(
+                    f'{category}: {len(empty)} frame(s) without valid depth points left out '
+                    f'({", ".join(empty[:3])}{", ..." if len(empty) > 3 else ""})'
+                )
+            boxes = [b for f in frames for b in f.truths]
+            if not boxes:
+                raise DatasetError(f'{data}: no {category!r} box in the {len(index)} frames read')
+            sizes = SizeTemplates.clustered(category, boxes, count=templates)
+            bar = tqdm(
+                desc=f'{category} pass', unit='frame', total=len(frames), disable=not progress
             )
 
-        def on_epoch(entry: dict[str, Any], bar: tqdm = bar) -> None:
-            bar.set_postfix(epoch=entry['epoch'], ws_gap=f'{entry["working_set_gap"]:.4f}')
+            def on_frame(r: int, f: int, _s: float, bar: tqdm = bar, category: str = category):
+                if f == 0 or bar.n > f:
+                    bar.reset()
+                bar.set_description(f'{category} pass {r}', refresh=False)
+                bar.update(f + 1 - bar.n)  # a resumed pass starts at its checkpoint
 
-        run_dir = work / (f'{category}_binary' if solver == 'binary' else category)
-        common = dict(
-            params=params,
-            hypothesis_params=hypothesis_params,
-            seed=seed,
-            resume=resume,
-            on_frame=on_frame,
-        )
-        if solver == 'binary':
-            binary = BinaryTrainingParams(lam=training.lam, rounds=training.rounds)
-            outcome = train_binary_category(
-                frames, category, sizes, run_dir, training=binary, **common
+            def on_pass(entry: dict[str, Any], category: str = category) -> None:
+                tqdm.write(
+                    f'{category}: pass {entry["round"]}: duality gap {entry["duality_gap"]:.5f} '
+                    f'(primal {entry["primal"]:.5f}), {entry["constraints"]} constraints, '
+                    f'{entry["seconds"]:.0f} s'
+                )
+
+            def on_epoch(entry: dict[str, Any], bar: tqdm = bar) -> None:
+                bar.set_postfix(epoch=entry['epoch'], ws_gap=f'{entry["working_set_gap"]:.4f}')
+
+            run_dir = work / (f'{category}_binary' if solver == 'binary' else category)
+            common = dict(
+                params=params,
+                hypothesis_params=hypothesis_params,
+                seed=seed,
+                resume=resume,
+                on_frame=on_frame,
             )
-        else:
-            outcome = train_category(
-                frames, category, sizes, run_dir, training=training, on_pass=on_pass,
-                on_epoch=on_epoch, **common,
-            )  # fmt: skip
-        bar.close()
-        log = {
-            **outcome.log,
-            'training_params': to_flat(training),
-            'negatives_per_positive': negatives_per_positive,
-            'data': str(Path(data).resolve()),
-            'frames_read': len(index),
-            'max_frames': max_frames,
-            'seed': seed,
-            'started_utc': started,
-            'finished_utc': datetime.now(UTC).isoformat(timespec='seconds'),
-            'converged': outcome.converged,
-        }
-        (run_dir / 'log.json').write_text(json.dumps(log, indent=2) + '\n')
-        summary = {k: v for k, v in log.items() if k != 'epochs'}
-        model = CogModel(category, outcome.w, sizes, params, hypothesis_params, summary)
-        npz, _ = save_cog_model(out / f'cog_{category}', model)
-        if solver == 'binary':
-            last = outcome.log['rounds'][-1]
-            done = f'{len(outcome.log["rounds"])} rounds, {last["negatives"]} negatives'
-        else:
-            done = (
-                f'gap {outcome.log["duality_gap"]:.5f} after {len(outcome.log["passes"])} passes'
-            )
-        tqdm.write(f'{category}: {done}, {outcome.log["train_seconds"]:.0f} s -> {npz}')
-        logs[category] = log
-    return logs
+            if solver == 'binary':
+                binary = BinaryTrainingParams(lam=training.lam, rounds=training.rounds)
+                outcome = train_binary_category(
+                    frames, category, sizes, run_dir, training=binary, **common
+                )
+            else:
+                outcome = train_category(
+                    frames, category, sizes, run_dir, training=training, on_pass=on_pass,
+                    on_epoch=on_epoch, parallel_map=pool.ordered_map, **common,
+                )  # fmt: skip
+            bar.close()
+            log = {
+                **outcome.log,
+                'training_params': to_flat(training),
+                'negatives_per_positive': negatives_per_positive,
+                'data': str(Path(data).resolve()),
+                'frames_read': len(index),
+                'frames_unreadable': unreadable,
+                'executor': {'kind': spec.kind, 'workers': pool.workers},
+                'max_frames': max_frames,
+                'seed': seed,
+                'started_utc': started,
+                'finished_utc': datetime.now(UTC).isoformat(timespec='seconds'),
+                'converged': outcome.converged,
+            }
+            (run_dir / 'log.json').write_text(json.dumps(log, indent=2) + '\n')
+            summary = {k: v for k, v in log.items() if k != 'epochs'}
+            model = CogModel(category, outcome.w, sizes, params, hypothesis_params, summary)
+            npz, _ = save_cog_model(out / f'cog_{category}', model)
+            if solver == 'binary':
+                last = outcome.log['rounds'][-1]
+                done = f'{len(outcome.log["rounds"])} rounds, {last["negatives"]} negatives'
+            else:
+                passes = len(outcome.log['passes'])
+                done = f'gap {outcome.log["duality_gap"]:.5f} after {passes} passes'
+            tqdm.write(f'{category}: {done}, {outcome.log["train_seconds"]:.0f} s -> {npz}')
+            logs[category] = log
+        return logs

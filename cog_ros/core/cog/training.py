@@ -17,15 +17,16 @@ resumed with more ``rounds`` than it ran (and had not converged): then it contin
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates
-from cog_ros.core.cog.mining import EMPTY_KEY, mine_frame
+from cog_ros.core.cog.mining import EMPTY_KEY, MinedExample, mine_frame
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.cog.working_set import WorkingSetSsvm
@@ -74,6 +75,35 @@ class TrainingOutcome:
     w: np.ndarray
     log: dict[str, Any]
     converged: bool
+
+
+OrderedMap = Callable[[Callable[[Any], Any], Iterable[Any]], Iterator[Any]]
+
+
+def mine_training_frame(
+    frame: TrainingFrame,
+    *,
+    w: np.ndarray,
+    templates: SizeTemplates,
+    params: CogParams,
+    hypothesis_params: HypothesisParams,
+    top_k: int,
+) -> tuple[list[MinedExample], float]:
+    """Loss-augmented inference on one training frame under ``w`` (loads its features), and
+    the seconds it took: the unit of work a mining pass hands to ``parallel_map``."""
+    t0 = time.perf_counter()
+    scene, floor_z = frame.loaded()
+    mined = mine_frame(
+        scene,
+        floor_z,
+        frame.truths,
+        templates,
+        w,
+        params=params,
+        hypothesis_params=hypothesis_params,
+        top_k=top_k,
+    )
+    return mined, time.perf_counter() - t0
 
 
 def _example_starts(frames: Sequence[TrainingFrame]) -> np.ndarray:
@@ -153,11 +183,15 @@ def train_category(
     on_frame: Callable[[int, int, float], None] | None = None,
     on_pass: Callable[[dict[str, Any]], None] | None = None,
     on_epoch: Callable[[dict[str, Any]], None] | None = None,
+    parallel_map: OrderedMap = map,
 ) -> TrainingOutcome:
     """Train ``category`` on ``frames`` with its state in ``directory`` (module docstring).
 
     Callbacks: ``on_frame(round, frame_index, seconds)`` after each frame of a pass,
     ``on_pass(entry)`` / ``on_epoch(entry)`` with the log entry of each pass / epoch.
+    ``parallel_map(fn, items)``: an ordered map that may run the mining of the frames of one
+    checkpoint period elsewhere (another process or machine; ``fn`` and the frames are
+    picklable); results are added in frame order, so the weights do not depend on it.
     """
     if not frames:
         raise InputError('frames: expected at least one training frame, got none')
@@ -191,35 +225,33 @@ def train_category(
         if info['phase'] == 'mine':
             hinges = np.array(info['hinges'])
             pass_start = time.perf_counter()
-            for f in range(info['next_frame'], len(frames)):
-                t0 = time.perf_counter()
-                frame = frames[f]
-                scene, floor_z = frame.loaded()
-                mined = mine_frame(
-                    scene,
-                    floor_z,
-                    frame.truths,
-                    templates,
-                    solver.w,
-                    params=params,
-                    hypothesis_params=hypothesis_params,
-                    top_k=training.top_k,
-                )
-                for j, example in enumerate(mined):
-                    i = int(starts[f]) + j
-                    hinges[i] = example.hinge
-                    psi, losses, keys = example.psi, example.losses, example.keys
-                    if example.positive and r == 0:  # the empty output: ψ = φ_true, Δ = 1
-                        psi = np.concatenate([example.phi_true[None], psi])
-                        losses = np.concatenate([[1.0], losses])
-                        keys = np.concatenate([[EMPTY_KEY], keys])
-                    solver.add(i, psi, losses, keys)
-                if on_frame is not None:
-                    on_frame(r, f, time.perf_counter() - t0)
-                if (f + 1) % training.checkpoint_every_frames == 0 or f + 1 == len(frames):
-                    info['hinges'] = hinges.tolist()
-                    info['next_frame'] = f + 1
-                    checkpoint()
+            mine = partial(
+                mine_training_frame,
+                w=solver.w.copy(),
+                templates=templates,
+                params=params,
+                hypothesis_params=hypothesis_params,
+                top_k=training.top_k,
+            )
+            period = training.checkpoint_every_frames
+            for chunk_start in range(info['next_frame'], len(frames), period):
+                chunk = range(chunk_start, min(chunk_start + period, len(frames)))
+                results = parallel_map(mine, [frames[f] for f in chunk])
+                for f, (mined, seconds) in zip(chunk, results, strict=True):
+                    for j, example in enumerate(mined):
+                        i = int(starts[f]) + j
+                        hinges[i] = example.hinge
+                        psi, losses, keys = example.psi, example.losses, example.keys
+                        if example.positive and r == 0:  # the empty output: ψ = φ_true, Δ = 1
+                            psi = np.concatenate([example.phi_true[None], psi])
+                            losses = np.concatenate([[1.0], losses])
+                            keys = np.concatenate([[EMPTY_KEY], keys])
+                        solver.add(i, psi, losses, keys)
+                    if on_frame is not None:
+                        on_frame(r, f, seconds)
+                info['hinges'] = hinges.tolist()
+                info['next_frame'] = chunk[-1] + 1
+                checkpoint()
             primal, dual = solver.primal(hinges), solver.dual()
             entry = {
                 'round': r,

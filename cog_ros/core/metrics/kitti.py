@@ -312,10 +312,19 @@ def evaluate_scene_flow(
     """
     if len(frames) == 0:
         raise InputError('frames: expected at least one (frame_id, gt, est), got none')
+    return report_from_counts([(f, count_scene_flow_frame(gt, est)) for f, gt, est in frames])
+
+
+def report_from_counts(
+    frames: Sequence[tuple[str, Mapping[str, OutlierCount]]],
+) -> SceneFlowReport:
+    """:func:`evaluate_scene_flow` from each frame's :func:`count_scene_flow_frame` (what a
+    remote worker sends back instead of the maps)."""
+    if len(frames) == 0:
+        raise InputError('frames: expected at least one (frame_id, counts), got none')
     rows: list[dict[str, float | str]] = []
     total: dict[str, OutlierCount] = {}
-    for frame_id, gt, est in frames:
-        counts = count_scene_flow_frame(gt, est)
+    for frame_id, counts in frames:
         rows.append({'frame': str(frame_id), **summarize_counts(counts)})
         for key, count in counts.items():
             total[key] = total[key] + count if key in total else count
