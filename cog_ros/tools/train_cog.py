@@ -189,8 +189,8 @@ def train_cog_command(
 ) -> dict[str, dict[str, Any]]:
     """Train one model per category (module docstring); returns each category's log.
     ``executor`` (default: ``workers`` local processes) prepares the features and runs the
-    mining passes; the solver's epochs stay here. ``strict``: stop at an unreadable frame
-    instead of leaving it out (named in the log's ``frames_unreadable``)."""
+    mining passes (both solvers); the solver's epochs stay here. ``strict``: stop at an
+    unreadable frame instead of leaving it out (named in the log's ``frames_unreadable``)."""
     if solver not in ('ssvm', 'binary'):
         raise InputError(f"solver: expected 'ssvm' or 'binary', got {solver!r}")
     wanted = sorted({normalize_category(c) for c in categories})
@@ -263,8 +263,9 @@ def train_cog_command(
             if solver == 'binary':
                 binary = BinaryTrainingParams(lam=training.lam, rounds=training.rounds)
                 outcome = train_binary_category(
-                    frames, category, sizes, run_dir, training=binary, **common
-                )
+                    frames, category, sizes, run_dir, training=binary,
+                    parallel_map=pool.ordered_map, **common,
+                )  # fmt: skip
             else:
                 outcome = train_category(
                     frames, category, sizes, run_dir, training=training, on_pass=on_pass,

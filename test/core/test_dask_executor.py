@@ -190,6 +190,13 @@ def test_dask_training_and_detection_eval_match_local(cluster, tmp_path: Path) -
     assert local['bed']['frames_unreadable'] == remote['bed']['frames_unreadable']
     (broken,) = remote['bed']['frames_unreadable']
     assert broken['frame'].endswith('broken') and remote['bed']['frames_read'] == 3
+    binary = dict(common, solver='binary', training=TrainingParams(rounds=2))
+    train_cog_command(data, ['bed'], tmp_path / 'b1', work=tmp_path / 'w1', workers=1, **binary)
+    train_cog_command(
+        data, ['bed'], tmp_path / 'b2', work=tmp_path / 'w2', executor=_dask(cluster), **binary
+    )
+    b1 = np.load(tmp_path / 'b1' / 'cog_bed.npz')['w']
+    assert np.array_equal(b1, np.load(tmp_path / 'b2' / 'cog_bed.npz')['w']) and np.any(b1)
     with pytest.raises(DatasetError, match=r'broken.*--strict'):
         train_cog_command(
             data, ['bed'], tmp_path / 'm3', work=tmp_path / 'w3', strict=True, **common

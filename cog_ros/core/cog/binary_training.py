@@ -25,6 +25,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +36,7 @@ from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, window_
 from cog_ros.core.cog.mining import window_key, window_truth_ious
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
-from cog_ros.core.cog.training import TrainingFrame, TrainingOutcome
+from cog_ros.core.cog.training import OrderedMap, TrainingFrame, TrainingOutcome
 from cog_ros.core.cog.working_set import atomic_save_npz
 from cog_ros.core.config import param, to_flat
 from cog_ros.core.errors import InputError
@@ -142,6 +143,35 @@ def solve_binary_svm(
     return w, alpha
 
 
+def _mine_binary_frame(
+    job: tuple[int, TrainingFrame],
+    *,
+    w: np.ndarray,
+    templates: SizeTemplates,
+    positives: bool,
+    training: BinaryTrainingParams,
+    seed: int,
+    round_index: int,
+    params: CogParams,
+    hypothesis_params: HypothesisParams,
+) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, float]:
+    """One frame of a binary mining round: its positives' features (first round, else None),
+    its hard negatives (float16) and their keys, and the seconds it took."""
+    t = time.perf_counter()
+    f, frame = job
+    scene, floor_z = frame.loaded()
+    phi = None
+    if positives and frame.truths:
+        phi = cuboid_features(scene, frame.truths, params=params)
+    feats, keys = mine_negatives(
+        scene, floor_z, frame.truths, templates, w,
+        count=training.negatives_per_frame, max_iou=training.max_negative_iou,
+        rng=np.random.default_rng([seed, round_index, f]), params=params,
+        hypothesis_params=hypothesis_params,
+    )  # fmt: skip
+    return phi, feats.astype(np.float16), keys, time.perf_counter() - t
+
+
 def train_binary_category(
     frames: Sequence[TrainingFrame],
     category: str,
@@ -154,8 +184,10 @@ def train_binary_category(
     seed: int = 0,
     resume: bool = False,
     on_frame: Callable[[int, int, float], None] | None = None,
+    parallel_map: OrderedMap = map,
 ) -> TrainingOutcome:
-    """Train the baseline for ``category`` on ``frames`` (module docstring)."""
+    """Train the baseline for ``category`` on ``frames`` (module docstring); ``parallel_map``
+    as for :func:`~cog_ros.core.cog.training.train_category` (the mining of each round)."""
     if not any(f.truths for f in frames):
         raise InputError(f'frames: expected at least one frame with a {category!r} box')
     directory = Path(directory)
@@ -189,21 +221,24 @@ def train_binary_category(
     for r in range(len(info['rounds']), training.rounds):
         t0 = time.perf_counter()
         found, found_keys, pos = [], [], []
-        for f, frame in enumerate(frames):
-            t = time.perf_counter()
-            scene, floor_z = frame.loaded()
-            if positives is None and frame.truths:
-                pos.append(cuboid_features(scene, frame.truths, params=params))
-            feats, k = mine_negatives(
-                scene, floor_z, frame.truths, templates, w,
-                count=training.negatives_per_frame, max_iou=training.max_negative_iou,
-                rng=np.random.default_rng([seed, r, f]), params=params,
-                hypothesis_params=hypothesis_params,
-            )  # fmt: skip
-            found.append(feats.astype(np.float16))
+        mine = partial(
+            _mine_binary_frame,
+            w=w,
+            templates=templates,
+            positives=positives is None,
+            training=training,
+            seed=seed,
+            round_index=r,
+            params=params,
+            hypothesis_params=hypothesis_params,
+        )
+        for f, (phi, feats, k, seconds) in enumerate(parallel_map(mine, enumerate(frames))):
+            if phi is not None:
+                pos.append(phi)
+            found.append(feats)
             found_keys.append(np.column_stack([np.full(len(k), f), k]))
             if on_frame is not None:
-                on_frame(r, f, time.perf_counter() - t)
+                on_frame(r, f, seconds)
         if positives is None:
             positives = np.concatenate(pos).astype(np.float32)
         mined, new_keys = np.concatenate(found), np.concatenate(found_keys)
