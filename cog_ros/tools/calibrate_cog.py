@@ -26,6 +26,7 @@ from cog_ros.tools.eval_detection import (
     packaged_model_dir,
     run_detection,
 )
+from cog_ros.tools.executor import ExecutorSpec, open_executor
 
 
 def calibrate_cog_command(
@@ -36,16 +37,19 @@ def calibrate_cog_command(
     max_frames: int | None = None,
     progress: bool = False,
     iou_threshold: float = 0.25,
+    executor: ExecutorSpec | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Calibrate the models (a file or folder; None = packaged) on the frames under ``data``;
-    write them to ``out`` (None: in place). Returns the fit per category."""
+    """Calibrate the models (a file or folder; None = packaged) on the frames under ``data``
+    (on ``executor``, default this process; an unreadable frame stops it); write them to
+    ``out`` (None: in place). Returns the fit per category."""
     source = packaged_model_dir() if model is None else Path(model)
     models = load_models(source)
     detection = replace(node_detection_params(), min_confidence=0.0)
     loaders = frame_loaders(data, max_frames)
-    detections, truth, _ = run_detection(
-        loaders, models, detection=detection, progress=progress, confidence=False
-    )
+    with open_executor(executor or ExecutorSpec(workers=1)) as pool:
+        detections, truth, _ = run_detection(
+            loaders, models, detection=detection, progress=progress, confidence=False, pool=pool
+        )
     _, _, results = ap_summary(detections, truth, [m.category for m in models], iou_threshold)
     fits = {}
     for m in models:

@@ -141,6 +141,7 @@ def _parser() -> argparse.ArgumentParser:
     calibrate.add_argument('--model', type=Path, help='model file or folder (packaged models/)')
     calibrate.add_argument('-o', '--out', type=Path, help='write here (default: in place)')
     calibrate.add_argument('--max-frames', type=int)
+    _add_executor(calibrate, workers_default=1, strict=False)
 
     demo = sub.add_parser('demo', help='the end-to-end demo run by `make demo`')
     demo.add_argument('--out', type=Path, default=Path('out/demo'))
@@ -326,7 +327,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             from cog_ros.tools.calibrate_cog import calibrate_cog_command
 
             fits = calibrate_cog_command(
-                args.data, args.model, out=args.out, max_frames=args.max_frames, progress=True
+                args.data,
+                args.model,
+                out=args.out,
+                max_frames=args.max_frames,
+                progress=True,
+                executor=_executor(args),
             )
             for category, fit in fits.items():
                 print(

@@ -207,6 +207,9 @@ def local_cluster(workers: int) -> Any:
         processes=True,
         host='127.0.0.1',
         dashboard_address=None,
+        # The scheduler's HTTP endpoint (health, metrics; no dashboard) on a free port, so
+        # that two clusters on one machine do not compete for 8787.
+        scheduler_kwargs={'dashboard_address': '127.0.0.1:0'},
         silence_logs=40,
     )
 

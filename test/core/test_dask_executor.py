@@ -22,6 +22,7 @@ from cog_ros.core.synthetic.indoor.generate import (
     synthesize_indoor_frame,
     write_synthetic_indoor_frame,
 )
+from cog_ros.tools.calibrate_cog import calibrate_cog_command
 from cog_ros.tools.cli import main
 from cog_ros.tools.eval_detection import eval_cog_command
 from cog_ros.tools.executor import (
@@ -209,6 +210,8 @@ def test_dask_training_and_detection_eval_match_local(cluster, tmp_path: Path) -
         doc.pop('seconds_per_frame')
         return doc
 
+    with pytest.raises(DatasetError, match=r'synth_7_broken: DatasetError: .*undecodable'):
+        calibrate_cog_command(data, tmp_path / 'm1', out=tmp_path / 'c', executor=_dask(cluster))
     expected = report(ExecutorSpec('local', 1))
     assert expected['frames'] == 3 and len(expected['failed_frames']) == 1
     assert report(_dask(cluster)) == expected
