@@ -36,7 +36,9 @@ def _parser() -> argparse.ArgumentParser:
     replay.add_argument('--params', type=Path, help='extra ROS parameter YAML for the nodes')
     replay.add_argument('--timeout', type=float, default=120.0, help='seconds per message')
 
-    evaluate = sub.add_parser('eval', help='metrics: KITTI scene flow, SUN RGB-D 3D detection')
+    evaluate = sub.add_parser(
+        'eval', help='metrics: KITTI scene flow, SUN RGB-D 3D detection and room layout'
+    )
     tasks = evaluate.add_subparsers(dest='task', required=True)
     sceneflow = tasks.add_parser('sceneflow', help='KITTI 2015 scene-flow metrics')
     _add_eval_inputs(sceneflow)
@@ -59,6 +61,12 @@ def _parser() -> argparse.ArgumentParser:
         '--refine-iterations', type=int, help="override the node's detection.refine_iterations"
     )
     _add_executor(detection, workers_default=1, strict=True)
+    layout = tasks.add_parser('layout', help="room-layout IoUs of layout_node's pipeline")
+    layout.add_argument('--data', type=Path, required=True, help='SUN RGB-D frames (any form)')
+    layout.add_argument('--method', choices=['heuristic'], default='heuristic')
+    layout.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
+    layout.add_argument('--json', type=Path, help='write the report here')
+    _add_executor(layout, workers_default=1, strict=True)
 
     render = sub.add_parser('render', help='PNG pictures of results next to ground truth')
     pictures = render.add_subparsers(dest='task', required=True)
@@ -311,6 +319,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         elif args.command == 'eval' and args.task == 'detection':
             _eval_detection(args)
+        elif args.command == 'eval' and args.task == 'layout':
+            from cog_ros.tools.eval_layout import eval_layout_command, format_layout_table
+
+            report = eval_layout_command(
+                args.data,
+                method=args.method,
+                max_frames=args.max_frames,
+                json_out=args.json,
+                progress=True,
+                executor=_executor(args),
+                strict=args.strict,
+            )
+            print(format_layout_table(report))
         elif args.command == 'render' and args.task == 'detection':
             _render_detection(args)
         elif args.command in ('eval', 'render'):

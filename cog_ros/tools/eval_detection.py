@@ -21,7 +21,6 @@ with IoU >= the threshold; ``best_iou`` is each GT box's highest IoU with those 
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from collections.abc import Callable
@@ -49,6 +48,7 @@ from cog_ros.core.metrics.sunrgbd import (
 from cog_ros.core.scene3d import Cuboid
 from cog_ros.nodes.package_files import find_config_file, find_package_dir
 from cog_ros.tools.executor import ExecutorSpec, Failures, FrameExecutor, open_executor
+from cog_ros.tools.reports import write_json_report
 
 
 def packaged_model_dir() -> Path:
@@ -268,9 +268,7 @@ def eval_cog_command(
         'per_frame': per_frame,
     }
     if json_out is not None:
-        json_out = Path(json_out)
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps(report, indent=2, allow_nan=False) + '\n')
+        write_json_report(json_out, report)
     return report
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from statistics import median
 
@@ -32,6 +31,7 @@ from cog_ros.tools.evaluate import (
     node_algorithm_params,
 )
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
+from cog_ros.tools.reports import write_json_report
 
 
 def replay_command(
@@ -115,8 +115,7 @@ def eval_command(args: argparse.Namespace) -> dict:
     if args.method is not None:
         result['failed_frames'] = failed
     if args.json is not None:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        args.json.write_text(json.dumps(result, indent=2))
+        write_json_report(args.json, result, allow_nan=True)
         print(f'metrics: {args.json}')
     return result
 

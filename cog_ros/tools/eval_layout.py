@@ -1,0 +1,132 @@
+"""``cog-ros eval layout``: room-layout metrics of ``layout_node``'s pipeline on SUN RGB-D frames.
+
+Every frame with a room annotation (``annotation3Dlayout``: the real raw frames and the synthetic
+ones) goes through exactly what ``layout_node`` computes from the converted bag: depth in metres
+(0 = no depth), the 0-based camera, the upright rotation the converter writes as the Imu
+orientation, and the node's packaged ``room.*`` parameters (``config/layout_node.yaml``). Each
+frame gets the free-space IoU, the 3D room IoU and the 2D floor-plan IoU
+(:mod:`cog_ros.core.metrics.layout`); a frame where the node publishes no room scores 0 on all
+three (its reason is reported). The report (percent)::
+
+    {"free_space_iou": mean, "room_iou_3d": mean, "floor_iou_2d": mean, "method": ...,
+     "frames": [{"frame", "free_space_iou", "room_iou_3d", "floor_iou_2d", "seconds",
+                 "no_layout"?}], "seconds_per_frame": ..., "skipped_unannotated": [...],
+     "failed_frames": [...]}
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from cog_ros.core.cog.scene_features import sunrgbd_rgbd
+from cog_ros.core.config import load_ros_yaml, to_flat
+from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
+from cog_ros.core.errors import InputError
+from cog_ros.core.layout.node_params import LayoutNodeParams
+from cog_ros.core.layout.room_box import RoomBoxParams, estimate_room_box_from_depth
+from cog_ros.core.metrics.layout import FreeSpaceParams, LayoutScores, layout_scores
+from cog_ros.nodes.package_files import find_config_file
+from cog_ros.tools.eval_detection import frame_loaders
+from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
+from cog_ros.tools.reports import write_json_report
+
+METHODS = ('heuristic',)
+METRICS = ('free_space_iou', 'room_iou_3d', 'floor_iou_2d')
+
+
+def node_room_params() -> RoomBoxParams:
+    """The ``room.*`` parameters ``layout_node`` starts with (its packaged config)."""
+    path = find_config_file('layout_node.yaml')
+    if path is None:
+        return RoomBoxParams()
+    return load_ros_yaml(path, 'layout_node', LayoutNodeParams).room
+
+
+def _layout_frame(
+    job: tuple[Callable[[], SunRgbdFrame], RoomBoxParams, FreeSpaceParams],
+) -> dict[str, Any] | None:
+    load, room, free_space = job
+    frame = load()
+    if frame.layout is None:
+        return None
+    _, depth_m, camera, r_upright_optical = sunrgbd_rgbd(frame)
+    started = time.perf_counter()
+    result = estimate_room_box_from_depth(depth_m, camera, r_upright_optical, params=room)
+    seconds = time.perf_counter() - started
+    row: dict[str, Any]
+    if result.layout is None:
+        row = {**dict.fromkeys(METRICS, 0.0), 'no_layout': result.reason}
+    else:
+        scores: LayoutScores = layout_scores(
+            result.layout, frame.layout, depth_m, camera, r_upright_optical, params=free_space
+        )
+        row = {m: round(getattr(scores, m), 4) for m in METRICS}
+    return {**row, 'seconds': round(seconds, 4)}
+
+
+def eval_layout_command(
+    data: Path,
+    *,
+    method: str = 'heuristic',
+    max_frames: int | None = None,
+    json_out: Path | None = None,
+    progress: bool = False,
+    free_space: FreeSpaceParams = FreeSpaceParams(),
+    executor: ExecutorSpec | None = None,
+    strict: bool = False,
+) -> dict[str, Any]:
+    """The report of the module docstring for the frames under ``data`` (sorted by name, the
+    first ``max_frames``), computed on ``executor`` (default: this process)."""
+    if method not in METHODS:
+        raise InputError(f'--method: expected one of {", ".join(METHODS)}, got {method!r}')
+    room = node_room_params()
+    loaders = frame_loaders(data, max_frames)
+    jobs = [(load, room, free_space) for _, load in loaders]
+    failures = Failures(strict, tqdm.write)
+    frames: list[dict[str, Any]] = []
+    unannotated: list[str] = []
+    with open_executor(executor or ExecutorSpec(workers=1)) as pool:
+        results = pool.imap(_layout_frame, jobs)
+        bar = tqdm(results, total=len(jobs), desc='layout', unit='frame', disable=not progress)
+        for (name, _), row in zip(loaders, bar, strict=True):
+            if not failures.ok(name, row):
+                continue
+            if row is None:
+                unannotated.append(name)
+            else:
+                frames.append({'frame': name, **row})
+    if not frames:
+        raise InputError(f'{data}: no frame with a room layout annotation (annotation3Dlayout)')
+    report: dict[str, Any] = {
+        **{m: float(np.mean([f[m] for f in frames])) for m in METRICS},
+        'method': method,
+        'frames': frames,
+        'seconds_per_frame': float(np.mean([f['seconds'] for f in frames])),
+        'skipped_unannotated': unannotated,
+        'failed_frames': failures.failed,
+        'data': str(Path(data).resolve()),
+        'room_params': to_flat(room),
+        'free_space_params': to_flat(free_space),
+    }
+    if json_out is not None:
+        write_json_report(json_out, report)
+    return report
+
+
+def format_layout_table(report: dict[str, Any]) -> str:
+    """One line per frame and the mean (percent)."""
+    width = max(5, *(len(f['frame']) for f in report['frames']))
+    lines = [f'{"frame":{width}s}  free-space  room-3D  floor-2D']
+    for row in [*report['frames'], {'frame': 'mean', **report}]:
+        lines.append(
+            f'{row["frame"]:{width}s}  {row["free_space_iou"]:10.1f}  {row["room_iou_3d"]:7.1f}'
+            f'  {row["floor_iou_2d"]:8.1f}' + (f'  (no room: {row["no_layout"]})'
+                                               if row.get('no_layout') else '')
+        )  # fmt: skip
+    return '\n'.join(lines)
