@@ -1,0 +1,112 @@
+"""Manhattan-voxel features (thesis Sec. 3.2.1) on hand-made rooms."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cog_ros.core.camera import PinholeCamera
+from cog_ros.core.datasets.sunrgbd import r_world_camera_from_r_tilt
+from cog_ros.core.layout.hypotheses import LayoutHypotheses
+from cog_ros.core.layout.manhattan_voxels import (
+    CHANNELS,
+    FEATURE_DIM,
+    LAYERS,
+    REGIONS,
+    LayoutPoints,
+    ManhattanVoxelParams,
+    layout_points,
+    manhattan_voxel_features,
+    normal_bins,
+)
+
+
+def _hyps(*boxes: tuple[float, float, float, float]) -> LayoutHypotheses:
+    """Boxes (u0, u1, v0, v1) of orientation 90 deg (forward +y, side +x)."""
+    b = np.array(boxes, np.float64)
+    k = len(b)
+    return LayoutHypotheses(
+        np.full(k, math.pi / 2), np.zeros(k, np.int64), b[:, 0], b[:, 1], b[:, 2], b[:, 3],
+        np.ones(k), 0.0, 3.0, 0.1,
+    )  # fmt: skip
+
+
+def _walls(rng: np.random.Generator) -> LayoutPoints:
+    """Points on the four walls of the room x in [-2, 2], y in [-1, 3], z in [0, 3], with the
+    walls' inward normals."""
+    n = 500
+    z = rng.uniform(0, 3, n)
+    t = rng.uniform(0, 1, n)
+    walls = [
+        (np.column_stack([np.full(n, -2.0), -1 + 4 * t, z]), (1, 0, 0)),  # left
+        (np.column_stack([np.full(n, 2.0), -1 + 4 * t, z]), (-1, 0, 0)),  # right
+        (np.column_stack([-2 + 4 * t, np.full(n, 3.0), z]), (0, -1, 0)),  # front
+        (np.column_stack([-2 + 4 * t, np.full(n, -1.0), z]), (0, 1, 0)),  # back
+    ]
+    points = np.concatenate([p for p, _ in walls])
+    normals = np.concatenate([np.tile(np.array(nv, float), (n, 1)) for _, nv in walls])
+    return LayoutPoints(points, normals)
+
+
+def _by_region(phi: np.ndarray) -> np.ndarray:
+    """(K, 12) point share per region (summed over the layers)."""
+    return phi.reshape(len(phi), LAYERS, REGIONS, CHANNELS)[:, :, :, 0].sum(axis=1)
+
+
+def test_points_on_the_walls_of_the_true_room_fall_in_the_wall_regions() -> None:
+    points = _walls(np.random.default_rng(1))
+    phi = manhattan_voxel_features(
+        points, _hyps((-2, 2, -1, 3), (-3, 3, -2, 4), (-1, 1, 0, 2), (-2, 2, -1, 3))
+    )
+    assert phi.shape == (4, FEATURE_DIM) == (4, 1872) and phi.dtype == np.float32
+    shares = _by_region(phi)
+    assert shares.sum(axis=1) == pytest.approx(np.ones(4), abs=1e-5)
+    # regions: 0-3 interior, 4-7 near the wall, 8-11 exterior; sides left, right, front, back
+    assert shares[0, 4:8] == pytest.approx([0.25] * 4, abs=1e-5)
+    assert shares[1, :4].sum() == pytest.approx(1.0)  # a room 1 m larger: all inside
+    assert shares[2, 8:].sum() == pytest.approx(1.0)  # a room 1 m smaller: all outside
+    assert np.array_equal(phi[0], phi[3])
+    # Each wall's points have the normal of that wall, in the horizontal ring.
+    normals = phi[0].reshape(LAYERS, REGIONS, CHANNELS)[:, :, 1:].sum(axis=0)
+    assert normals.sum() == pytest.approx(1.0, abs=1e-5)
+    assert np.count_nonzero(normals > 1e-6) == 4  # one bin per wall
+    # Layers: the wall points are spread evenly over the 6 heights.
+    layers = phi[0].reshape(LAYERS, REGIONS, CHANNELS)[:, :, 0].sum(axis=1)
+    assert layers == pytest.approx(np.full(6, 1 / 6), abs=0.04)
+
+
+def test_cubical_variant_ignores_the_walls() -> None:
+    points = _walls(np.random.default_rng(2))
+    params = ManhattanVoxelParams(cubical=True)
+    phi = manhattan_voxel_features(points, _hyps((-2, 2, -1, 3), (-3, 3, -2, 4)), params=params)
+    shares = _by_region(phi)
+    assert shares.sum(axis=1) == pytest.approx([1.0, 1.0], abs=1e-5)
+    # 4 x 3 cells over the floor: the wall points occupy only the border cells.
+    inner = [5, 6]  # row 1, columns 1-2
+    assert shares[0, inner].sum() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_normal_bins_follow_the_cog_definition() -> None:
+    forward, side = np.array([0.0, 1.0]), np.array([1.0, 0.0])
+    normals = np.array(
+        [[0, 0, 1], [0, 1, 0], [1, 0, 0], [0, -1, 0], [0, 0, -1], [0, 0.7071, 0.7071]]
+    )
+    # up; horizontal ring sectors 0 (forward), 2 (side), 4 (backward); lower ring; upper ring
+    assert normal_bins(normals, forward, side).tolist() == [0, 9, 11, 13, 17, 1]
+
+
+def test_layout_points_of_a_flat_wall() -> None:
+    camera = PinholeCamera.from_intrinsics(
+        np.array([[100.0, 0, 40], [0, 100.0, 30], [0, 0, 1]]), 80, 60
+    )
+    depth = np.full((60, 80), 2.0)
+    depth[:5] = np.nan
+    level = r_world_camera_from_r_tilt(np.eye(3))
+    points = layout_points(depth, camera, level, params=ManhattanVoxelParams(max_points=1000))
+    assert points.points_m.shape == (1000, 3)
+    assert points.points_m[:, 1] == pytest.approx(np.full(1000, 2.0))  # 2 m ahead
+    inner = np.any(points.normals != 0, axis=1)
+    assert inner.mean() > 0.8  # the plane fit needs neighbours: border pixels may lack one
+    assert np.abs(points.normals[inner] @ [0, -1, 0]) == pytest.approx(1.0, abs=1e-6)
