@@ -7,7 +7,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from cog_ros.core.errors import CogError
+from cog_ros.core.errors import CogError, InputError
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -63,7 +63,8 @@ def _parser() -> argparse.ArgumentParser:
     _add_executor(detection, workers_default=1, strict=True)
     layout = tasks.add_parser('layout', help="room-layout IoUs of layout_node's pipeline")
     layout.add_argument('--data', type=Path, required=True, help='SUN RGB-D frames (any form)')
-    layout.add_argument('--method', choices=['heuristic'], default='heuristic')
+    layout.add_argument('--method', choices=['heuristic', 'manhattan'], default='heuristic')
+    layout.add_argument('--model', type=Path, help='--method manhattan: the model (.npz)')
     layout.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
     layout.add_argument('--json', type=Path, help='write the report here')
     _add_executor(layout, workers_default=1, strict=True)
@@ -121,17 +122,20 @@ def _parser() -> argparse.ArgumentParser:
     sheet.add_argument('--count', type=int, default=16)
     sheet.add_argument('--seed', type=int, default=0)
 
-    train = sub.add_parser('train', help='train detectors (resumable)')
-    train.add_argument('model_kind', choices=['cog'])
+    train = sub.add_parser('train', help='train detectors (resumable) and room layouts')
+    train.add_argument('model_kind', choices=['cog', 'layout'])
     train.add_argument('--data', type=Path, required=True, help='SUN RGB-D-layout frames')
-    train.add_argument('--categories', required=True, help='comma-separated, e.g. bed,chair')
-    train.add_argument('-o', '--out', type=Path, required=True, help='folder for cog_<cat>.npz')
+    train.add_argument('--categories', help='cog: comma-separated, e.g. bed,chair')
+    train.add_argument(
+        '-o', '--out', type=Path, required=True, help='cog: folder for cog_<cat>.npz; layout: OUT'
+    )
+    train.add_argument('--cubical', action='store_true', help='layout: cubical-voxel ablation')
     train.add_argument('--work', type=Path, help='feature cache + checkpoints (OUT/.work)')
     train.add_argument('--resume', action='store_true', help='continue from --work')
     train.add_argument('--max-frames', type=int)
     train.add_argument('--rounds', type=int, help='mining passes (default 4)')
     train.add_argument('--epochs-per-round', type=int, help='BCFW epochs per round (default 8)')
-    train.add_argument('--lam', type=float, help='regulariser 1/C (default 0.01)')
+    train.add_argument('--lam', type=float, help='regulariser 1/C (cog 0.01, layout 0.001)')
     train.add_argument('--negatives-per-positive', type=float, default=1.0)
     train.add_argument('--templates', type=int, default=4, help='window sizes per category')
     train.add_argument(
@@ -297,6 +301,27 @@ def _render_detection(args: argparse.Namespace) -> None:
     print(f'pictures: {args.out}')
 
 
+def _train_layout(args: argparse.Namespace) -> None:
+    from dataclasses import replace
+
+    from cog_ros.core.layout.learned import LayoutTrainingParams
+    from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
+    from cog_ros.tools.train_layout import train_layout_command
+
+    given = {'rounds': args.rounds, 'epochs_per_round': args.epochs_per_round, 'lam': args.lam}
+    training = replace(LayoutTrainingParams(), **{k: v for k, v in given.items() if v is not None})
+    train_layout_command(
+        args.data,
+        args.out.with_suffix('') if args.out.suffix == '.npz' else args.out,
+        work=args.work,
+        max_frames=args.max_frames,
+        training=training,
+        voxel_params=ManhattanVoxelParams(cubical=args.cubical),
+        executor=_executor(args),
+        strict=args.strict,
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -325,6 +350,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             report = eval_layout_command(
                 args.data,
                 method=args.method,
+                model=args.model,
                 max_frames=args.max_frames,
                 json_out=args.json,
                 progress=True,
@@ -360,8 +386,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                     f'{category:14s} slope {fit["slope"]:.3f} offset {fit["offset"]:.3f} '
                     f'({fit["true_positives"]} TP / {fit["false_positives"]} FP)'
                 )
+        elif args.command == 'train' and args.model_kind == 'layout':
+            _train_layout(args)
         elif args.command == 'train':
             from dataclasses import replace
+
+            if not args.categories:
+                raise InputError('train cog: --categories is required (e.g. bed,chair)')
 
             from cog_ros.core.cog.training import TrainingParams
             from cog_ros.tools.train_cog import train_cog_command

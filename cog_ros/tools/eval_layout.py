@@ -28,6 +28,8 @@ from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.config import load_ros_yaml, to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.errors import InputError
+from cog_ros.core.layout.learned import LayoutModel, predict_layout
+from cog_ros.core.layout.model_io import load_layout_model
 from cog_ros.core.layout.node_params import LayoutNodeParams
 from cog_ros.core.layout.room_box import RoomBoxParams, estimate_room_box_from_depth
 from cog_ros.core.metrics.layout import FreeSpaceParams, LayoutScores, layout_scores
@@ -36,7 +38,7 @@ from cog_ros.tools.eval_detection import frame_loaders
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
 from cog_ros.tools.reports import write_json_report
 
-METHODS = ('heuristic',)
+METHODS = ('heuristic', 'manhattan')
 METRICS = ('free_space_iou', 'room_iou_3d', 'floor_iou_2d')
 
 
@@ -49,15 +51,18 @@ def node_room_params() -> RoomBoxParams:
 
 
 def _layout_frame(
-    job: tuple[Callable[[], SunRgbdFrame], RoomBoxParams, FreeSpaceParams],
+    job: tuple[Callable[[], SunRgbdFrame], RoomBoxParams | LayoutModel, FreeSpaceParams],
 ) -> dict[str, Any] | None:
-    load, room, free_space = job
+    load, method, free_space = job
     frame = load()
     if frame.layout is None:
         return None
     _, depth_m, camera, r_upright_optical = sunrgbd_rgbd(frame)
     started = time.perf_counter()
-    result = estimate_room_box_from_depth(depth_m, camera, r_upright_optical, params=room)
+    if isinstance(method, LayoutModel):
+        result = predict_layout(depth_m, camera, r_upright_optical, method)
+    else:
+        result = estimate_room_box_from_depth(depth_m, camera, r_upright_optical, params=method)
     seconds = time.perf_counter() - started
     row: dict[str, Any]
     if result.layout is None:
@@ -74,6 +79,7 @@ def eval_layout_command(
     data: Path,
     *,
     method: str = 'heuristic',
+    model: Path | None = None,
     max_frames: int | None = None,
     json_out: Path | None = None,
     progress: bool = False,
@@ -86,8 +92,14 @@ def eval_layout_command(
     if method not in METHODS:
         raise InputError(f'--method: expected one of {", ".join(METHODS)}, got {method!r}')
     room = node_room_params()
+    if method == 'manhattan':
+        if model is None:
+            raise InputError('--method manhattan needs --model (made by `cog-ros train layout`)')
+        estimator: RoomBoxParams | LayoutModel = load_layout_model(model)
+    else:
+        estimator = room
     loaders = frame_loaders(data, max_frames)
-    jobs = [(load, room, free_space) for _, load in loaders]
+    jobs = [(load, estimator, free_space) for _, load in loaders]
     failures = Failures(strict, tqdm.write)
     frames: list[dict[str, Any]] = []
     unannotated: list[str] = []
@@ -111,7 +123,8 @@ def eval_layout_command(
         'skipped_unannotated': unannotated,
         'failed_frames': failures.failed,
         'data': str(Path(data).resolve()),
-        'room_params': to_flat(room),
+        'room_params': to_flat(room) if method == 'heuristic' else None,
+        'model': str(Path(model).resolve()) if model is not None else None,
         'free_space_params': to_flat(free_space),
     }
     if json_out is not None:

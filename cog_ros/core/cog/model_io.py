@@ -65,6 +65,20 @@ def save_cog_model(path: Path, model: CogModel) -> tuple[Path, Path]:
     return npz_path, json_path
 
 
+def read_model_json(npz_path: Path, json_path: Path) -> dict[str, Any]:
+    """The JSON object of a model whose two files must both exist (DatasetError if not)."""
+    for p in (npz_path, json_path):
+        if not p.is_file():
+            raise DatasetError(f'{p}: model file not found')
+    try:
+        doc = json.loads(json_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise DatasetError(f'{json_path}: not a JSON model description ({exc})') from exc
+    if not isinstance(doc, dict):
+        raise DatasetError(f'{json_path}: expected a JSON object, got {type(doc).__name__}')
+    return doc
+
+
 def _field(doc: dict[str, Any], key: str, kind: type, where: Path) -> Any:
     if key not in doc or not isinstance(doc[key], kind):
         raise DatasetError(f'{where}: expected a {kind.__name__} {key!r}, got {doc.get(key)!r}')
@@ -79,15 +93,7 @@ def load_cog_model(path: Path) -> CogModel:
             the arrays do not match the metadata (feature dimension, template count).
     """
     npz_path, json_path = model_paths(path)
-    for p in (npz_path, json_path):
-        if not p.is_file():
-            raise DatasetError(f'{p}: model file not found')
-    try:
-        doc = json.loads(json_path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise DatasetError(f'{json_path}: not a JSON model description ({exc})') from exc
-    if not isinstance(doc, dict):
-        raise DatasetError(f'{json_path}: expected a JSON object, got {type(doc).__name__}')
+    doc = read_model_json(npz_path, json_path)
     version = doc.get('format_version')
     if version not in _READABLE_VERSIONS:
         raise DatasetError(

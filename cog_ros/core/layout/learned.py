@@ -1,0 +1,222 @@
+"""The learned Manhattan-voxel layout: S-SVM training over hypotheses, the model, prediction.
+
+Thesis Sec. 3.2.2: the S-SVM of Eq. 3.1 over the layout hypotheses of a frame
+(:mod:`cog_ros.core.layout.hypotheses`) with Manhattan-voxel features
+(:mod:`cog_ros.core.layout.manhattan_voxels`). The training target of a frame is its hypothesis
+with the largest free-space IoU to the annotated room (annotations need not be Manhattan);
+the loss of hypothesis k is ``1 - IoU_fs(k, target) / 100`` (orientation is identifiable modulo
+90°: the same box at θ and θ + 90° has loss 0). The solver is the detector's n-slack working-set
+S-SVM (:class:`cog_ros.core.cog.working_set.WorkingSetSsvm`): each round is an exact
+loss-augmented pass over every hypothesis of every frame (the true duality gap), whose most
+violating hypotheses join the working sets, then BCFW epochs. A training example keeps only its
+subsampled points + normals, its hypotheses and their losses (about 1 MB), never the frame.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cog_ros.core.camera import PinholeCamera
+from cog_ros.core.cog.working_set import WorkingSetSsvm
+from cog_ros.core.config import param
+from cog_ros.core.errors import InputError
+from cog_ros.core.layout.hypotheses import (
+    LayoutHypotheses,
+    LayoutHypothesisParams,
+    enumerate_layouts,
+    hypothesis_free_space_ious,
+)
+from cog_ros.core.layout.manhattan_voxels import (
+    FEATURE_DIM,
+    LayoutPoints,
+    ManhattanVoxelParams,
+    layout_points,
+    manhattan_voxel_features,
+)
+from cog_ros.core.metrics.layout import FreeSpaceParams, visible_voxels
+from cog_ros.core.scene3d import RoomLayout
+
+OrderedMap = Callable[[Callable[[Any], Any], Iterable[Any]], Iterator[Any]]
+
+
+@dataclass(frozen=True, slots=True)
+class LayoutTrainingParams:
+    lam: float = param(1e-3, 'S-SVM regulariser lambda = 1 / C', (1e-9, 1e6))
+    rounds: int = param(4, 'mining passes (the last one only measures)', (1, 1000))
+    epochs_per_round: int = param(8, 'BCFW epochs over the working sets per round', (1, 10000))
+    steps_per_visit: int = param(3, 'BCFW steps on one working set per visit', (1, 100))
+    top_k: int = param(8, 'most violating hypotheses added per frame and pass', (1, 1000))
+    max_constraints: int = param(24, 'working-set size per frame', (2, 10000))
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class LayoutExample:
+    """One training frame, compact: points, hypotheses, each hypothesis' loss, the target."""
+
+    name: str
+    points: LayoutPoints
+    hyps: LayoutHypotheses
+    loss: np.ndarray  # (K,) in [0, 1]
+    target: int
+    target_iou: float  # the target's free-space IoU to the annotation (percent)
+
+
+def layout_example(
+    name: str,
+    depth_m: np.ndarray,
+    camera: PinholeCamera,
+    r_upright_optical: np.ndarray,
+    room: RoomLayout,
+    *,
+    hypothesis_params: LayoutHypothesisParams = LayoutHypothesisParams(),
+    voxel_params: ManhattanVoxelParams = ManhattanVoxelParams(),
+    free_space: FreeSpaceParams = FreeSpaceParams(),
+) -> LayoutExample:
+    """The training example of one annotated frame (module docstring)."""
+    points = layout_points(depth_m, camera, r_upright_optical, params=voxel_params)
+    hyps = enumerate_layouts(points.points_m, params=hypothesis_params)
+    if not len(hyps):
+        raise InputError(f'{name}: no layout hypothesis holds enough of the points')
+    voxels = visible_voxels(depth_m, camera, r_upright_optical, params=free_space)
+    target = int(np.argmax(hypothesis_free_space_ious(hyps, voxels, room)))
+    to_target = hypothesis_free_space_ious(hyps, voxels, hyps.layout(target))
+    target_iou = float(hypothesis_free_space_ious(hyps, voxels, room)[target])
+    return LayoutExample(name, points, hyps, 1.0 - to_target / 100.0, target, target_iou)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Mined:
+    psi: np.ndarray  # (m, D) φ(target) − φ(k)
+    losses: np.ndarray
+    keys: np.ndarray
+    hinge: float
+    seconds: float
+
+
+def mine_layout_example(
+    example: LayoutExample, *, w: np.ndarray, voxel_params: ManhattanVoxelParams, top_k: int
+) -> Mined:
+    """Exact loss-augmented inference over every hypothesis of one frame under ``w``."""
+    t0 = time.perf_counter()
+    phi = manhattan_voxel_features(example.points, example.hyps, params=voxel_params)
+    scores = phi.astype(np.float64) @ w
+    augmented = example.loss + scores
+    hinge = max(0.0, float(augmented.max() - scores[example.target]))
+    order = np.argsort(-augmented, kind='stable')
+    top = order[order != example.target][:top_k]
+    top = top[augmented[top] > scores[example.target]]  # violating only
+    psi = phi[example.target][None] - phi[top]
+    return Mined(psi, example.loss[top], top.astype(np.int64), hinge, time.perf_counter() - t0)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class LayoutModel:
+    """Weights over the Manhattan-voxel features and the parameters they were trained with."""
+
+    w: np.ndarray
+    hypothesis_params: LayoutHypothesisParams = LayoutHypothesisParams()
+    voxel_params: ManhattanVoxelParams = ManhattanVoxelParams()
+    metadata: dict[str, Any] | None = None
+
+    def __post_init__(self) -> None:
+        w = np.asarray(self.w, np.float64)
+        if w.shape != (FEATURE_DIM,):
+            raise InputError(f'w: expected {FEATURE_DIM} weights, got shape {w.shape}')
+        object.__setattr__(self, 'w', w)
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class LayoutPrediction:
+    layout: RoomLayout | None
+    score: float = float('-inf')
+    hypotheses: int = 0
+    reason: str = ''
+
+
+def predict_layout(
+    depth_m: np.ndarray,
+    camera: PinholeCamera,
+    r_upright_optical: np.ndarray,
+    model: LayoutModel,
+) -> LayoutPrediction:
+    """The best-scoring hypothesis of a depth frame under ``model``."""
+    points = layout_points(depth_m, camera, r_upright_optical, params=model.voxel_params)
+    if len(points.points_m) < 3:
+        return LayoutPrediction(None, reason=f'{len(points.points_m)} valid points')
+    try:
+        hyps = enumerate_layouts(points.points_m, params=model.hypothesis_params)
+    except InputError as exc:
+        return LayoutPrediction(None, reason=str(exc))
+    if not len(hyps):
+        return LayoutPrediction(None, reason='no hypothesis holds enough of the points')
+    scores = manhattan_voxel_features(points, hyps, params=model.voxel_params) @ model.w
+    best = int(np.argmax(scores))
+    return LayoutPrediction(hyps.layout(best), float(scores[best]), len(hyps))
+
+
+def train_layout(
+    examples: Sequence[LayoutExample],
+    directory: Path,
+    *,
+    training: LayoutTrainingParams = LayoutTrainingParams(),
+    voxel_params: ManhattanVoxelParams = ManhattanVoxelParams(),
+    seed: int = 0,
+    parallel_map: OrderedMap = map,
+    on_pass: Callable[[dict[str, Any]], None] | None = None,
+) -> tuple[np.ndarray, dict[str, Any]]:
+    """Weights and the training log (passes with primal, dual, gap) for ``examples``; the
+    solver's state lives in ``directory``. ``parallel_map`` as in the detector's training."""
+    if not examples:
+        raise InputError('examples: expected at least one layout example, got none')
+    solver = WorkingSetSsvm.create(
+        Path(directory),
+        num_examples=len(examples),
+        dim=FEATURE_DIM,
+        lam=training.lam,
+        max_constraints=training.max_constraints,
+    )
+    passes, started = [], time.perf_counter()
+    for r in range(training.rounds):
+        t0 = time.perf_counter()
+        mine = partial(
+            mine_layout_example, w=solver.w.copy(), voxel_params=voxel_params, top_k=training.top_k
+        )
+        hinges = np.zeros(len(examples))
+        for i, mined in enumerate(parallel_map(mine, examples)):
+            hinges[i] = mined.hinge
+            if len(mined.keys):
+                solver.add(i, mined.psi, mined.losses, mined.keys)
+        primal, dual = solver.primal(hinges), solver.dual()
+        entry = {
+            'round': r,
+            'primal': primal,
+            'dual': dual,
+            'duality_gap': primal - dual,
+            'constraints': int(solver.count.sum()),
+            'seconds': time.perf_counter() - t0,
+        }
+        passes.append(entry)
+        if on_pass is not None:
+            on_pass(entry)
+        if r + 1 == training.rounds:
+            break
+        for e in range(training.epochs_per_round):
+            solver.solve_epoch(
+                np.random.default_rng([seed, r, e]), steps_per_visit=training.steps_per_visit
+            )
+        solver.recompute()
+    log = {
+        'passes': passes,
+        'duality_gap': passes[-1]['duality_gap'],
+        'frames': len(examples),
+        'train_seconds': time.perf_counter() - started,
+        'mean_target_iou': float(np.mean([e.target_iou for e in examples])),
+    }
+    return solver.w.copy(), log

@@ -1,0 +1,74 @@
+"""Layout model files: ``<stem>.npz`` (``w``) + ``<stem>.json`` (format, parameters,
+metadata), as for the detector (:mod:`cog_ros.core.cog.model_io`). Never pickled."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cog_ros.core.cog.model_io import model_paths, read_model_json
+from cog_ros.core.config import from_mapping, to_flat
+from cog_ros.core.errors import ConfigError, DatasetError, InputError
+from cog_ros.core.layout.hypotheses import LayoutHypothesisParams
+from cog_ros.core.layout.learned import LayoutModel
+from cog_ros.core.layout.manhattan_voxels import FEATURE_DIM, ManhattanVoxelParams
+
+FORMAT_VERSION = 1
+FORMAT_NAME = 'cog_ros Manhattan-voxel room layout'
+
+
+def save_layout_model(path: Path, model: LayoutModel) -> tuple[Path, Path]:
+    """Write ``model`` as ``<stem>.npz`` + ``<stem>.json``; returns both paths."""
+    npz_path, json_path = model_paths(path)
+    npz_path.parent.mkdir(parents=True, exist_ok=True)
+    doc: dict[str, Any] = {
+        'format': FORMAT_NAME,
+        'format_version': FORMAT_VERSION,
+        'feature_dim': FEATURE_DIM,
+        'hypothesis_params': to_flat(model.hypothesis_params),
+        'voxel_params': to_flat(model.voxel_params),
+        'metadata': model.metadata or {},
+    }
+    try:
+        text = json.dumps(doc, indent=2, allow_nan=True)
+    except TypeError as exc:
+        raise InputError(f'model.metadata: expected JSON-serialisable values ({exc})') from exc
+    with open(npz_path, 'wb') as stream:
+        np.savez(stream, w=model.w)
+    json_path.write_text(text + '\n')
+    return npz_path, json_path
+
+
+def load_layout_model(path: Path) -> LayoutModel:
+    """Read a model written by :func:`save_layout_model` (the ``.npz``, ``.json`` or stem).
+
+    Raises:
+        DatasetError: a file is missing or malformed, or of another format or version.
+    """
+    npz_path, json_path = model_paths(path)
+    doc = read_model_json(npz_path, json_path)
+    if doc.get('format') != FORMAT_NAME or doc.get('format_version') != FORMAT_VERSION:
+        raise DatasetError(
+            f'{json_path}: expected {FORMAT_NAME!r} format_version {FORMAT_VERSION}, got '
+            f'{doc.get("format")!r} {doc.get("format_version")!r}'
+        )
+    try:
+        hyp = from_mapping(LayoutHypothesisParams, doc.get('hypothesis_params', {}))
+        voxels = from_mapping(ManhattanVoxelParams, doc.get('voxel_params', {}))
+    except ConfigError as exc:
+        raise DatasetError(f'{json_path}: {exc}') from exc
+    try:
+        with np.load(npz_path, allow_pickle=False) as arrays:
+            w = np.asarray(arrays['w'], dtype=np.float64)
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise DatasetError(f'{npz_path}: not a layout model array file ({exc})') from exc
+    if w.shape != (FEATURE_DIM,):
+        raise DatasetError(f'{npz_path}: expected w of shape ({FEATURE_DIM},), got {w.shape}')
+    metadata = doc.get('metadata', {})
+    if not isinstance(metadata, dict):
+        raise DatasetError(f'{json_path}: expected an object "metadata", got {metadata!r}')
+    return LayoutModel(w, hyp, voxels, metadata)

@@ -1,0 +1,101 @@
+"""``cog-ros train layout``: the Manhattan-voxel room-layout S-SVM on annotated SUN RGB-D frames.
+
+Each frame with a room annotation becomes a compact training example on the executor (points,
+normals, hypotheses, losses: :func:`cog_ros.core.layout.learned.layout_example`); the mining
+passes run there too, the BCFW epochs here. The model goes to ``OUT.npz`` + ``OUT.json``
+(:mod:`cog_ros.core.layout.model_io`) with the training log in its metadata.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from tqdm import tqdm
+
+from cog_ros.core.cog.scene_features import sunrgbd_rgbd
+from cog_ros.core.config import to_flat
+from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
+from cog_ros.core.errors import DatasetError
+from cog_ros.core.layout.hypotheses import LayoutHypothesisParams
+from cog_ros.core.layout.learned import (
+    LayoutExample,
+    LayoutModel,
+    LayoutTrainingParams,
+    layout_example,
+    train_layout,
+)
+from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
+from cog_ros.core.layout.model_io import save_layout_model
+from cog_ros.tools.eval_detection import frame_loaders
+from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
+
+
+def _example(
+    job: tuple[str, Callable[[], SunRgbdFrame], LayoutHypothesisParams, ManhattanVoxelParams],
+) -> LayoutExample | None:
+    name, load, hypothesis_params, voxel_params = job
+    frame = load()
+    if frame.layout is None:
+        return None
+    _, depth_m, camera, rotation = sunrgbd_rgbd(frame)
+    return layout_example(
+        name, depth_m, camera, rotation, frame.layout,
+        hypothesis_params=hypothesis_params, voxel_params=voxel_params,
+    )  # fmt: skip
+
+
+def train_layout_command(
+    data: Path,
+    out: Path,
+    *,
+    work: Path | None = None,
+    max_frames: int | None = None,
+    training: LayoutTrainingParams = LayoutTrainingParams(),
+    hypothesis_params: LayoutHypothesisParams = LayoutHypothesisParams(),
+    voxel_params: ManhattanVoxelParams = ManhattanVoxelParams(),
+    executor: ExecutorSpec | None = None,
+    strict: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Train on the annotated frames under ``data``; returns the training log."""
+    out = Path(out)
+    work = out.with_name(out.name + '.work') if work is None else Path(work)
+    started = datetime.now(UTC).isoformat(timespec='seconds')
+    loaders = frame_loaders(data, max_frames)
+    jobs = [(name, load, hypothesis_params, voxel_params) for name, load in loaders]
+    failures = Failures(strict, tqdm.write)
+    examples: list[LayoutExample] = []
+    with open_executor(executor or ExecutorSpec(workers=1)) as pool:
+        results = pool.imap(_example, jobs)
+        bar = tqdm(results, total=len(jobs), desc='layout examples', disable=not progress)
+        for (name, _), example in zip(loaders, bar, strict=True):
+            if failures.ok(name, example) and example is not None:
+                examples.append(example)
+        if not examples:
+            raise DatasetError(f'{data}: no frame with a room layout annotation to train on')
+
+        def on_pass(entry: dict[str, Any]) -> None:
+            tqdm.write(
+                f'layout: pass {entry["round"]}: duality gap {entry["duality_gap"]:.5f} '
+                f'(primal {entry["primal"]:.5f}), {entry["constraints"]} constraints, '
+                f'{entry["seconds"]:.0f} s'
+            )
+
+        w, log = train_layout(
+            examples, work, training=training, voxel_params=voxel_params,
+            parallel_map=pool.ordered_map, on_pass=on_pass,
+        )  # fmt: skip
+    log = {
+        **log,
+        'data': str(Path(data).resolve()),
+        'frames_unreadable': failures.failed,
+        'training_params': to_flat(training),
+        'started_utc': started,
+        'finished_utc': datetime.now(UTC).isoformat(timespec='seconds'),
+    }
+    npz, _ = save_layout_model(out, LayoutModel(w, hypothesis_params, voxel_params, log))
+    tqdm.write(f'layout: gap {log["duality_gap"]:.5f}, {log["train_seconds"]:.0f} s -> {npz}')
+    return log

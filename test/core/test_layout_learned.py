@@ -1,0 +1,119 @@
+"""The learned Manhattan-voxel layout: examples, mining, S-SVM training, model files, CLI."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cog_ros.core.cog.scene_features import sunrgbd_rgbd
+from cog_ros.core.datasets.sunrgbd import read_sunrgbd_frame
+from cog_ros.core.errors import DatasetError, InputError
+from cog_ros.core.layout.learned import (
+    LayoutModel,
+    LayoutTrainingParams,
+    layout_example,
+    mine_layout_example,
+    predict_layout,
+    train_layout,
+)
+from cog_ros.core.layout.manhattan_voxels import (
+    FEATURE_DIM,
+    ManhattanVoxelParams,
+    manhattan_voxel_features,
+)
+from cog_ros.core.layout.model_io import load_layout_model, save_layout_model
+from cog_ros.core.synthetic.indoor.generate import (
+    synthesize_indoor_frame,
+    write_synthetic_indoor_frame,
+)
+from cog_ros.tools.cli import main
+
+VOXELS = ManhattanVoxelParams(max_points=2000)
+
+
+@pytest.fixture(scope='module')
+def frames(tmp_path_factory) -> tuple[Path, list]:
+    root = tmp_path_factory.mktemp('layout_data')
+    folders = [
+        write_synthetic_indoor_frame(root, synthesize_indoor_frame(11, i, image_scale=0.5))
+        for i in range(3)
+    ]
+    examples = []
+    for folder in folders:
+        frame = read_sunrgbd_frame(folder)
+        _, depth, camera, rotation = sunrgbd_rgbd(frame)
+        examples.append(
+            layout_example(folder.name, depth, camera, rotation, frame.layout, voxel_params=VOXELS)
+        )
+    return root, examples
+
+
+def test_examples_target_the_best_hypothesis_and_mining_finds_the_violators(frames) -> None:
+    _, examples = frames
+    for example in examples:
+        assert example.loss[example.target] == pytest.approx(0.0)
+        assert np.all((example.loss >= 0) & (example.loss <= 1))
+        assert example.target_iou > 50
+        mined = mine_layout_example(example, w=np.zeros(FEATURE_DIM), voxel_params=VOXELS, top_k=5)
+        # With w = 0 the most violating hypotheses are the ones with the largest loss.
+        assert mined.hinge == pytest.approx(example.loss.max())
+        assert mined.losses.tolist() == sorted(example.loss, reverse=True)[:5]
+        phi = manhattan_voxel_features(example.points, example.hyps, params=VOXELS)
+        assert np.allclose(mined.psi, phi[example.target] - phi[mined.keys], atol=1e-6)
+
+
+def test_training_reduces_the_gap_and_the_model_round_trips(frames, tmp_path: Path) -> None:
+    _, examples = frames
+    training = LayoutTrainingParams(rounds=3, epochs_per_round=4)
+    w, log = train_layout(examples, tmp_path / 'solver', training=training, voxel_params=VOXELS)
+    gaps = [p['duality_gap'] for p in log['passes']]
+    assert all(p['primal'] >= p['dual'] - 1e-9 for p in log['passes'])
+    assert gaps[-1] < gaps[0] and np.any(w != 0)
+    model = LayoutModel(w, voxel_params=VOXELS, metadata={'passes': len(gaps)})
+    npz, meta = save_layout_model(tmp_path / 'layout', model)
+    loaded = load_layout_model(npz)
+    assert np.array_equal(loaded.w, w) and loaded.voxel_params == VOXELS
+    assert loaded.metadata == {'passes': 3}
+    doc = json.loads(meta.read_text())
+    meta.write_text(json.dumps({**doc, 'format_version': 7}))
+    with pytest.raises(DatasetError, match=r'format_version 1, got .* 7'):
+        load_layout_model(npz)
+    with pytest.raises(DatasetError, match='model file not found'):
+        load_layout_model(tmp_path / 'missing')
+    with pytest.raises(InputError, match='1872 weights'):
+        LayoutModel(np.zeros(4))
+
+
+def test_prediction_is_a_hypothesis_room(frames, tmp_path: Path) -> None:
+    root, examples = frames
+    folder = next(root.rglob('synth_11_000000'))
+    frame = read_sunrgbd_frame(folder)
+    _, depth, camera, rotation = sunrgbd_rgbd(frame)
+    w, _ = train_layout(
+        examples, tmp_path, training=LayoutTrainingParams(rounds=2), voxel_params=VOXELS
+    )
+    prediction = predict_layout(depth, camera, rotation, LayoutModel(w, voxel_params=VOXELS))
+    assert prediction.layout is not None and prediction.hypotheses == len(examples[0].hyps)
+    assert prediction.layout.floor_z_m == pytest.approx(examples[0].hyps.floor_z_m)
+    blind = predict_layout(np.full_like(depth, np.nan), camera, rotation, LayoutModel(w))
+    assert blind.layout is None and 'valid points' in blind.reason
+
+
+def test_train_and_eval_layout_commands(frames, tmp_path: Path, capsys) -> None:
+    root, _ = frames
+    model = tmp_path / 'model'
+    argv = ['train', 'layout', '--data', str(root), '-o', str(model), '--rounds', '2']
+    assert main([*argv, '--workers', '1']) == 0
+    report = tmp_path / 'eval.json'
+    common = ['eval', 'layout', '--data', str(root), '--json', str(report)]
+    assert main([*common, '--method', 'manhattan', '--model', f'{model}.npz']) == 0
+    doc = json.loads(report.read_text())
+    assert doc['method'] == 'manhattan' and len(doc['frames']) == 3
+    assert all(0 < f['free_space_iou'] <= 100 for f in doc['frames'])
+    assert main([*common, '--method', 'manhattan']) == 2
+    assert 'needs --model' in capsys.readouterr().err
+    assert main(['train', 'cog', '--data', str(root), '-o', str(tmp_path / 'm')]) == 2
+    assert '--categories is required' in capsys.readouterr().err
