@@ -6,6 +6,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from cog_ros.core.errors import CogError, InputError
 
@@ -301,15 +302,20 @@ def _render_detection(args: argparse.Namespace) -> None:
     print(f'pictures: {args.out}')
 
 
-def _train_layout(args: argparse.Namespace) -> None:
+def _training_params(defaults: Any, args: argparse.Namespace) -> Any:
+    """``defaults`` with the solver flags given (--rounds, --epochs-per-round, --lam)."""
     from dataclasses import replace
 
+    given = {'rounds': args.rounds, 'epochs_per_round': args.epochs_per_round, 'lam': args.lam}
+    return replace(defaults, **{k: v for k, v in given.items() if v is not None})
+
+
+def _train_layout(args: argparse.Namespace) -> None:
     from cog_ros.core.layout.learned import LayoutTrainingParams
     from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
     from cog_ros.tools.train_layout import train_layout_command
 
-    given = {'rounds': args.rounds, 'epochs_per_round': args.epochs_per_round, 'lam': args.lam}
-    training = replace(LayoutTrainingParams(), **{k: v for k, v in given.items() if v is not None})
+    training = _training_params(LayoutTrainingParams(), args)
     train_layout_command(
         args.data,
         args.out.with_suffix('') if args.out.suffix == '.npz' else args.out,
@@ -389,22 +395,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == 'train' and args.model_kind == 'layout':
             _train_layout(args)
         elif args.command == 'train':
-            from dataclasses import replace
-
             if not args.categories:
                 raise InputError('train cog: --categories is required (e.g. bed,chair)')
 
             from cog_ros.core.cog.training import TrainingParams
             from cog_ros.tools.train_cog import train_cog_command
 
-            given = {
-                'rounds': args.rounds,
-                'epochs_per_round': args.epochs_per_round,
-                'lam': args.lam,
-            }
-            training = replace(
-                TrainingParams(), **{k: v for k, v in given.items() if v is not None}
-            )
+            training = _training_params(TrainingParams(), args)
             train_cog_command(
                 args.data,
                 _frames(args.categories) or [],

@@ -12,6 +12,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import distributed
 import numpy as np
 import pytest
 
@@ -34,8 +35,6 @@ from cog_ros.tools.executor import (
 )
 from cog_ros.tools.synth_indoor import make_indoor_frame, synth_indoor_command
 from cog_ros.tools.train_cog import train_cog_command
-
-distributed = pytest.importorskip('distributed')
 
 REPO = Path(__file__).resolve().parents[2]
 KITTI = REPO.parent / 'shared' / 'data' / 'kitti_scene_flow_2015'

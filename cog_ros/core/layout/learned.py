@@ -15,7 +15,7 @@ subsampled points + normals, its hypotheses and their losses (about 1 MB), never
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
 from pathlib import Path
@@ -24,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
+from cog_ros.core.cog.training import OrderedMap
 from cog_ros.core.cog.working_set import WorkingSetSsvm
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError
@@ -42,8 +43,6 @@ from cog_ros.core.layout.manhattan_voxels import (
 )
 from cog_ros.core.metrics.layout import FreeSpaceParams, visible_voxels
 from cog_ros.core.scene3d import RoomLayout
-
-OrderedMap = Callable[[Callable[[Any], Any], Iterable[Any]], Iterator[Any]]
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,10 +84,11 @@ def layout_example(
     if not len(hyps):
         raise InputError(f'{name}: no layout hypothesis holds enough of the points')
     voxels = visible_voxels(depth_m, camera, r_upright_optical, params=free_space)
-    target = int(np.argmax(hypothesis_free_space_ious(hyps, voxels, room)))
+    to_room = hypothesis_free_space_ious(hyps, voxels, room)
+    target = int(np.argmax(to_room))
     to_target = hypothesis_free_space_ious(hyps, voxels, hyps.layout(target))
-    target_iou = float(hypothesis_free_space_ious(hyps, voxels, room)[target])
-    return LayoutExample(name, points, hyps, 1.0 - to_target / 100.0, target, target_iou)
+    loss = 1.0 - to_target / 100.0
+    return LayoutExample(name, points, hyps, loss, target, float(to_room[target]))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
