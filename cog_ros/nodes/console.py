@@ -61,7 +61,14 @@ def run_node(node_factory: Callable[..., Node], node_name: str, args: list[str] 
             if not rclpy.ok():  # Ctrl-C while the node was being built: not an error
                 return
             raise
-        rclpy.spin(node)
+        try:
+            rclpy.spin(node)
+        except Exception:
+            # Ctrl-C's handler can shut the context down between two waits; spin then fails
+            # to build its next wait set (RCLError) instead of raising ExternalShutdownException.
+            if not rclpy.ok():
+                return
+            raise
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except STARTUP_ERRORS as err:
