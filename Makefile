@@ -37,6 +37,7 @@ bench: $(STAMP)
 	@$(PYTHON) benchmarks/bench_scene_flow.py
 	@$(PYTHON) benchmarks/bench_markers.py
 	@$(PYTHON) benchmarks/bench_detection.py
+	@$(PYTHON) benchmarks/bench_layout.py
 
 # 30 Hz into each node (separate processes) for 60 s: output rate, latency, RSS, diagnostics.
 bench-overload: $(STAMP)

@@ -10,6 +10,8 @@
       process_every_set: false  # true: every set, in order (replay); false: newest only, worker thread
     diagnostics:
       period_s: 1.0           # counters on /diagnostics (handled, published, dropped by reason)
+    method: heuristic         # heuristic (room.*) | planefit (planefit.*) | manhattan (learned model)
+    model_file: ''            # manhattan: model .npz (+ .json); '' = packaged models/layout_manhattan
     room:                     # heuristic Manhattan room box (cog_ros/core/layout/room_box.py)
       floor_quantile: 0.001
       ceiling_quantile: 0.999
@@ -18,6 +20,14 @@
       wall_band_m: 0.15
       min_points: 500
       max_points: 60000
+    planefit:                 # plane-fit room box (cog_ros/core/layout/plane_fit.py)
+      normal_tolerance_deg: 20.0
+      bin_m: 0.05
+      min_plane_share: 0.03
+      max_beyond_share: 0.02
+      fallback_quantile: 0.99
+      min_points: 500
+      max_points: 20000
     gravity:
       use_imu: true           # gravity from the imu topic's orientation
       camera_pitch_deg: 0.0   # used when use_imu is false (positive = looking down)

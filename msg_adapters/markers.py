@@ -103,7 +103,7 @@ def cuboids_to_marker_array(
     if not text_height_m > 0:
         raise InputError(f'text_height_m must be positive, got {text_height_m}')
     hdr = _header_with_frame(header, frame_id, stamp_ns)
-    rotation = _rotation('r_frame_box', r_frame_box)
+    rotation = optional_rotation('r_frame_box', r_frame_box)
     markers = [_delete_all(hdr, '')]
     if not cuboids:
         return MarkerArray(markers=markers)
@@ -192,7 +192,8 @@ def _current_markers(msg: Any) -> list[Any]:
     return list(shown.values())
 
 
-def _rotation(name: str, matrix: np.ndarray | None) -> np.ndarray:
+def optional_rotation(name: str, matrix: np.ndarray | None) -> np.ndarray:
+    """``matrix`` as a (3, 3) float rotation, identity when None."""
     rotation = np.eye(3) if matrix is None else np.asarray(matrix, dtype=np.float64)
     if rotation.shape != (3, 3):
         raise ShapeError(f'{name}: expected shape (3, 3), got {rotation.shape}')
@@ -222,7 +223,7 @@ def marker_array_to_cuboids(msg: Any, *, r_frame_box: np.ndarray | None = None) 
     The category is the ns without ``cuboids/``; the score is read from the label with the same
     id in ``labels/<category>`` (1.0 when there is none). DELETE/DELETEALL are applied in order.
     """
-    rotation = _rotation('r_frame_box', r_frame_box)
+    rotation = optional_rotation('r_frame_box', r_frame_box)
     shown = _current_markers(msg)
     scores: dict[tuple[str, int], float] = {}
     for marker in shown:
@@ -328,9 +329,7 @@ def room_to_marker_array(
     n = len(poly)
     r, g, b = (float(c) for c in colour)
 
-    rotation = np.eye(3) if r_frame_room is None else np.asarray(r_frame_room, dtype=np.float64)
-    if rotation.shape != (3, 3):
-        raise ShapeError(f'r_frame_room: expected shape (3, 3), got {rotation.shape}')
+    rotation = optional_rotation('r_frame_room', r_frame_room)
 
     def point(i: int, z: float) -> Point:
         x, y, zz = rotation @ np.array([poly[i % n, 0], poly[i % n, 1], z])

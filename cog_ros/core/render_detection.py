@@ -34,6 +34,7 @@ _BACKGROUND = (24, 24, 24)
 _GRID = (62, 62, 62)
 _AXIS = (100, 100, 100)
 _FRUSTUM = (210, 210, 210)
+_POINTS = (150, 150, 120)
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _SHIFT = 4  # sub-pixel end points for cv2.line / cv2.polylines
 _EDGES = np.array(CUBOID_EDGES)
@@ -114,12 +115,30 @@ def project_cuboid(
         (M, 2, 2) float64 segment end points (u, v) in 0-based pixels, M <= 12 (M = 0 when
         no part of the box is in front of the camera and, with ``clip``, inside the image).
     """
+    corners = box.corners()
+    return project_segments(
+        corners[_EDGES[:, 0]], corners[_EDGES[:, 1]], camera, r_upright_optical,
+        near_m=near_m, clip=clip,
+    )  # fmt: skip
+
+
+def project_segments(
+    start_m: np.ndarray,
+    end_m: np.ndarray,
+    camera: PinholeCamera,
+    r_upright_optical: np.ndarray,
+    *,
+    near_m: float = 0.05,
+    clip: bool = True,
+) -> np.ndarray:
+    """(M, 2, 2) image segments of the (N, 3) upright-frame 3D segments ``start_m -> end_m``:
+    cut at optical depth ``near_m`` (parts nearer dropped), with ``clip`` clipped to the image."""
     if not near_m > 0:
         raise InputError(f'near_m: expected > 0, got {near_m}')
     rotation = np.asarray(r_upright_optical, dtype=np.float64)
     check_shape('r_upright_optical', rotation, (3, 3))
-    optical = box.corners() @ rotation  # rows: R^T p
-    a, b = optical[_EDGES[:, 0]], optical[_EDGES[:, 1]]
+    a = np.asarray(start_m, np.float64).reshape(-1, 3) @ rotation  # rows: R^T p
+    b = np.asarray(end_m, np.float64).reshape(-1, 3) @ rotation
     za, zb = a[:, 2:], b[:, 2:]
     front = ~((za < near_m) & (zb < near_m))[:, 0]
     with np.errstate(divide='ignore', invalid='ignore'):
@@ -150,7 +169,7 @@ def _dashes(segments: np.ndarray, dash_px: float) -> np.ndarray:
     return np.array(pieces, dtype=np.float64).reshape(-1, 2, 2)
 
 
-def _draw_segments(
+def draw_segments(
     image: np.ndarray,
     segments: np.ndarray,
     color: tuple[int, int, int],
@@ -167,7 +186,7 @@ def _draw_segments(
         )
 
 
-def _put_text(
+def put_text(
     image: np.ndarray,
     text: str,
     origin: tuple[int, int],
@@ -190,6 +209,21 @@ def _check_image(rgb: np.ndarray, camera: PinholeCamera) -> None:
 def _by_score(boxes: Sequence[Cuboid]) -> list[Cuboid]:
     """Lowest score first, so the most confident boxes are drawn on top."""
     return sorted(boxes, key=lambda b: b.score)
+
+
+def resized_image(
+    rgb: np.ndarray, camera: PinholeCamera, height_px: int | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """A drawable copy of ``camera``'s image at ``height_px`` (aspect kept; None = as is) and
+    the (2,) pixel scale from the camera's image to it."""
+    _check_image(rgb, camera)
+    h = camera.height_px if height_px is None else int(height_px)
+    if h < 16:
+        raise InputError(f'height_px: expected >= 16, got {h}')
+    w = max(round(camera.width_px * h / camera.height_px), 1)
+    interpolation = cv2.INTER_AREA if h < camera.height_px else cv2.INTER_LINEAR
+    out = np.ascontiguousarray(cv2.resize(rgb, (w, h), interpolation=interpolation))
+    return out, np.array([w / camera.width_px, h / camera.height_px])
 
 
 def image_with_boxes(
@@ -216,31 +250,25 @@ def image_with_boxes(
     Returns:
         (h, w, 3) uint8, ``h = height_px`` (or H) and ``w = round(W h / H)``.
     """
-    _check_image(rgb, camera)
-    h = camera.height_px if height_px is None else int(height_px)
-    if h < 16:
-        raise InputError(f'height_px: expected >= 16, got {h}')
-    w = max(round(camera.width_px * h / camera.height_px), 1)
-    interpolation = cv2.INTER_AREA if h < camera.height_px else cv2.INTER_LINEAR
-    out = np.ascontiguousarray(cv2.resize(rgb, (w, h), interpolation=interpolation))
-    scale = np.array([w / camera.width_px, h / camera.height_px])
+    out, scale = resized_image(rgb, camera, height_px)
+    h, w = out.shape[:2]
 
     def in_output(box: Cuboid) -> np.ndarray:
         return (project_cuboid(box, camera, r_upright_optical) + 0.5) * scale - 0.5
 
     for box in _by_score(detections):
-        _draw_segments(out, in_output(box), box_color(box.category), thickness_px)
+        draw_segments(out, in_output(box), box_color(box.category), thickness_px)
     for box in ground_truth:
         segments = in_output(box)
-        _draw_segments(out, segments, (0, 0, 0), thickness_px + 2, dash_px=7)
-        _draw_segments(out, segments, GT_COLOR, thickness_px, dash_px=7)
+        draw_segments(out, segments, (0, 0, 0), thickness_px + 2, dash_px=7)
+        draw_segments(out, segments, GT_COLOR, thickness_px, dash_px=7)
     for box in _by_score(detections):
         points = in_output(box).reshape(-1, 2)
         if len(points):
             top = points[np.argmin(points[:, 1])]
             x = int(np.clip(top[0], 0, max(w - 70, 0)))
             y = int(np.clip(top[1] - 4, 12, h - 3))
-            _put_text(out, f'{box.category} {box.score:.2f}', (x, y), box_color(box.category))
+            put_text(out, f'{box.category} {box.score:.2f}', (x, y), box_color(box.category))
     return out
 
 
@@ -278,6 +306,7 @@ def top_down_view(
     ground_truth: Sequence[Cuboid] = (),
     room: RoomLayout | None = None,
     room_truth: RoomLayout | None = None,
+    points_xy_m: np.ndarray | None = None,
     size_px: int = 480,
     range_m: float | None = None,
 ) -> np.ndarray:
@@ -290,6 +319,7 @@ def top_down_view(
         r_upright_optical: (3, 3) optical -> upright rotation.
         detections, ground_truth: upright-frame cuboids.
         room: an estimated room (e.g. ``layout_node``'s), drawn blue; ``room_truth`` grey dashed.
+        points_xy_m: (N, 2) upright points seen from above (e.g. the depth map's), grey dots.
         size_px: the view is ``size_px`` x ``size_px``.
         range_m: metres across the view; None = fit the boxes and rooms (4 to 15 m).
 
@@ -320,12 +350,12 @@ def top_down_view(
     half = math.floor(range_m / 2)
     for x in range(-half, half + 1):
         line = to_px([[x, forward_m - range_m], [x, forward_m]])
-        _draw_segments(view, line[None], _AXIS if x == 0 else _GRID, 1)
+        draw_segments(view, line[None], _AXIS if x == 0 else _GRID, 1)
     for y in range(math.ceil(forward_m - range_m), math.floor(forward_m) + 1):
         line = to_px([[-range_m / 2, y], [range_m / 2, y]])
-        _draw_segments(view, line[None], _AXIS if y == 0 else _GRID, 1)
+        draw_segments(view, line[None], _AXIS if y == 0 else _GRID, 1)
         if y > 0:
-            _put_text(view, f'{y} m', (3, int(line[0, 1]) - 3), (150, 150, 150), 0.35)
+            put_text(view, f'{y} m', (3, int(line[0, 1]) - 3), (150, 150, 150), 0.35)
 
     heading, left, right = _frustum_angles(camera, rotation)
     far = 2.0 * range_m
@@ -339,23 +369,25 @@ def top_down_view(
     overlay = view.copy()
     cv2.fillPoly(overlay, [np.rint(wedge).astype(np.int32)], (70, 70, 70), cv2.LINE_AA)
     view = cv2.addWeighted(overlay, 0.35, view, 0.65, 0.0)
-    _draw_segments(view, np.stack([wedge[[0, 0]], wedge[[1, 2]]], axis=1), _FRUSTUM, 1)
+    draw_segments(view, np.stack([wedge[[0, 0]], wedge[[1, 2]]], axis=1), _FRUSTUM, 1)
+    if points_xy_m is not None and len(points_xy_m):
+        px = np.rint(to_px(points_xy_m)).astype(np.int64)
+        inside = np.all((px >= 0) & (px < size_px), axis=1)
+        view[px[inside, 1], px[inside, 0]] = _POINTS
     if room_truth is not None:
-        _draw_segments(
-            view, polygon(room_truth.floor_polygon_xy_m), ROOM_TRUTH_COLOR, 1, dash_px=6
-        )
+        draw_segments(view, polygon(room_truth.floor_polygon_xy_m), ROOM_TRUTH_COLOR, 1, dash_px=6)
     if room is not None:
-        _draw_segments(view, polygon(room.floor_polygon_xy_m), ROOM_COLOR, 2)
+        draw_segments(view, polygon(room.floor_polygon_xy_m), ROOM_COLOR, 2)
     for box in _by_score(detections):
         color = box_color(box.category)
-        _draw_segments(view, polygon(box.corners_bev()), color, 2)
+        draw_segments(view, polygon(box.corners_bev()), color, 2)
         front = box.center_m[:2] + box.axes_xy()[0] * box.size_m[0] / 2
-        _draw_segments(view, to_px([box.center_m[:2], front])[None], color, 1)
+        draw_segments(view, to_px([box.center_m[:2], front])[None], color, 1)
     for box in ground_truth:
-        _draw_segments(view, polygon(box.corners_bev()), GT_COLOR, 2, dash_px=5)
+        draw_segments(view, polygon(box.corners_bev()), GT_COLOR, 2, dash_px=5)
     camera_px = to_px([0.0, 0.0])[0]
     tip = to_px([0.35 * math.sin(heading), 0.35 * math.cos(heading)])[0]
-    _draw_segments(view, np.array([[camera_px, tip]]), (255, 255, 0), 2)
+    draw_segments(view, np.array([[camera_px, tip]]), (255, 255, 0), 2)
     cv2.circle(view, (round(camera_px[0]), round(camera_px[1])), 4, (255, 255, 0), -1, cv2.LINE_AA)
 
     legend = [(c, box_color(c)) for c in sorted({b.category for b in detections})]
@@ -365,8 +397,8 @@ def top_down_view(
     for row, (name, color) in enumerate(legend):
         y = 16 + 15 * row
         cv2.rectangle(view, (size_px - 150, y - 8), (size_px - 140, y), color, -1)
-        _put_text(view, name, (size_px - 134, y), (230, 230, 230), 0.38)
-    _put_text(view, 'top view (x right, y forward)', (6, size_px - 8), (200, 200, 200), 0.38)
+        put_text(view, name, (size_px - 134, y), (230, 230, 230), 0.38)
+    put_text(view, 'top view (x right, y forward)', (6, size_px - 8), (200, 200, 200), 0.38)
     return view
 
 

@@ -131,3 +131,19 @@ def bag_topics(path: Path) -> dict[str, tuple[str, int]]:
             return {c.topic: (c.msgtype, c.msgcount) for c in reader.connections}
     except Exception as err:
         raise BagError(f'cannot read bag {path}: {err}') from None
+
+
+def messages_by_log_time(path: Path, topics: dict[str, str]) -> Iterator[dict[str, Any]]:
+    """Decoded messages grouped by log time, one dict ``{topics[topic]: message}`` per time
+    that has a ``name`` entry (e.g. ``/dataset/frame``: the messages of one dataset frame
+    share its log time in converted and replayed bags)."""
+    pending: dict[str, Any] = {}
+    time_ns: int | None = None
+    for message in read_raw_messages(path, list(topics)):
+        if message.log_time_ns != time_ns:
+            if 'name' in pending:
+                yield pending
+            pending, time_ns = {}, message.log_time_ns
+        pending[topics[message.topic]] = message.decode()
+    if 'name' in pending:
+        yield pending

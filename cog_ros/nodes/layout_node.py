@@ -7,34 +7,57 @@ orientation, camera frame -> a z-up world frame, gives gravity; the latest one w
 ``gravity.camera_pitch_deg`` / ``gravity.camera_roll_deg`` instead.
 
 Publishes ``room`` (visualization_msgs/MarkerArray, ns ``room``: DELETEALL, LINE_LIST wireframe,
-translucent floor) in the depth image's frame, so RViz needs no extra transform.
+translucent floor) and ``room_floor`` (geometry_msgs/PolygonStamped: the floor corners at floor
+height), both in the depth image's frame, so RViz needs no extra transform.
 
-The estimator is the heuristic baseline of ``cog_ros.core.layout.room_box`` (floor/ceiling
-quantiles, best-supported Manhattan orientation); the learned Manhattan-voxel model will plug in
-behind the same topics.
+``method`` picks the estimator (:mod:`cog_ros.core.layout.estimate`): ``heuristic`` (floor /
+ceiling quantiles, best-supported Manhattan orientation; ``room.*``), ``planefit`` (floor,
+ceiling and wall planes; ``planefit.*``) or ``manhattan`` (the learned Manhattan-voxel S-SVM,
+``model_file``, by default the packaged ``models/layout_manhattan``).
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+from geometry_msgs.msg import PolygonStamped
 from sensor_msgs.msg import CameraInfo, Image, Imu
 from visualization_msgs.msg import MarkerArray
 
+from cog_ros.core.errors import InputError
+from cog_ros.core.layout.estimate import LayoutEstimator, estimate_layout
+from cog_ros.core.layout.model_io import load_layout_model
 from cog_ros.core.layout.node_params import LayoutNodeParams
-from cog_ros.core.layout.room_box import estimate_room_box_from_depth
 from cog_ros.nodes.console import run_node
 from cog_ros.nodes.framework import CogNode
 from cog_ros.nodes.gravity import GravityTracker
+from cog_ros.nodes.package_files import find_package_dir
 from msg_adapters.camera_info import camera_info_to_pinhole
 from msg_adapters.errors import MessageContentError
 from msg_adapters.header import header_stamp_ns
 from msg_adapters.image import depth_image_to_metres
 from msg_adapters.markers import room_to_marker_array
+from msg_adapters.polygon import floor_to_polygon_stamped
 
 NODE_NAME = 'layout_node'
 REPLAY_NAMESPACE = '/camera'
+PACKAGED_MODEL = 'layout_manhattan'
+
+
+def layout_estimator(params: LayoutNodeParams) -> LayoutEstimator:
+    """What ``params.method`` runs: its parameters, or the learned model read from disk."""
+    if params.method == 'heuristic':
+        return params.room
+    if params.method == 'planefit':
+        return params.planefit
+    if params.model_file:
+        return load_layout_model(Path(params.model_file))
+    models = find_package_dir('models')
+    if models is None:
+        raise InputError("model_file '': no packaged models/ folder (pass model_file)")
+    return load_layout_model(models / PACKAGED_MODEL)
 
 
 class LayoutNode(CogNode):
@@ -42,7 +65,9 @@ class LayoutNode(CogNode):
         super().__init__(NODE_NAME, LayoutNodeParams, **kwargs)
         params: LayoutNodeParams = self.params
         self._gravity = GravityTracker(params.gravity)
+        self._estimator = layout_estimator(params)
         self._pub_room = self.advertise(MarkerArray, 'room')
+        self._pub_floor = self.advertise(PolygonStamped, 'room_floor')
         self.subscribe_synchronized(
             params.sync,
             [(Image, 'depth/image_raw'), (CameraInfo, 'depth/camera_info')],
@@ -77,13 +102,15 @@ class LayoutNode(CogNode):
                 reason='depth_too_few_points',
             )
         r_world_camera = self._gravity.r_world_camera(header_stamp_ns(depth_msg))
-        result = estimate_room_box_from_depth(depth_m, camera, r_world_camera, params=params.room)
-        if not result:
+        result = estimate_layout(depth_m, camera, r_world_camera, self._estimator)
+        if result.layout is None:
             raise MessageContentError(f'no room box: {result.reason}', reason='no_room_box')
+        header, r_frame_room = depth_msg.header, r_world_camera.T
         self._pub_room.publish(
-            room_to_marker_array(
-                result.layout, header=depth_msg.header, r_frame_room=r_world_camera.T
-            )
+            room_to_marker_array(result.layout, header=header, r_frame_room=r_frame_room)
+        )
+        self._pub_floor.publish(
+            floor_to_polygon_stamped(result.layout, header=header, r_frame_room=r_frame_room)
         )
 
 

@@ -63,8 +63,14 @@ def _parser() -> argparse.ArgumentParser:
     )
     _add_executor(detection, workers_default=1, strict=True)
     layout = tasks.add_parser('layout', help="room-layout IoUs of layout_node's pipeline")
-    layout.add_argument('--data', type=Path, required=True, help='SUN RGB-D frames (any form)')
-    layout.add_argument('--method', choices=['heuristic', 'manhattan'], default='heuristic')
+    layout_source = layout.add_mutually_exclusive_group(required=True)
+    layout_source.add_argument('--data', type=Path, help='SUN RGB-D frames (any form)')
+    layout_source.add_argument(
+        '--results', type=Path, help='a replay results bag: score the rooms layout_node published'
+    )
+    layout.add_argument(
+        '--method', choices=['heuristic', 'planefit', 'manhattan'], default='heuristic'
+    )
     layout.add_argument('--model', type=Path, help='--method manhattan: the model (.npz)')
     layout.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
     layout.add_argument('--json', type=Path, help='write the report here')
@@ -75,6 +81,16 @@ def _parser() -> argparse.ArgumentParser:
     render_flow = pictures.add_parser('sceneflow', help='disparity/flow colours and error maps')
     _add_eval_inputs(render_flow)
     render_flow.add_argument('-o', '--out', type=Path, required=True, help='output folder')
+    render_room = pictures.add_parser(
+        'layout', help='rooms: estimate vs annotation, in the image and from above'
+    )
+    render_room.add_argument('--data', type=Path, required=True, help='SUN RGB-D frames')
+    render_room.add_argument(
+        '--method', choices=['heuristic', 'planefit', 'manhattan'], default='heuristic'
+    )
+    render_room.add_argument('--model', type=Path, help='--method manhattan: the model (.npz)')
+    render_room.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
+    render_room.add_argument('-o', '--out', type=Path, required=True, help='output folder')
     render_boxes = pictures.add_parser(
         'detection', help='3D boxes in the image and from above, PR curves per category'
     )
@@ -302,6 +318,18 @@ def _render_detection(args: argparse.Namespace) -> None:
     print(f'pictures: {args.out}')
 
 
+def _render_layout(args: argparse.Namespace) -> None:
+    from cog_ros.tools.eval_layout import format_layout_table
+    from cog_ros.tools.render_layout import render_layout_command
+
+    report = render_layout_command(
+        args.out, data=args.data, method=args.method, model=args.model,
+        max_frames=args.max_frames, progress=True,
+    )  # fmt: skip
+    print(format_layout_table(report))
+    print(f'pictures: {args.out}')
+
+
 def _training_params(defaults: Any, args: argparse.Namespace) -> Any:
     """``defaults`` with the solver flags given (--rounds, --epochs-per-round, --lam)."""
     from dataclasses import replace
@@ -325,6 +353,7 @@ def _train_layout(args: argparse.Namespace) -> None:
         voxel_params=ManhattanVoxelParams(cubical=args.cubical),
         executor=_executor(args),
         strict=args.strict,
+        resume=args.resume,
     )
 
 
@@ -353,6 +382,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == 'eval' and args.task == 'layout':
             from cog_ros.tools.eval_layout import eval_layout_command, format_layout_table
 
+            if args.results is not None:
+                from cog_ros.tools.eval_layout_results import eval_layout_results
+
+                print(format_layout_table(eval_layout_results(args.results, json_out=args.json)))
+                return 0
             report = eval_layout_command(
                 args.data,
                 method=args.method,
@@ -366,6 +400,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(format_layout_table(report))
         elif args.command == 'render' and args.task == 'detection':
             _render_detection(args)
+        elif args.command == 'render' and args.task == 'layout':
+            _render_layout(args)
         elif args.command in ('eval', 'render'):
             from cog_ros.tools.run import eval_command, render_command
 

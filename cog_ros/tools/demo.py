@@ -4,7 +4,8 @@ pictures.
 Stereo half: scene_flow_node on the procedural stereo bag (and the KITTI samples when present),
 KITTI 2015 metrics, error pictures. Indoor half: cog_detector + layout_node on the synthetic
 indoor bag (and the real SUN RGB-D samples with boxes when present), AP at 3D IoU 0.25 of the
-boxes the node published against the bag's ground truth, pictures of every frame and PR curves.
+boxes the node published against the bag's ground truth, the layout IoUs of the room
+layout_node published, pictures of every frame (boxes and room) and PR curves.
 """
 
 from __future__ import annotations
@@ -15,9 +16,12 @@ from pathlib import Path
 from typing import Any
 
 from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
+from cog_ros.core.errors import InputError
 from cog_ros.nodes.dds_env import unsafe_dds_settings
 from cog_ros.tools.convert import convert_kitti, convert_sunrgbd
 from cog_ros.tools.eval_detection import format_detection_table
+from cog_ros.tools.eval_layout import METRICS, format_layout_table
+from cog_ros.tools.eval_layout_results import eval_layout_results
 from cog_ros.tools.render_detection import render_detection_command
 from cog_ros.tools.run import eval_command, render_command, replay_command
 
@@ -65,7 +69,15 @@ def _run_indoor(title: str, bag: Path, out: Path) -> dict[str, Any]:
     metrics.write_text(json.dumps(report, indent=2) + '\n')
     print(f'metrics: {metrics}')
     print(f'pictures: {pictures}/*.png (one per frame, pr_<category>.png per category)')
-    return {'mAP': report['mAP'], 'AP': report['AP'], 'frames': report['frames']}
+    summary = {'mAP': report['mAP'], 'AP': report['AP'], 'frames': report['frames']}
+    try:
+        layout = eval_layout_results(results, json_out=out / f'{bag.stem}_layout.json')
+    except InputError as error:  # no frame with an annotated room
+        print(f'(no room layout scored: {error})')
+        return summary
+    print('room layout [%] that layout_node published, against the annotated room')
+    print(format_layout_table(layout))
+    return {**summary, 'layout': {m: layout[m] for m in METRICS}}
 
 
 def _sunrgbd_frames(root: Path) -> list[str]:

@@ -79,16 +79,17 @@ def node_detection_params() -> DetectionParams:
 
 
 def load_models(path: Path) -> list[CogModel]:
-    """One model file (``.npz``/``.json``/stem) or every ``*.npz`` model in a folder.
+    """One model file (``.npz``/``.json``/stem) or every ``cog_*.npz`` model in a folder (the
+    names ``train cog`` writes; other models, e.g. the room layout's, may share the folder).
 
     Raises:
         DatasetError: no model file, a malformed one, or two models of one category.
     """
     path = Path(path)
     if path.is_dir():
-        files = sorted(path.glob('*.npz'))
+        files = sorted(path.glob('cog_*.npz'))
         if not files:
-            raise DatasetError(f'{path}: no *.npz model file in this folder')
+            raise DatasetError(f'{path}: no cog_*.npz model file in this folder')
         models = [load_cog_model(f) for f in files]
     else:
         models = [load_cog_model(path)]

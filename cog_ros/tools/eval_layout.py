@@ -3,7 +3,9 @@
 Every frame with a room annotation (``annotation3Dlayout``: the real raw frames and the synthetic
 ones) goes through exactly what ``layout_node`` computes from the converted bag: depth in metres
 (0 = no depth), the 0-based camera, the upright rotation the converter writes as the Imu
-orientation, and the node's packaged ``room.*`` parameters (``config/layout_node.yaml``). Each
+orientation, the ``--method`` estimator (``heuristic``, ``planefit``: with the node's packaged
+``room.*`` / ``planefit.*`` parameters from ``config/layout_node.yaml``; ``manhattan``: the model
+``--model``), through :func:`cog_ros.core.layout.estimate.estimate_layout` as the node does. Each
 frame gets the free-space IoU, the 3D room IoU and the 2D floor-plan IoU
 (:mod:`cog_ros.core.metrics.layout`); a frame where the node publishes no room scores 0 on all
 three (its reason is reported). The report (percent)::
@@ -28,30 +30,38 @@ from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.config import load_ros_yaml, to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.errors import InputError
-from cog_ros.core.layout.learned import LayoutModel, predict_layout
+from cog_ros.core.layout.estimate import LAYOUT_METHODS, LayoutEstimator, estimate_layout
 from cog_ros.core.layout.model_io import load_layout_model
 from cog_ros.core.layout.node_params import LayoutNodeParams
-from cog_ros.core.layout.room_box import RoomBoxParams, estimate_room_box_from_depth
 from cog_ros.core.metrics.layout import FreeSpaceParams, LayoutScores, layout_scores
 from cog_ros.nodes.package_files import find_config_file
 from cog_ros.tools.eval_detection import frame_loaders
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
 from cog_ros.tools.reports import write_json_report
 
-METHODS = ('heuristic', 'manhattan')
 METRICS = ('free_space_iou', 'room_iou_3d', 'floor_iou_2d')
 
 
-def node_room_params() -> RoomBoxParams:
-    """The ``room.*`` parameters ``layout_node`` starts with (its packaged config)."""
+def method_estimator(method: str, model: Path | None) -> LayoutEstimator:
+    """What ``--method`` runs with ``layout_node``'s packaged parameters (``--model`` for
+    ``manhattan``)."""
+    if method not in LAYOUT_METHODS:
+        raise InputError(f'--method: expected one of {", ".join(LAYOUT_METHODS)}, got {method!r}')
+    if method == 'manhattan':
+        if model is None:
+            raise InputError('--method manhattan needs --model (made by `cog-ros train layout`)')
+        return load_layout_model(model)
     path = find_config_file('layout_node.yaml')
-    if path is None:
-        return RoomBoxParams()
-    return load_ros_yaml(path, 'layout_node', LayoutNodeParams).room
+    params = (
+        LayoutNodeParams()
+        if path is None
+        else load_ros_yaml(path, 'layout_node', LayoutNodeParams)
+    )
+    return params.planefit if method == 'planefit' else params.room
 
 
 def _layout_frame(
-    job: tuple[Callable[[], SunRgbdFrame], RoomBoxParams | LayoutModel, FreeSpaceParams],
+    job: tuple[Callable[[], SunRgbdFrame], LayoutEstimator, FreeSpaceParams],
 ) -> dict[str, Any] | None:
     load, method, free_space = job
     frame = load()
@@ -59,10 +69,7 @@ def _layout_frame(
         return None
     _, depth_m, camera, r_upright_optical = sunrgbd_rgbd(frame)
     started = time.perf_counter()
-    if isinstance(method, LayoutModel):
-        result = predict_layout(depth_m, camera, r_upright_optical, method)
-    else:
-        result = estimate_room_box_from_depth(depth_m, camera, r_upright_optical, params=method)
+    result = estimate_layout(depth_m, camera, r_upright_optical, method)
     seconds = time.perf_counter() - started
     row: dict[str, Any]
     if result.layout is None:
@@ -89,15 +96,7 @@ def eval_layout_command(
 ) -> dict[str, Any]:
     """The report of the module docstring for the frames under ``data`` (sorted by name, the
     first ``max_frames``), computed on ``executor`` (default: this process)."""
-    if method not in METHODS:
-        raise InputError(f'--method: expected one of {", ".join(METHODS)}, got {method!r}')
-    room = node_room_params()
-    if method == 'manhattan':
-        if model is None:
-            raise InputError('--method manhattan needs --model (made by `cog-ros train layout`)')
-        estimator: RoomBoxParams | LayoutModel = load_layout_model(model)
-    else:
-        estimator = room
+    estimator = method_estimator(method, model)
     loaders = frame_loaders(data, max_frames)
     jobs = [(load, estimator, free_space) for _, load in loaders]
     failures = Failures(strict, tqdm.write)
@@ -123,7 +122,7 @@ def eval_layout_command(
         'skipped_unannotated': unannotated,
         'failed_frames': failures.failed,
         'data': str(Path(data).resolve()),
-        'room_params': to_flat(room) if method == 'heuristic' else None,
+        'method_params': None if method == 'manhattan' else to_flat(estimator),
         'model': str(Path(model).resolve()) if model is not None else None,
         'free_space_params': to_flat(free_space),
     }

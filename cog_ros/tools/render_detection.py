@@ -15,7 +15,6 @@ and returns the AP numbers in the form of ``eval detection``'s report (``AP``, `
 
 from __future__ import annotations
 
-import json
 import time
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -34,7 +33,7 @@ from cog_ros.core.render import save_png
 from cog_ros.core.render_detection import detection_panel
 from cog_ros.core.render_pr import pr_curve_image
 from cog_ros.core.scene3d import Cuboid, RoomLayout
-from cog_ros.nodes.bagio import bag_topics, read_raw_messages
+from cog_ros.nodes.bagio import bag_topics, messages_by_log_time
 from cog_ros.tools.eval_detection import (
     ap_summary,
     frame_loaders,
@@ -43,7 +42,7 @@ from cog_ros.tools.eval_detection import (
     node_params,
     packaged_model_dir,
 )
-from cog_ros.tools.evaluate import STATS_TOPIC
+from cog_ros.tools.eval_layout_results import node_seconds_per_frame
 from msg_adapters.camera_info import camera_info_to_pinhole
 from msg_adapters.imu import imu_to_r_world_camera
 from msg_adapters.markers import marker_array_to_cuboids, marker_array_to_room
@@ -171,27 +170,8 @@ def frames_from_results_bag(bag: Path, *, namespace: str = '/camera') -> Iterato
 
 
 def _results_frames(bag: Path, topics: dict[str, str]) -> Iterator[DetectionFrame]:
-    pending: dict[str, Any] = {}
-    time_ns: int | None = None
-    for message in read_raw_messages(bag, list(topics)):
-        if message.log_time_ns != time_ns:
-            if 'name' in pending:
-                yield _decoded_frame(pending)
-            pending, time_ns = {}, message.log_time_ns
-        pending[topics[message.topic]] = message.decode()
-    if 'name' in pending:
-        yield _decoded_frame(pending)
-
-
-def detector_seconds_per_frame(bag: Path) -> float | None:
-    """``cog_detector``'s compute seconds per dataset frame, from a results bag's stats."""
-    for message in read_raw_messages(bag, [STATS_TOPIC]):
-        stats = json.loads(message.decode().data)
-        node = stats.get('nodes', {}).get('cog_detector')
-        frames = stats.get('dataset_frames') or 0
-        if node is not None and frames:
-            return float(node['busy_s']) / frames
-    return None
+    for messages in messages_by_log_time(bag, topics):
+        yield _decoded_frame(messages)
 
 
 def png_name(frame_name: str) -> str:
@@ -280,7 +260,7 @@ def render_detection_command(
         report = render_detection_frames(
             frames_from_results_bag(results), out, node_params().categories
         )
-        seconds = detector_seconds_per_frame(results)
+        seconds = node_seconds_per_frame(results, 'cog_detector')
         report['source'] = str(Path(results).resolve())
     else:
         assert data is not None

@@ -2,8 +2,11 @@
 
 Each frame with a room annotation becomes a compact training example on the executor (points,
 normals, hypotheses, losses: :func:`cog_ros.core.layout.learned.layout_example`); the mining
-passes run there too, the BCFW epochs here. The model goes to ``OUT.npz`` + ``OUT.json``
-(:mod:`cog_ros.core.layout.model_io`) with the training log in its metadata.
+passes run there too, the BCFW epochs here. The examples are cached in ``OUT.work/frames`` and
+the solver checkpointed after every round in ``OUT.work/solver``: ``--resume`` rebuilds only
+the frames a stopped run had not reached and continues from its last finished round. The model
+goes to ``OUT.npz`` + ``OUT.json`` (:mod:`cog_ros.core.layout.model_io`) with the training log
+in its metadata.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.config import to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.errors import DatasetError
+from cog_ros.core.layout.example_cache import ExampleCache
 from cog_ros.core.layout.hypotheses import LayoutHypothesisParams
 from cog_ros.core.layout.learned import (
     LayoutExample,
@@ -59,21 +63,35 @@ def train_layout_command(
     executor: ExecutorSpec | None = None,
     strict: bool = False,
     progress: bool = True,
+    resume: bool = False,
 ) -> dict[str, Any]:
-    """Train on the annotated frames under ``data``; returns the training log."""
+    """Train on the annotated frames under ``data``; returns the training log. ``work`` (default
+    ``OUT.work``) holds the example cache and the solver checkpoints; ``resume`` continues
+    from them."""
     out = Path(out)
     work = out.with_name(out.name + '.work') if work is None else Path(work)
     started = datetime.now(UTC).isoformat(timespec='seconds')
     loaders = frame_loaders(data, max_frames)
-    jobs = [(name, load, hypothesis_params, voxel_params) for name, load in loaders]
+    fingerprint = {  # what an example depends on (not the feature variant or the solver)
+        'data': str(Path(data).resolve()),
+        'hypothesis_params': to_flat(hypothesis_params),
+        'points': {
+            'max_points': voxel_params.max_points,
+            'normal_window_px': voxel_params.normal_window_px,
+        },
+    }
+    cache = ExampleCache(work / 'frames', fingerprint, resume=resume)
+    todo = [(name, load) for name, load in loaders if not cache.known(name)]
+    jobs = [(name, load, hypothesis_params, voxel_params) for name, load in todo]
     failures = Failures(strict, tqdm.write)
-    examples: list[LayoutExample] = []
     with open_executor(executor or ExecutorSpec(workers=1)) as pool:
         results = pool.imap(_example, jobs)
         bar = tqdm(results, total=len(jobs), desc='layout examples', disable=not progress)
-        for (name, _), example in zip(loaders, bar, strict=True):
-            if failures.ok(name, example) and example is not None:
-                examples.append(example)
+        for count, ((name, _), example) in enumerate(zip(todo, bar, strict=True)):
+            if failures.ok(name, example):
+                cache.store(name, example, flush=count % 25 == 24)
+        cache.flush()
+        examples = [e for name, _ in loaders if cache.known(name) and (e := cache.load(name))]
         if not examples:
             raise DatasetError(f'{data}: no frame with a room layout annotation to train on')
 
@@ -85,8 +103,8 @@ def train_layout_command(
             )
 
         w, log = train_layout(
-            examples, work, training=training, voxel_params=voxel_params,
-            parallel_map=pool.ordered_map, on_pass=on_pass,
+            examples, work / 'solver', training=training, voxel_params=voxel_params,
+            parallel_map=pool.ordered_map, on_pass=on_pass, resume=resume,
         )  # fmt: skip
     log = {
         **log,

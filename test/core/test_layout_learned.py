@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
@@ -79,7 +81,7 @@ def test_training_reduces_the_gap_and_the_model_round_trips(frames, tmp_path: Pa
     assert loaded.metadata == {'passes': 3}
     doc = json.loads(meta.read_text())
     meta.write_text(json.dumps({**doc, 'format_version': 7}))
-    with pytest.raises(DatasetError, match=r'format_version 1, got .* 7'):
+    with pytest.raises(DatasetError, match=r'format_version 2, got .* 7'):
         load_layout_model(npz)
     with pytest.raises(DatasetError, match='model file not found'):
         load_layout_model(tmp_path / 'missing')
@@ -113,7 +115,73 @@ def test_train_and_eval_layout_commands(frames, tmp_path: Path, capsys) -> None:
     doc = json.loads(report.read_text())
     assert doc['method'] == 'manhattan' and len(doc['frames']) == 3
     assert all(0 < f['free_space_iou'] <= 100 for f in doc['frames'])
+    pictures = tmp_path / 'pictures'
+    render = ['render', 'layout', '--data', str(root), '-o', str(pictures)]
+    assert main([*render, '--method', 'manhattan', '--model', f'{model}.npz']) == 0
+    pngs = sorted(pictures.glob('*.png'))
+    assert [p.name.split('__')[-1] for p in pngs] == [
+        f.split('/')[-1] + '.png' for f in sorted(f['frame'] for f in doc['frames'])
+    ]
+    assert cv2.imread(str(pngs[0])).shape[0] == 480
+    printed = capsys.readouterr().out
+    for f in doc['frames']:  # the pictures show the numbers eval reports
+        assert f'{f["free_space_iou"]:10.1f}' in printed
+    assert main([*common, '--method', 'planefit']) == 0
+    planefit = json.loads(report.read_text())
+    assert planefit['method'] == 'planefit' and len(planefit['frames']) == 3
+    assert planefit['method_params']['min_plane_share'] == 0.03  # the node's config
     assert main([*common, '--method', 'manhattan']) == 2
     assert 'needs --model' in capsys.readouterr().err
     assert main(['train', 'cog', '--data', str(root), '-o', str(tmp_path / 'm')]) == 2
     assert '--categories is required' in capsys.readouterr().err
+
+
+def test_resumed_training_gives_the_same_weights(frames, tmp_path: Path) -> None:
+    _, examples = frames
+    three = LayoutTrainingParams(rounds=3, epochs_per_round=2)
+    w_full, log_full = train_layout(
+        examples, tmp_path / 'full', training=three, voxel_params=VOXELS
+    )
+    # A run stopped after its first round, then resumed (more rounds than it ran).
+    one = LayoutTrainingParams(rounds=1, epochs_per_round=2)
+    train_layout(examples, tmp_path / 'part', training=one, voxel_params=VOXELS)
+    w, log = train_layout(
+        examples, tmp_path / 'part', training=three, voxel_params=VOXELS, resume=True
+    )
+    assert np.array_equal(w, w_full)
+    assert [p['duality_gap'] for p in log['passes']] == [
+        p['duality_gap'] for p in log_full['passes']
+    ]
+    # A finished run resumed again returns its weights without mining.
+    again, _ = train_layout(
+        examples, tmp_path / 'full', training=three, voxel_params=VOXELS, resume=True
+    )
+    assert np.array_equal(again, w_full)
+    with pytest.raises(InputError, match='made for other frames or parameters'):
+        train_layout(examples[:2], tmp_path / 'full', training=three, resume=True)
+
+
+def test_train_layout_resumes_from_its_example_cache(frames, tmp_path: Path) -> None:
+    root, _ = frames
+    model = tmp_path / 'model'
+    argv = ['train', 'layout', '--data', str(root), '-o', str(model), '--rounds', '2']
+    assert main([*argv, '--workers', '1']) == 0
+    with np.load(f'{model}.npz') as z:
+        first = z['w']
+    cache = tmp_path / 'model.work' / 'frames'
+    manifest = json.loads((cache / 'manifest.json').read_text())
+    names = sorted(manifest['frames'])
+    assert len(names) == 3 and set(manifest['frames'].values()) == {'ok'}
+    last = cache / f'{names[-1].replace("/", "__")}.npz'
+    first_file = cache / f'{names[0].replace("/", "__")}.npz'
+    # As if stopped while the last frame's example was being built, before the solver ran.
+    last.unlink()
+    del manifest['frames'][names[-1]]
+    (cache / 'manifest.json').write_text(json.dumps(manifest))
+    shutil.rmtree(tmp_path / 'model.work' / 'solver')
+    kept = first_file.stat().st_mtime_ns
+    assert main([*argv, '--workers', '1', '--resume']) == 0
+    assert first_file.stat().st_mtime_ns == kept  # read back, not rebuilt
+    assert last.is_file()
+    with np.load(f'{model}.npz') as z:
+        assert np.array_equal(z['w'], first)

@@ -8,7 +8,9 @@ import numpy as np
 import pytest
 
 from cog_ros.core.camera import PinholeCamera
+from cog_ros.core.cog.normals import organized_normals
 from cog_ros.core.datasets.sunrgbd import r_world_camera_from_r_tilt
+from cog_ros.core.errors import InputError
 from cog_ros.core.layout.hypotheses import LayoutHypotheses
 from cog_ros.core.layout.manhattan_voxels import (
     CHANNELS,
@@ -64,17 +66,40 @@ def test_points_on_the_walls_of_the_true_room_fall_in_the_wall_regions() -> None
     shares = _by_region(phi)
     assert shares.sum(axis=1) == pytest.approx(np.ones(4), abs=1e-5)
     # regions: 0-3 interior, 4-7 near the wall, 8-11 exterior; sides left, right, front, back
-    assert shares[0, 4:8] == pytest.approx([0.25] * 4, abs=1e-5)
+    assert shares[0, 4:8].sum() == pytest.approx(1.0, abs=1e-5)
+    # Each wall holds a quarter, but for the points in a 5 cm corner cell: equally near two
+    # walls, they go to the first of left, right, front, back.
+    assert shares[0, 4:8] == pytest.approx([0.25] * 4, abs=0.02)
     assert shares[1, :4].sum() == pytest.approx(1.0)  # a room 1 m larger: all inside
     assert shares[2, 8:].sum() == pytest.approx(1.0)  # a room 1 m smaller: all outside
     assert np.array_equal(phi[0], phi[3])
     # Each wall's points have the normal of that wall, in the horizontal ring.
     normals = phi[0].reshape(LAYERS, REGIONS, CHANNELS)[:, :, 1:].sum(axis=0)
     assert normals.sum() == pytest.approx(1.0, abs=1e-5)
-    assert np.count_nonzero(normals > 1e-6) == 4  # one bin per wall
+    assert np.count_nonzero(normals.sum(axis=0) > 1e-6) == 4  # one normal bin per wall
     # Layers: the wall points are spread evenly over the 6 heights.
     layers = phi[0].reshape(LAYERS, REGIONS, CHANNELS)[:, :, 0].sum(axis=1)
     assert layers == pytest.approx(np.full(6, 1 / 6), abs=0.04)
+
+
+def test_regions_follow_the_nearest_wall_with_45_degree_corners() -> None:
+    # Room u in [-2, 2], v in [-1, 3]; each point sits at a 5 cm cell centre.
+    points = np.array([
+        [-1.725, 0.025],  # 0.275 m from the left wall, 1.025 m from the back: interior left
+        [-1.125, -0.275],  # nearer the back (0.725) than the left (0.875): interior back
+        [-1.525, -0.525],  # equally near left and back (0.475): the tie goes to the left
+        [1.875, 2.875],  # 0.125 m from the right and the front wall: near-wall right (tie)
+        [0.025, 2.925],  # 0.075 m inside the front wall: near-wall front
+        [0.025, 3.175],  # 0.175 m beyond the front wall: exterior front
+        [2.425, 3.075],  # 0.425 m beyond the right, 0.075 m beyond the front: exterior right
+    ])  # fmt: skip
+    cloud = LayoutPoints(np.column_stack([points, np.full(len(points), 1.5)]), np.zeros((7, 3)))
+    phi = manhattan_voxel_features(cloud, _hyps((-2, 2, -1, 3)))
+    region = phi[0].reshape(LAYERS, REGIONS, CHANNELS)[3, :, 0] * len(points)  # layer 3
+    expected = np.zeros(REGIONS)
+    for r in (0, 3, 0, 5, 6, 10, 9):  # kind * 4 + side (left, right, front, back)
+        expected[r] += 1
+    assert region == pytest.approx(expected, abs=1e-5)
 
 
 def test_cubical_variant_ignores_the_walls() -> None:
@@ -110,3 +135,21 @@ def test_layout_points_of_a_flat_wall() -> None:
     inner = np.any(points.normals != 0, axis=1)
     assert inner.mean() > 0.8  # the plane fit needs neighbours: border pixels may lack one
     assert np.abs(points.normals[inner] @ [0, -1, 0]) == pytest.approx(1.0, abs=1e-6)
+
+
+def test_normals_of_chosen_pixels_equal_the_full_image_ones() -> None:
+    rng = np.random.default_rng(2)
+    y, x = np.mgrid[0:40, 0:50]
+    depth = 2.0 + 0.01 * x + 0.02 * np.sin(y / 3.0) + rng.normal(0, 1e-3, (40, 50))
+    depth[5:9, 10:20] = np.nan
+    camera = PinholeCamera.from_intrinsics(
+        np.array([[60.0, 0, 25], [0, 60.0, 20], [0, 0, 1]]), 50, 40
+    )
+    optical = camera.backproject(depth)
+    full = organized_normals(optical, window_px=5).reshape(-1, 3)
+    chosen = rng.choice(2000, 300, replace=False)
+    np.testing.assert_array_equal(
+        organized_normals(optical, window_px=5, pixels=chosen), full[chosen]
+    )
+    with pytest.raises(InputError, match='pixels'):
+        organized_normals(optical, window_px=5, pixels=np.array([2000]))

@@ -253,3 +253,8 @@ def test_demo_runs_without_the_shared_data(tmp_path: Path, capsys) -> None:
     # layout_node ran too: its room box is drawn, so it was published for every frame.
     results = out / 'indoor' / 'demo_indoor_results.mcap'
     assert len(list(read_raw_messages(results, ['/camera/room']))) == 6
+    # ... and its rooms are scored against the annotated ones, as eval layout --results does.
+    layout = json.loads((out / 'indoor' / 'demo_indoor_layout.json').read_text())
+    assert len(layout['frames']) == 6 and 'room layout [%] that layout_node published' in printed
+    assert indoor['layout'] == {m: layout[m] for m in indoor['layout']}
+    assert 50 < indoor['layout']['free_space_iou'] <= 100

@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PolygonStamped
+from node_inputs import INDOOR_INPUTS, NodeRig
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from ros_harness import Collector, ros_context, spin_until
@@ -18,16 +20,24 @@ from cog_ros.core.datasets.sunrgbd import (
     read_sunrgbd_frame,
     zero_based_camera,
 )
+from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.gravity import r_world_camera_from_angles
+from cog_ros.core.layout.estimate import estimate_layout
+from cog_ros.core.layout.learned import LayoutModel
+from cog_ros.core.layout.manhattan_voxels import FEATURE_DIM
+from cog_ros.core.layout.model_io import load_layout_model, save_layout_model
 from cog_ros.core.layout.room_box import estimate_room_box_from_depth
 from cog_ros.nodes.bagio import read_raw_messages
-from cog_ros.nodes.layout_node import LayoutNode
+from cog_ros.nodes.layout_node import LayoutNode, layout_estimator
 from cog_ros.nodes.replay import replay_bag
 from cog_ros.tools.convert import convert_sunrgbd
+from cog_ros.tools.eval_layout import eval_layout_command
+from cog_ros.tools.eval_layout_results import eval_layout_results
 from msg_adapters.camera_info import pinhole_to_camera_info
 from msg_adapters.header import make_header
 from msg_adapters.image import array_to_image
 from msg_adapters.markers import marker_array_to_room
+from msg_adapters.polygon import polygon_stamped_to_floor
 
 pytestmark = pytest.mark.ros
 SUN = Path(__file__).resolve().parents[2].parent / 'shared' / 'data' / 'sunrgbd' / 'SUNRGBD'
@@ -51,8 +61,24 @@ def test_replayed_room_equals_core(tmp_path: Path) -> None:
     )
     np.testing.assert_allclose(room.floor_polygon_xy_m, core.layout.floor_polygon_xy_m, atol=1e-4)
     assert room.floor_z_m == pytest.approx(core.layout.floor_z_m, abs=1e-4)
+    # The same floor as a PolygonStamped, in the same frame and stamp.
+    floors = [m.decode() for m in read_raw_messages(results, ['/camera/room_floor'])]
+    assert len(floors) == 2
+    floor = floors[names.index('kv1/b3dodata/img_0063')]
+    assert floor.header == rooms[names.index('kv1/b3dodata/img_0063')].markers[0].header
+    corners, floor_z = polygon_stamped_to_floor(floor, r_frame_room=r_world_camera.T)
+    np.testing.assert_allclose(corners, core.layout.floor_polygon_xy_m, atol=1e-4)
+    assert floor_z == pytest.approx(core.layout.floor_z_m, abs=1e-4)
     # The real floor of this frame is annotated at -1.20 m: the baseline finds it.
     assert room.floor_z_m == pytest.approx(frame.layout.floor_z_m, abs=0.1)
+    # Scoring what the node published gives the in-process evaluation's numbers.
+    published = eval_layout_results(results)
+    in_process = eval_layout_command(SUN)
+    assert published['skipped_unannotated'] == ['kv2/align_kv2/2014-12-18_11-31-54_260595134347']
+    assert [f['frame'] for f in published['frames']] == ['kv1/b3dodata/img_0063']
+    for metric in ('free_space_iou', 'room_iou_3d', 'floor_iou_2d'):
+        assert published[metric] == pytest.approx(in_process[metric], abs=0.01), metric
+    assert published['seconds_per_frame'] > 0
 
 
 def test_missing_gravity_is_logged_counted_and_parameters_work() -> None:
@@ -76,7 +102,14 @@ def test_missing_gravity_is_logged_counted_and_parameters_work() -> None:
             for ns in ('/camera', '/fixed')
             for t, name in ((Image, 'depth/image_raw'), (CameraInfo, 'depth/camera_info'))
         ]
-        out = Collector(tester, {'/camera/room': MarkerArray, '/fixed/room': MarkerArray})
+        out = Collector(
+            tester,
+            {
+                f'/{ns}/{topic}': kind
+                for ns in ('camera', 'fixed')
+                for topic, kind in (('room', MarkerArray), ('room_floor', PolygonStamped))
+            },
+        )
         for n in (node, fixed, tester):
             executor.add_node(n)
         assert spin_until(executor, lambda: all(p.get_subscription_count() for p in pubs))
@@ -145,3 +178,56 @@ def test_diagnostics_report_dropped_inputs() -> None:
         count = len(out.messages['/diagnostics'])
         assert spin_until(executor, lambda: len(out.messages['/diagnostics']) > count + 1)
         assert out.messages['/diagnostics'][-1].status[0].level == DiagnosticStatus.OK
+
+
+@pytest.mark.parametrize('method', ['planefit', 'manhattan', 'packaged manhattan'])
+def test_each_method_publishes_what_its_core_computes(method: str, tmp_path: Path) -> None:
+    frame = read_sunrgbd_frame(FRAME)
+    header = make_header(1_000_000_000, 'camera_color_optical_frame')
+    camera = zero_based_camera(frame.camera)
+    r_world_camera = r_world_camera_from_angles(11.5, 0.0)
+    overrides = [
+        Parameter('method', value=method.split()[-1]),
+        Parameter('gravity.use_imu', value=False),
+        Parameter('gravity.camera_pitch_deg', value=11.5),
+    ]
+    if method == 'manhattan':  # any weights: this checks the wiring, not the model
+        weights = np.random.default_rng(5).normal(size=FEATURE_DIM)
+        save_layout_model(tmp_path / 'layout', LayoutModel(weights))
+        overrides.append(Parameter('model_file', value=str(tmp_path / 'layout.npz')))
+    with ros_context() as (context, executor):
+        node = LayoutNode(context=context, namespace='/camera', parameter_overrides=overrides)
+        rig = NodeRig(executor, node, '/camera', INDOOR_INPUTS, {'room_floor': PolygonStamped})
+        rig.send({
+            'depth/image_raw': array_to_image(frame.depth_mm, '16UC1', header=header),
+            'depth/camera_info': pinhole_to_camera_info(camera, header=header),
+        })  # fmt: skip
+        rig.wait_for('room_floor', 1)
+        corners, floor_z = polygon_stamped_to_floor(
+            rig.received('room_floor')[0], r_frame_room=r_world_camera.T
+        )
+    depth_m = np.where(frame.depth_mm > 0, frame.depth_mm / 1000.0, np.nan)
+    estimator = layout_estimator(node.params)
+    if method == 'packaged manhattan':  # model_file '' = the model in models/
+        packaged = load_layout_model(
+            Path(__file__).resolve().parents[2] / 'models' / 'layout_manhattan'
+        )
+        assert np.array_equal(estimator.w, packaged.w)
+    core = estimate_layout(depth_m, camera, r_world_camera, estimator)
+    np.testing.assert_allclose(corners, core.layout.floor_polygon_xy_m, atol=1e-4)
+    assert floor_z == pytest.approx(core.layout.floor_z_m, abs=1e-4)
+
+
+def test_bad_method_or_model_is_named(tmp_path: Path) -> None:
+    with ros_context() as (context, _):
+        with pytest.raises(InputError, match='method: expected one of heuristic, planefit'):
+            LayoutNode(context=context, parameter_overrides=[Parameter('method', value='cnn')])
+        missing = str(tmp_path / 'nope.npz')
+        with pytest.raises(DatasetError, match='nope'):
+            LayoutNode(
+                context=context,
+                parameter_overrides=[
+                    Parameter('method', value='manhattan'),
+                    Parameter('model_file', value=missing),
+                ],
+            )

@@ -58,11 +58,15 @@ def knn_normals(
     return _orient_to_camera(_smallest_axis(cov), query_m)
 
 
-def organized_normals(points_hw3: np.ndarray, *, window_px: int) -> np.ndarray:
+def organized_normals(
+    points_hw3: np.ndarray, *, window_px: int, pixels: np.ndarray | None = None
+) -> np.ndarray:
     """(H, W, 3) unit normals from plane fits over ``window_px`` pixel windows.
 
     ``points_hw3`` is an organised (H, W, 3) point map with NaN where invalid; invalid pixels
-    and pixels with fewer than 3 valid window neighbours get NaN normals.
+    and pixels with fewer than 3 valid window neighbours get NaN normals. With ``pixels`` (flat
+    indices into H × W) only those are fitted and the result is (len(pixels), 3): the window
+    moments are box filters over the whole image either way, the per-pixel ``eigh`` is what costs.
     """
     check_shape('points_hw3', points_hw3, (None, None, 3))
     if window_px < 3 or window_px % 2 != 1:
@@ -78,19 +82,28 @@ def organized_normals(points_hw3: np.ndarray, *, window_px: int) -> np.ndarray:
             image, cv2.CV_64F, ksize, normalize=False, borderType=cv2.BORDER_CONSTANT
         )
 
-    count = box(valid.astype(np.float64))
-    sums = [box(p[..., i]) for i in range(3)]
-    cov = np.empty((*valid.shape, 3, 3))
+    if pixels is None:
+        chosen = np.arange(valid.size)
+    else:
+        chosen = np.asarray(pixels, np.int64).reshape(-1)
+        if len(chosen) and (chosen.min() < 0 or chosen.max() >= valid.size):
+            raise InputError(
+                f'pixels: expected flat indices in [0, {valid.size}), got out of range'
+            )
+    count = box(valid.astype(np.float64)).reshape(-1)[chosen]
+    means = [box(p[..., i]).reshape(-1)[chosen] for i in range(3)]
+    cov = np.empty((len(chosen), 3, 3))
     with np.errstate(divide='ignore', invalid='ignore'):
-        means = [s / count for s in sums]
+        means = [m / count for m in means]
         for i in range(3):
             for j in range(i, 3):
-                second = box(p[..., i] * p[..., j]) / count
-                cov[..., i, j] = cov[..., j, i] = second - means[i] * means[j]
-    usable = valid & (count >= 3)
-    normals = np.full((*valid.shape, 3), np.nan, np.float32)
+                second = box(p[..., i] * p[..., j]).reshape(-1)[chosen] / count
+                cov[:, i, j] = cov[:, j, i] = second - means[i] * means[j]
+    usable = valid.reshape(-1)[chosen] & (count >= 3)
+    normals = np.full((len(chosen), 3), np.nan, np.float32)
     if usable.any():
         normals[usable] = _orient_to_camera(
-            _smallest_axis(cov[usable]), points_hw3[usable].astype(np.float64)
+            _smallest_axis(cov[usable]),
+            points_hw3.reshape(-1, 3)[chosen[usable]].astype(np.float64),
         )
-    return normals
+    return normals if pixels is not None else normals.reshape(*valid.shape, 3)

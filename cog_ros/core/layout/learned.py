@@ -7,7 +7,9 @@ with the largest free-space IoU to the annotated room (annotations need not be M
 the loss of hypothesis k is ``1 - IoU_fs(k, target) / 100`` (orientation is identifiable modulo
 90°: the same box at θ and θ + 90° has loss 0). The solver is the detector's n-slack working-set
 S-SVM (:class:`cog_ros.core.cog.working_set.WorkingSetSsvm`): each round is an exact
-loss-augmented pass over every hypothesis of every frame (the true duality gap), whose most
+loss-augmented pass over every hypothesis of every frame (the true duality gap; scores by
+:func:`~cog_ros.core.layout.manhattan_scores.manhattan_voxel_scores`, features only for the
+target and the mined hypotheses), whose most
 violating hypotheses join the working sets, then BCFW epochs. A training example keeps only its
 subsampled points + normals, its hypotheses and their losses (about 1 MB), never the frame.
 """
@@ -26,7 +28,7 @@ import numpy as np
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.training import OrderedMap
 from cog_ros.core.cog.working_set import WorkingSetSsvm
-from cog_ros.core.config import param
+from cog_ros.core.config import param, to_flat
 from cog_ros.core.errors import InputError
 from cog_ros.core.layout.hypotheses import (
     LayoutHypotheses,
@@ -34,6 +36,7 @@ from cog_ros.core.layout.hypotheses import (
     enumerate_layouts,
     hypothesis_free_space_ious,
 )
+from cog_ros.core.layout.manhattan_scores import manhattan_voxel_scores
 from cog_ros.core.layout.manhattan_voxels import (
     FEATURE_DIM,
     LayoutPoints,
@@ -105,14 +108,16 @@ def mine_layout_example(
 ) -> Mined:
     """Exact loss-augmented inference over every hypothesis of one frame under ``w``."""
     t0 = time.perf_counter()
-    phi = manhattan_voxel_features(example.points, example.hyps, params=voxel_params)
-    scores = phi.astype(np.float64) @ w
+    scores = manhattan_voxel_scores(example.points, example.hyps, w, params=voxel_params)
     augmented = example.loss + scores
     hinge = max(0.0, float(augmented.max() - scores[example.target]))
     order = np.argsort(-augmented, kind='stable')
     top = order[order != example.target][:top_k]
     top = top[augmented[top] > scores[example.target]]  # violating only
-    psi = phi[example.target][None] - phi[top]
+    phi = manhattan_voxel_features(
+        example.points, example.hyps, params=voxel_params, rows=np.r_[example.target, top]
+    )
+    psi = phi[:1] - phi[1:]
     return Mined(psi, example.loss[top], top.astype(np.int64), hinge, time.perf_counter() - t0)
 
 
@@ -156,9 +161,29 @@ def predict_layout(
         return LayoutPrediction(None, reason=str(exc))
     if not len(hyps):
         return LayoutPrediction(None, reason='no hypothesis holds enough of the points')
-    scores = manhattan_voxel_features(points, hyps, params=model.voxel_params) @ model.w
+    scores = manhattan_voxel_scores(points, hyps, model.w, params=model.voxel_params)
     best = int(np.argmax(scores))
     return LayoutPrediction(hyps.layout(best), float(scores[best]), len(hyps))
+
+
+def _layout_solver(
+    directory: Path, fingerprint: dict[str, Any], n: int, training: LayoutTrainingParams,
+    resume: bool,
+) -> WorkingSetSsvm:  # fmt: skip
+    if resume and (directory / 'solver.npz').exists():
+        solver = WorkingSetSsvm.open(directory)
+        if solver.info.get('fingerprint') != fingerprint or solver.n != n:
+            raise InputError(
+                f'{directory}: the checkpoint there was made for other frames or parameters; '
+                'use another work folder or start without --resume'
+            )
+        return solver
+    solver = WorkingSetSsvm.create(
+        directory, num_examples=n, dim=FEATURE_DIM, lam=training.lam,
+        max_constraints=training.max_constraints,
+    )  # fmt: skip
+    solver.info = {'fingerprint': fingerprint, 'round': 0, 'passes': [], 'seconds': 0.0}
+    return solver
 
 
 def train_layout(
@@ -170,20 +195,39 @@ def train_layout(
     seed: int = 0,
     parallel_map: OrderedMap = map,
     on_pass: Callable[[dict[str, Any]], None] | None = None,
+    resume: bool = False,
 ) -> tuple[np.ndarray, dict[str, Any]]:
     """Weights and the training log (passes with primal, dual, gap) for ``examples``; the
-    solver's state lives in ``directory``. ``parallel_map`` as in the detector's training."""
+    solver's state lives in ``directory``, checkpointed after every round, so ``resume``
+    continues a stopped run from its last finished round (same examples and parameters; more
+    ``rounds`` continue a finished run).
+    ``parallel_map`` as in the detector's training."""
     if not examples:
         raise InputError('examples: expected at least one layout example, got none')
-    solver = WorkingSetSsvm.create(
-        Path(directory),
-        num_examples=len(examples),
-        dim=FEATURE_DIM,
-        lam=training.lam,
-        max_constraints=training.max_constraints,
-    )
-    passes, started = [], time.perf_counter()
-    for r in range(training.rounds):
+    fingerprint = {
+        'frames': [e.name for e in examples],
+        'training': {k: v for k, v in to_flat(training).items() if k != 'rounds'},
+        'voxel_params': to_flat(voxel_params),
+        'seed': seed,
+    }
+    solver = _layout_solver(Path(directory), fingerprint, len(examples), training, resume)
+    info = solver.info
+    passes: list[dict[str, Any]] = info['passes']
+
+    def solve(r: int) -> None:  # the BCFW epochs after mining pass r
+        for e in range(training.epochs_per_round):
+            solver.solve_epoch(
+                np.random.default_rng([seed, r, e]), steps_per_visit=training.steps_per_visit
+            )
+        solver.recompute()
+
+    if 0 < info['round'] < training.rounds and info.get('unsolved'):
+        # A finished run resumed with more rounds: its last pass only measured; solve it now.
+        t0 = time.perf_counter()
+        solve(info['round'] - 1)
+        info.update(unsolved=False, seconds=info['seconds'] + time.perf_counter() - t0)
+        solver.save()
+    for r in range(info['round'], training.rounds):
         t0 = time.perf_counter()
         mine = partial(
             mine_layout_example, w=solver.w.copy(), voxel_params=voxel_params, top_k=training.top_k
@@ -205,18 +249,16 @@ def train_layout(
         passes.append(entry)
         if on_pass is not None:
             on_pass(entry)
-        if r + 1 == training.rounds:
-            break
-        for e in range(training.epochs_per_round):
-            solver.solve_epoch(
-                np.random.default_rng([seed, r, e]), steps_per_visit=training.steps_per_visit
-            )
-        solver.recompute()
+        last = r + 1 == training.rounds
+        if not last:
+            solve(r)
+        info.update(round=r + 1, unsolved=last, seconds=info['seconds'] + time.perf_counter() - t0)
+        solver.save()
     log = {
         'passes': passes,
         'duality_gap': passes[-1]['duality_gap'],
         'frames': len(examples),
-        'train_seconds': time.perf_counter() - started,
+        'train_seconds': info['seconds'],
         'mean_target_iou': float(np.mean([e.target_iou for e in examples])),
     }
     return solver.w.copy(), log

@@ -1,14 +1,19 @@
 """Manhattan-voxel features of room-layout hypotheses (thesis Sec. 3.2.1, Fig. 3.3).
 
 For a hypothesis (a floor rectangle of one orientation, floor to ceiling) the space is cut into
-6 equal height layers × 12 regions = 72 bins. The diagonals of the rectangle assign every point
-to its nearest side (left, right, front, back); its signed distance ``d`` to that side's wall
-then makes it *interior* (d < -``wall_band_m``, 0.15 m: R1-4), *near the wall* (|d| <=
-0.15 m: R5-8) or *exterior* (d > 0.15 m: R9-12). Per bin: the share of the frame's points in it
-(point density) and the shares split by the 25 surface-normal bins (the COG detector's normal
-bins, :mod:`cog_ros.core.cog.binning`, taken in the hypothesis' orientation frame: forward axis
-as heading): 72 × 26 = 1872 numbers. Points below the floor or above the ceiling fall in the
-lowest / highest layer.
+6 equal height layers × 12 regions = 72 bins. Every point belongs to one side of the rectangle
+(left, right, front, back): the side whose wall it is nearest to inside the room, or farthest
+beyond outside it — the largest signed distance ``d`` to the four walls (positive outside), so
+the corners are split by their 45° diagonals; ties go to left, right, front, back in that order.
+``d`` then makes it *interior* (d < -``wall_band_m``, 0.15 m: R1-4), *near the wall* (|d| <=
+0.15 m: R5-8) or *exterior* (d > 0.15 m: R9-12). Distances are measured from the centre of the
+point's cell on a lattice of half the hypothesis step (5 cm) in the orientation's frame, whose
+lines the walls lie on: so every region is a union of lattice cells and a hypothesis' score is
+a few look-ups in cumulative tables (:mod:`cog_ros.core.layout.manhattan_scores`).
+Per bin: the share of the frame's points in it (point density) and the shares split by the 25
+surface-normal bins (the COG detector's normal bins, :mod:`cog_ros.core.cog.binning`, taken in
+the hypothesis' orientation frame: forward axis as heading): 72 × 26 = 1872 numbers. Points
+below the floor or above the ceiling fall in the lowest / highest layer.
 
 ``cubical=True`` gives the ablation's plain voxel variant instead: the same 72 bins laid out as
 a regular 4 × 3 grid over the floor rectangle (columns across, rows along the forward axis; the
@@ -68,13 +73,13 @@ def layout_points(
     check_shape('r_upright_optical', rotation, (3, 3))
     depth = np.where(np.isfinite(depth_m) & (depth_m > 0), depth_m, np.nan)
     optical = camera.backproject(depth)
-    normals = organized_normals(optical, window_px=params.normal_window_px).reshape(-1, 3)
     valid = np.flatnonzero(np.isfinite(depth).reshape(-1))
     if len(valid) > params.max_points:
         rng = np.random.default_rng(0) if rng is None else rng
         valid = np.sort(rng.choice(valid, params.max_points, replace=False))
+    normals = organized_normals(optical, window_px=params.normal_window_px, pixels=valid)
     points = optical.reshape(-1, 3)[valid] @ rotation.T
-    normals = np.nan_to_num(normals[valid] @ rotation.T, nan=0.0)
+    normals = np.nan_to_num(normals @ rotation.T, nan=0.0)
     return LayoutPoints(points, normals)
 
 
@@ -88,26 +93,52 @@ def normal_bins(normals: np.ndarray, forward: np.ndarray, side: np.ndarray) -> n
     return np.where(z > _UP, 0, 1 + 8 * ring + sector)
 
 
+def lattice_cells(coordinate_m: np.ndarray, step_m: float) -> np.ndarray:
+    """Index of each coordinate's cell on the half-step lattice (cell i spans [i, i+1)·step/2)."""
+    return np.floor(coordinate_m / (step_m / 2)).astype(np.int64)
+
+
+def wall_band_half_cells(params: ManhattanVoxelParams, step_m: float) -> float:
+    """The near-wall band in half-cells (distances from cell centres are odd half-cells)."""
+    return 2 * params.wall_band_m / (step_m / 2)
+
+
 def _bins(
     u: np.ndarray, v: np.ndarray, layer: np.ndarray, hyps: LayoutHypotheses, rows: np.ndarray,
     params: ManhattanVoxelParams,
 ) -> np.ndarray:  # fmt: skip
     """(len(rows), N) bin index 0..71 of every point under each hypothesis."""
-    u0, u1 = hyps.u0_m[rows, None], hyps.u1_m[rows, None]
-    v0, v1 = hyps.v0_m[rows, None], hyps.v1_m[rows, None]
-    half_u, half_v = (u1 - u0) / 2, (v1 - v0) / 2
-    du, dv = u[None] - (u0 + u1) / 2, v[None] - (v0 + v1) / 2
     if params.cubical:
-        col = np.clip(np.floor((du + half_u) / (2 * half_u) * 4), 0, 3)
-        row = np.clip(np.floor((dv + half_v) / (2 * half_v) * 3), 0, 2)
-        region = (row * 4 + col).astype(np.int64)
-    else:
-        lateral = np.abs(du) * half_v >= np.abs(dv) * half_u
-        side = np.where(lateral, np.where(du < 0, 0, 1), np.where(dv > 0, 2, 3))
-        d = np.where(lateral, np.abs(du) - half_u, np.abs(dv) - half_v)
-        kind = np.where(d < -params.wall_band_m, 0, np.where(d <= params.wall_band_m, 1, 2))
-        region = kind * 4 + side
-    return layer[None] * REGIONS + region
+        u0, u1 = hyps.u0_m[rows, None], hyps.u1_m[rows, None]
+        v0, v1 = hyps.v0_m[rows, None], hyps.v1_m[rows, None]
+        col = np.clip(np.floor((u[None] - u0) / (u1 - u0) * 4), 0, 3)
+        row = np.clip(np.floor((v[None] - v0) / (v1 - v0) * 3), 0, 2)
+        return layer[None] * REGIONS + (row * 4 + col).astype(np.int64)
+    half = hyps.step_m / 2
+    i, j = lattice_cells(u, hyps.step_m)[None], lattice_cells(v, hyps.step_m)[None]
+
+    def wall(values: np.ndarray) -> np.ndarray:
+        return np.round(values[rows, None] / half).astype(np.int64)
+
+    # Signed distances to the walls in half-cells from the cell centres (odd integers).
+    d = np.stack([
+        2 * (wall(hyps.u0_m) - i) - 1,  # left
+        2 * (i - wall(hyps.u1_m)) + 1,  # right
+        2 * (j - wall(hyps.v1_m)) + 1,  # front
+        2 * (wall(hyps.v0_m) - j) - 1,  # back
+    ])  # fmt: skip
+    side = np.argmax(d, axis=0)  # the first of equal distances
+    nearest = np.take_along_axis(d, side[None], axis=0)[0]
+    band = wall_band_half_cells(params, hyps.step_m)
+    kind = np.where(nearest < -band, 0, np.where(nearest <= band, 1, 2))
+    return layer[None] * REGIONS + kind * 4 + side
+
+
+def point_layers(points: LayoutPoints, hyps: LayoutHypotheses) -> np.ndarray:
+    """(N,) height layer 0..5 of every point between the hypotheses' floor and ceiling."""
+    height = hyps.ceiling_z_m - hyps.floor_z_m
+    layer = np.floor((points.points_m[:, 2] - hyps.floor_z_m) / height * LAYERS)
+    return np.clip(layer, 0, LAYERS - 1).astype(np.int64)
 
 
 def manhattan_voxel_features(
@@ -122,10 +153,7 @@ def manhattan_voxel_features(
     n = len(points.points_m)
     if n == 0:
         raise InputError('points: expected at least one point, got none')
-    z = points.points_m[:, 2]
-    height = hyps.ceiling_z_m - hyps.floor_z_m
-    layer = np.clip(np.floor((z - hyps.floor_z_m) / height * LAYERS), 0, LAYERS - 1)
-    layer = layer.astype(np.int64)
+    layer = point_layers(points, hyps)
     out = np.zeros((len(rows), LAYERS * REGIONS, CHANNELS), np.float32)
     known = np.any(points.normals != 0, axis=1)
     chunk = max(1, _CHUNK_ELEMENTS // n)  # hypotheses per pass: bounded temporaries

@@ -17,7 +17,7 @@ from cog_ros.core.layout.hypotheses import LayoutHypothesisParams
 from cog_ros.core.layout.learned import LayoutModel
 from cog_ros.core.layout.manhattan_voxels import FEATURE_DIM, ManhattanVoxelParams
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: 45° corner split on the 5 cm lattice
 FORMAT_NAME = 'cog_ros Manhattan-voxel room layout'
 
 

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cog_ros.core.config import DiagnosticsParams, SyncParams
+from cog_ros.core.config import DiagnosticsParams, SyncParams, param
+from cog_ros.core.errors import InputError
 from cog_ros.core.gravity import GravityParams
+from cog_ros.core.layout.estimate import LAYOUT_METHODS
+from cog_ros.core.layout.plane_fit import PlaneFitParams
 from cog_ros.core.layout.room_box import RoomBoxParams
 
 
@@ -13,5 +16,19 @@ from cog_ros.core.layout.room_box import RoomBoxParams
 class LayoutNodeParams:
     sync: SyncParams = SyncParams()
     diagnostics: DiagnosticsParams = DiagnosticsParams()
+    method: str = param(
+        'heuristic',
+        "'heuristic' (room.*), 'planefit' (planefit.*) or 'manhattan' (the learned model)",
+    )
+    model_file: str = param(
+        '', "method manhattan: the model (.npz + .json); '' = the packaged models/layout_manhattan"
+    )
     room: RoomBoxParams = RoomBoxParams()
+    planefit: PlaneFitParams = PlaneFitParams()
     gravity: GravityParams = GravityParams()
+
+    def __post_init__(self) -> None:
+        if self.method not in LAYOUT_METHODS:
+            raise InputError(
+                f'method: expected one of {", ".join(LAYOUT_METHODS)}, got {self.method!r}'
+            )
