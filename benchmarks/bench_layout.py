@@ -6,7 +6,8 @@ process, ``--repeats`` times each, and prints medians (seconds):
 
 * ``heuristic`` / ``planefit`` / ``manhattan``: the whole estimate as the node runs it;
 * the manhattan stages: ``points`` (subsampled points + normals), ``hypotheses`` (enumeration),
-  ``scores`` (:func:`manhattan_voxel_scores`), and ``features @ w`` (the reference: every
+  ``scores`` (:func:`manhattan_voxel_scores`), ``visibility`` (the observed free voxels; the
+  features from them take ~5 ms more), and ``features @ w`` (the reference: every
   hypothesis' 1872 features, then the dot product) with its ratio to ``scores``.
 
 The weights are random (speed does not depend on them). Target (issue): hypotheses + features
@@ -34,15 +35,17 @@ from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
 from cog_ros.core.layout.estimate import estimate_layout
 from cog_ros.core.layout.hypotheses import enumerate_layouts
-from cog_ros.core.layout.learned import LayoutModel
+from cog_ros.core.layout.learned import LayoutModel, layout_feature_dim
 from cog_ros.core.layout.manhattan_scores import manhattan_voxel_scores
 from cog_ros.core.layout.manhattan_voxels import (
     FEATURE_DIM,
+    ManhattanVoxelParams,
     layout_points,
     manhattan_voxel_features,
 )
 from cog_ros.core.layout.plane_fit import PlaneFitParams
 from cog_ros.core.layout.room_box import RoomBoxParams
+from cog_ros.core.layout.visibility import observed_free_voxels
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -70,10 +73,13 @@ def _time_frame(
     stages = [
         partial(layout_points, depth, camera, rotation),
         partial(enumerate_layouts, points.points_m),
-        partial(manhattan_voxel_scores, points, hyps, model.w),
+        partial(manhattan_voxel_scores, points, hyps, model.w[:FEATURE_DIM]),
+        partial(observed_free_voxels, depth, camera, rotation),
     ]
     times = [_median_s(f, repeats) for f in methods + stages]
-    reference = _median_s(lambda: manhattan_voxel_features(points, hyps) @ model.w, 1)
+    reference = _median_s(
+        lambda: manhattan_voxel_features(points, hyps) @ model.w[:FEATURE_DIM], 1
+    )
     return len(hyps), [*times, reference]
 
 
@@ -83,11 +89,16 @@ def main() -> None:
     parser.add_argument('--max-frames', type=int, default=8)
     parser.add_argument('--repeats', type=int, default=3)
     args = parser.parse_args()
-    model = LayoutModel(np.random.default_rng(0).normal(size=FEATURE_DIM))
+    model = LayoutModel(
+        np.random.default_rng(0).normal(size=layout_feature_dim(ManhattanVoxelParams()))
+    )
     sources = sunrgbd_frame_sources(args.data)
     names = sorted(sources)
     names = sorted(names, key=lambda n: sources[n]().layout is None)[: args.max_frames]
-    columns = ('heuristic', 'planefit', 'manhattan', 'points', 'hypotheses', 'scores', 'phi@w')
+    columns = (
+        'heuristic', 'planefit', 'manhattan', 'points', 'hypotheses', 'scores', 'visibility',
+        'phi@w',
+    )  # fmt: skip
     print('frame  K  ' + '  '.join(columns) + '  phi@w/scores')
     rows = []
     for name in names:
@@ -95,10 +106,10 @@ def main() -> None:
         count, times = _time_frame(depth, camera, rotation, model, args.repeats)
         rows.append(times)
         print(f'{name} {count} ' + ' '.join(f'{t:.3f}' for t in times)
-              + f'  {times[6] / times[5]:.1f}x')  # fmt: skip
+              + f'  {times[7] / times[5]:.1f}x')  # fmt: skip
     median = [statistics.median(c) for c in zip(*rows, strict=True)]
     print('median ' + ' '.join(f'{c}={t:.3f}' for c, t in zip(columns, median, strict=True)))
-    print(f'features @ w / scores: {median[6] / median[5]:.1f}x; '
+    print(f'features @ w / scores: {median[7] / median[5]:.1f}x; '
           f'manhattan per frame {median[2]:.3f} s (target <= 0.3 s)')  # fmt: skip
 
 

@@ -147,6 +147,11 @@ def _parser() -> argparse.ArgumentParser:
         '-o', '--out', type=Path, required=True, help='cog: folder for cog_<cat>.npz; layout: OUT'
     )
     train.add_argument('--cubical', action='store_true', help='layout: cubical-voxel ablation')
+    train.add_argument(
+        '--no-visibility',
+        action='store_true',
+        help='layout: Manhattan voxels only, without the visibility features (the thesis)',
+    )
     train.add_argument('--work', type=Path, help='feature cache + checkpoints (OUT/.work)')
     train.add_argument('--resume', action='store_true', help='continue from --work')
     train.add_argument('--max-frames', type=int)
@@ -350,7 +355,7 @@ def _train_layout(args: argparse.Namespace) -> None:
         work=args.work,
         max_frames=args.max_frames,
         training=training,
-        voxel_params=ManhattanVoxelParams(cubical=args.cubical),
+        voxel_params=ManhattanVoxelParams(cubical=args.cubical, visibility=not args.no_visibility),
         executor=_executor(args),
         strict=args.strict,
         resume=args.resume,

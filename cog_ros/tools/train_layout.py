@@ -33,6 +33,7 @@ from cog_ros.core.layout.learned import (
 )
 from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
 from cog_ros.core.layout.model_io import save_layout_model
+from cog_ros.core.layout.visibility import VISIBILITY_SPACE
 from cog_ros.tools.eval_detection import frame_loaders
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
 
@@ -78,6 +79,8 @@ def train_layout_command(
         'points': {
             'max_points': voxel_params.max_points,
             'normal_window_px': voxel_params.normal_window_px,
+            'visibility': voxel_params.visibility,
+            'visibility_voxel_m': VISIBILITY_SPACE.voxel_m,
         },
     }
     cache = ExampleCache(work / 'frames', fingerprint, resume=resume)

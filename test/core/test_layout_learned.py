@@ -17,12 +17,12 @@ from cog_ros.core.layout.learned import (
     LayoutModel,
     LayoutTrainingParams,
     layout_example,
+    layout_feature_dim,
     mine_layout_example,
     predict_layout,
     train_layout,
 )
 from cog_ros.core.layout.manhattan_voxels import (
-    FEATURE_DIM,
     ManhattanVoxelParams,
     manhattan_voxel_features,
 )
@@ -59,11 +59,14 @@ def test_examples_target_the_best_hypothesis_and_mining_finds_the_violators(fram
         assert example.loss[example.target] == pytest.approx(0.0)
         assert np.all((example.loss >= 0) & (example.loss <= 1))
         assert example.target_iou > 50
-        mined = mine_layout_example(example, w=np.zeros(FEATURE_DIM), voxel_params=VOXELS, top_k=5)
+        mined = mine_layout_example(
+            example, w=np.zeros(layout_feature_dim(VOXELS)), voxel_params=VOXELS, top_k=5
+        )
         # With w = 0 the most violating hypotheses are the ones with the largest loss.
         assert mined.hinge == pytest.approx(example.loss.max())
         assert mined.losses.tolist() == sorted(example.loss, reverse=True)[:5]
         phi = manhattan_voxel_features(example.points, example.hyps, params=VOXELS)
+        phi = np.concatenate([phi, example.visibility], axis=1)
         assert np.allclose(mined.psi, phi[example.target] - phi[mined.keys], atol=1e-6)
 
 
@@ -81,11 +84,11 @@ def test_training_reduces_the_gap_and_the_model_round_trips(frames, tmp_path: Pa
     assert loaded.metadata == {'passes': 3}
     doc = json.loads(meta.read_text())
     meta.write_text(json.dumps({**doc, 'format_version': 7}))
-    with pytest.raises(DatasetError, match=r'format_version 2, got .* 7'):
+    with pytest.raises(DatasetError, match=r'format_version 3, got .* 7'):
         load_layout_model(npz)
     with pytest.raises(DatasetError, match='model file not found'):
         load_layout_model(tmp_path / 'missing')
-    with pytest.raises(InputError, match='1872 weights'):
+    with pytest.raises(InputError, match='1880 weights'):
         LayoutModel(np.zeros(4))
 
 

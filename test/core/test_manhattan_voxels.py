@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
+from layout_boxes import boxes_facing_y
 
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.normals import organized_normals
 from cog_ros.core.datasets.sunrgbd import r_world_camera_from_r_tilt
 from cog_ros.core.errors import InputError
-from cog_ros.core.layout.hypotheses import LayoutHypotheses
 from cog_ros.core.layout.manhattan_voxels import (
     CHANNELS,
     FEATURE_DIM,
@@ -23,16 +21,6 @@ from cog_ros.core.layout.manhattan_voxels import (
     manhattan_voxel_features,
     normal_bins,
 )
-
-
-def _hyps(*boxes: tuple[float, float, float, float]) -> LayoutHypotheses:
-    """Boxes (u0, u1, v0, v1) of orientation 90 deg (forward +y, side +x)."""
-    b = np.array(boxes, np.float64)
-    k = len(b)
-    return LayoutHypotheses(
-        np.full(k, math.pi / 2), np.zeros(k, np.int64), b[:, 0], b[:, 1], b[:, 2], b[:, 3],
-        np.ones(k), 0.0, 3.0, 0.1,
-    )  # fmt: skip
 
 
 def _walls(rng: np.random.Generator) -> LayoutPoints:
@@ -60,7 +48,7 @@ def _by_region(phi: np.ndarray) -> np.ndarray:
 def test_points_on_the_walls_of_the_true_room_fall_in_the_wall_regions() -> None:
     points = _walls(np.random.default_rng(1))
     phi = manhattan_voxel_features(
-        points, _hyps((-2, 2, -1, 3), (-3, 3, -2, 4), (-1, 1, 0, 2), (-2, 2, -1, 3))
+        points, boxes_facing_y((-2, 2, -1, 3), (-3, 3, -2, 4), (-1, 1, 0, 2), (-2, 2, -1, 3))
     )
     assert phi.shape == (4, FEATURE_DIM) == (4, 1872) and phi.dtype == np.float32
     shares = _by_region(phi)
@@ -94,7 +82,7 @@ def test_regions_follow_the_nearest_wall_with_45_degree_corners() -> None:
         [2.425, 3.075],  # 0.425 m beyond the right, 0.075 m beyond the front: exterior right
     ])  # fmt: skip
     cloud = LayoutPoints(np.column_stack([points, np.full(len(points), 1.5)]), np.zeros((7, 3)))
-    phi = manhattan_voxel_features(cloud, _hyps((-2, 2, -1, 3)))
+    phi = manhattan_voxel_features(cloud, boxes_facing_y((-2, 2, -1, 3)))
     region = phi[0].reshape(LAYERS, REGIONS, CHANNELS)[3, :, 0] * len(points)  # layer 3
     expected = np.zeros(REGIONS)
     for r in (0, 3, 0, 5, 6, 10, 9):  # kind * 4 + side (left, right, front, back)
@@ -105,7 +93,9 @@ def test_regions_follow_the_nearest_wall_with_45_degree_corners() -> None:
 def test_cubical_variant_ignores_the_walls() -> None:
     points = _walls(np.random.default_rng(2))
     params = ManhattanVoxelParams(cubical=True)
-    phi = manhattan_voxel_features(points, _hyps((-2, 2, -1, 3), (-3, 3, -2, 4)), params=params)
+    phi = manhattan_voxel_features(
+        points, boxes_facing_y((-2, 2, -1, 3), (-3, 3, -2, 4)), params=params
+    )
     shares = _by_region(phi)
     assert shares.sum(axis=1) == pytest.approx([1.0, 1.0], abs=1e-5)
     # 4 x 3 cells over the floor: the wall points occupy only the border cells.

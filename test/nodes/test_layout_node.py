@@ -23,8 +23,8 @@ from cog_ros.core.datasets.sunrgbd import (
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.gravity import r_world_camera_from_angles
 from cog_ros.core.layout.estimate import estimate_layout
-from cog_ros.core.layout.learned import LayoutModel
-from cog_ros.core.layout.manhattan_voxels import FEATURE_DIM
+from cog_ros.core.layout.learned import LayoutModel, layout_feature_dim
+from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
 from cog_ros.core.layout.model_io import load_layout_model, save_layout_model
 from cog_ros.core.layout.room_box import estimate_room_box_from_depth
 from cog_ros.nodes.bagio import read_raw_messages
@@ -192,7 +192,7 @@ def test_each_method_publishes_what_its_core_computes(method: str, tmp_path: Pat
         Parameter('gravity.camera_pitch_deg', value=11.5),
     ]
     if method == 'manhattan':  # any weights: this checks the wiring, not the model
-        weights = np.random.default_rng(5).normal(size=FEATURE_DIM)
+        weights = np.random.default_rng(5).normal(size=layout_feature_dim(ManhattanVoxelParams()))
         save_layout_model(tmp_path / 'layout', LayoutModel(weights))
         overrides.append(Parameter('model_file', value=str(tmp_path / 'layout.npz')))
     with ros_context() as (context, executor):

@@ -35,6 +35,7 @@ def save_example(path: Path, example: LayoutExample) -> None:
         'loss': example.loss,
         'target': np.array(example.target),
         'target_iou': np.array(example.target_iou),
+        'visibility': example.visibility,
         **{f'hyp_{k}': getattr(hyps, k) for k in _HYPOTHESIS_ARRAYS},
         **{f'hyp_{k}': np.array(getattr(hyps, k)) for k in _HYPOTHESIS_SCALARS},
     }
@@ -55,6 +56,7 @@ def load_example(path: Path) -> LayoutExample:
                 z['loss'],
                 int(z['target']),
                 float(z['target_iou']),
+                z['visibility'],
             )
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise DatasetError(f'{path}: not a cached layout example ({exc})') from exc

@@ -44,6 +44,11 @@ from cog_ros.core.layout.manhattan_voxels import (
     layout_points,
     manhattan_voxel_features,
 )
+from cog_ros.core.layout.visibility import (
+    VISIBILITY_DIM,
+    observed_free_voxels,
+    visibility_features,
+)
 from cog_ros.core.metrics.layout import FreeSpaceParams, visible_voxels
 from cog_ros.core.scene3d import RoomLayout
 
@@ -68,6 +73,39 @@ class LayoutExample:
     loss: np.ndarray  # (K,) in [0, 1]
     target: int
     target_iou: float  # the target's free-space IoU to the annotation (percent)
+    visibility: np.ndarray  # (K, 8) visibility features, or (K, 0) without them
+
+
+def layout_feature_dim(params: ManhattanVoxelParams) -> int:
+    """Length of a hypothesis' feature vector: the Manhattan voxels (+ the visibility ones)."""
+    return FEATURE_DIM + (VISIBILITY_DIM if params.visibility else 0)
+
+
+def _visibility(
+    hyps: LayoutHypotheses, depth_m: np.ndarray, camera: PinholeCamera,
+    r_upright_optical: np.ndarray, params: ManhattanVoxelParams,
+) -> np.ndarray:  # fmt: skip
+    if not params.visibility:
+        return np.zeros((len(hyps), 0), np.float32)
+    return visibility_features(hyps, observed_free_voxels(depth_m, camera, r_upright_optical))
+
+
+def layout_scores_of(
+    points: LayoutPoints, hyps: LayoutHypotheses, visibility: np.ndarray, w: np.ndarray,
+    params: ManhattanVoxelParams,
+) -> np.ndarray:  # fmt: skip
+    """(K,) ``w · φ`` of every hypothesis (Manhattan voxels + visibility)."""
+    scores = manhattan_voxel_scores(points, hyps, w[:FEATURE_DIM], params=params)
+    return scores + visibility.astype(np.float64) @ w[FEATURE_DIM:]
+
+
+def layout_features_of(
+    points: LayoutPoints, hyps: LayoutHypotheses, visibility: np.ndarray, rows: np.ndarray,
+    params: ManhattanVoxelParams,
+) -> np.ndarray:  # fmt: skip
+    """(len(rows), D) float32 features of the hypotheses ``rows``."""
+    phi = manhattan_voxel_features(points, hyps, params=params, rows=rows)
+    return np.concatenate([phi, visibility[rows]], axis=1)
 
 
 def layout_example(
@@ -91,7 +129,8 @@ def layout_example(
     target = int(np.argmax(to_room))
     to_target = hypothesis_free_space_ious(hyps, voxels, hyps.layout(target))
     loss = 1.0 - to_target / 100.0
-    return LayoutExample(name, points, hyps, loss, target, float(to_room[target]))
+    visibility = _visibility(hyps, depth_m, camera, r_upright_optical, voxel_params)
+    return LayoutExample(name, points, hyps, loss, target, float(to_room[target]), visibility)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -108,14 +147,14 @@ def mine_layout_example(
 ) -> Mined:
     """Exact loss-augmented inference over every hypothesis of one frame under ``w``."""
     t0 = time.perf_counter()
-    scores = manhattan_voxel_scores(example.points, example.hyps, w, params=voxel_params)
+    scores = layout_scores_of(example.points, example.hyps, example.visibility, w, voxel_params)
     augmented = example.loss + scores
     hinge = max(0.0, float(augmented.max() - scores[example.target]))
     order = np.argsort(-augmented, kind='stable')
     top = order[order != example.target][:top_k]
     top = top[augmented[top] > scores[example.target]]  # violating only
-    phi = manhattan_voxel_features(
-        example.points, example.hyps, params=voxel_params, rows=np.r_[example.target, top]
+    phi = layout_features_of(
+        example.points, example.hyps, example.visibility, np.r_[example.target, top], voxel_params
     )
     psi = phi[:1] - phi[1:]
     return Mined(psi, example.loss[top], top.astype(np.int64), hinge, time.perf_counter() - t0)
@@ -132,8 +171,9 @@ class LayoutModel:
 
     def __post_init__(self) -> None:
         w = np.asarray(self.w, np.float64)
-        if w.shape != (FEATURE_DIM,):
-            raise InputError(f'w: expected {FEATURE_DIM} weights, got shape {w.shape}')
+        dim = layout_feature_dim(self.voxel_params)
+        if w.shape != (dim,):
+            raise InputError(f'w: expected {dim} weights, got shape {w.shape}')
         object.__setattr__(self, 'w', w)
 
 
@@ -161,14 +201,15 @@ def predict_layout(
         return LayoutPrediction(None, reason=str(exc))
     if not len(hyps):
         return LayoutPrediction(None, reason='no hypothesis holds enough of the points')
-    scores = manhattan_voxel_scores(points, hyps, model.w, params=model.voxel_params)
+    visibility = _visibility(hyps, depth_m, camera, r_upright_optical, model.voxel_params)
+    scores = layout_scores_of(points, hyps, visibility, model.w, model.voxel_params)
     best = int(np.argmax(scores))
     return LayoutPrediction(hyps.layout(best), float(scores[best]), len(hyps))
 
 
 def _layout_solver(
-    directory: Path, fingerprint: dict[str, Any], n: int, training: LayoutTrainingParams,
-    resume: bool,
+    directory: Path, fingerprint: dict[str, Any], n: int, dim: int,
+    training: LayoutTrainingParams, resume: bool,
 ) -> WorkingSetSsvm:  # fmt: skip
     if resume and (directory / 'solver.npz').exists():
         solver = WorkingSetSsvm.open(directory)
@@ -179,7 +220,7 @@ def _layout_solver(
             )
         return solver
     solver = WorkingSetSsvm.create(
-        directory, num_examples=n, dim=FEATURE_DIM, lam=training.lam,
+        directory, num_examples=n, dim=dim, lam=training.lam,
         max_constraints=training.max_constraints,
     )  # fmt: skip
     solver.info = {'fingerprint': fingerprint, 'round': 0, 'passes': [], 'seconds': 0.0}
@@ -210,7 +251,8 @@ def train_layout(
         'voxel_params': to_flat(voxel_params),
         'seed': seed,
     }
-    solver = _layout_solver(Path(directory), fingerprint, len(examples), training, resume)
+    dim = layout_feature_dim(voxel_params)
+    solver = _layout_solver(Path(directory), fingerprint, len(examples), dim, training, resume)
     info = solver.info
     passes: list[dict[str, Any]] = info['passes']
 

@@ -49,6 +49,10 @@ class ManhattanVoxelParams:
     cubical: bool = param(False, 'plain 4 x 3 floor grid instead of Manhattan regions (ablation)')
     max_points: int = param(10_000, 'points are subsampled to at most this many', (100, 10**7))
     normal_window_px: int = param(5, 'odd window side of the normals plane fit', (3, 31))
+    visibility: bool = param(
+        True,
+        'add the 8 visibility features (not in the thesis: cog_ros/core/layout/visibility.py)',
+    )
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -14,10 +14,10 @@ from cog_ros.core.cog.model_io import model_paths, read_model_json
 from cog_ros.core.config import from_mapping, to_flat
 from cog_ros.core.errors import ConfigError, DatasetError, InputError
 from cog_ros.core.layout.hypotheses import LayoutHypothesisParams
-from cog_ros.core.layout.learned import LayoutModel
-from cog_ros.core.layout.manhattan_voxels import FEATURE_DIM, ManhattanVoxelParams
+from cog_ros.core.layout.learned import LayoutModel, layout_feature_dim
+from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
 
-FORMAT_VERSION = 2  # 2: 45° corner split on the 5 cm lattice
+FORMAT_VERSION = 3  # 2: 45° corner split on the 5 cm lattice; 3: visibility features
 FORMAT_NAME = 'cog_ros Manhattan-voxel room layout'
 
 
@@ -28,7 +28,7 @@ def save_layout_model(path: Path, model: LayoutModel) -> tuple[Path, Path]:
     doc: dict[str, Any] = {
         'format': FORMAT_NAME,
         'format_version': FORMAT_VERSION,
-        'feature_dim': FEATURE_DIM,
+        'feature_dim': layout_feature_dim(model.voxel_params),
         'hypothesis_params': to_flat(model.hypothesis_params),
         'voxel_params': to_flat(model.voxel_params),
         'metadata': model.metadata or {},
@@ -66,8 +66,9 @@ def load_layout_model(path: Path) -> LayoutModel:
             w = np.asarray(arrays['w'], dtype=np.float64)
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise DatasetError(f'{npz_path}: not a layout model array file ({exc})') from exc
-    if w.shape != (FEATURE_DIM,):
-        raise DatasetError(f'{npz_path}: expected w of shape ({FEATURE_DIM},), got {w.shape}')
+    dim = layout_feature_dim(voxels)
+    if w.shape != (dim,):
+        raise DatasetError(f'{npz_path}: expected w of shape ({dim},), got {w.shape}')
     metadata = doc.get('metadata', {})
     if not isinstance(metadata, dict):
         raise DatasetError(f'{json_path}: expected an object "metadata", got {metadata!r}')

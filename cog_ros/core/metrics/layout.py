@@ -103,27 +103,46 @@ def room_iou_3d(a: RoomLayout, b: RoomLayout, *, grid_m: float = 0.01) -> float:
     return _iou(inter_v, area_a * height_a + area_b * height_b - inter_v)
 
 
-def visible_voxels(
+def frustum_voxels(
     depth_m: np.ndarray,
     camera: PinholeCamera,
     r_upright_optical: np.ndarray,
     *,
     params: FreeSpaceParams = FreeSpaceParams(),
-) -> np.ndarray:
-    """(N, 3) upright-frame centres of the voxels the free-space IoU counts (module docstring)
-    for a (H, W) depth map in metres (NaN / <= 0: no depth) seen by ``camera``."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The voxels in the view frustum (module docstring): (N, 3) upright-frame centres, their
+    (N,) depth along the optical axis and the (N,) observed depth of their pixel (NaN: none)."""
     check_shape('depth_m', depth_m, (camera.height_px, camera.width_px))
     rotation = np.asarray(r_upright_optical, np.float64)
     check_shape('r_upright_optical', rotation, (3, 3))
-    corners = camera.backproject(np.full((camera.height_px, camera.width_px), params.max_depth_m))
-    corners = corners[[0, 0, -1, -1], [0, -1, 0, -1]] @ rotation.T
-    extent = np.concatenate([corners, np.zeros((1, 3))])
+    u = np.array([0, camera.width_px - 1, 0, camera.width_px - 1], np.float64)
+    w = np.array([0, 0, camera.height_px - 1, camera.height_px - 1], np.float64)
+    z_far = params.max_depth_m
+    corners = np.column_stack(
+        [(u - camera.cx) * z_far / camera.fx, (w - camera.cy) * z_far / camera.fy, [z_far] * 4]
+    )  # the image corners' rays at the depth limit (as camera.backproject computes them)
+    extent = np.concatenate([corners @ rotation.T, np.zeros((1, 3))])
     v = params.voxel_m
-    axes = [
+    ax, ay, az = (
         np.arange(np.floor(lo / v), np.ceil(hi / v)) * v + v / 2
         for lo, hi in zip(extent.min(axis=0), extent.max(axis=0), strict=True)
-    ]
-    centres = np.stack(np.meshgrid(*axes, indexing='ij'), axis=-1).reshape(-1, 3)
+    )
+
+    # Pre-select on the grid without forming every centre: optical depth in range and the
+    # projection within a pixel of the image (looser than the exact tests below, which then
+    # run on the survivors as before).
+    def optical_axis(c: int) -> np.ndarray:
+        along = ax[:, None, None] * rotation[0, c] + ay[None, :, None] * rotation[1, c]
+        return along + az[None, None, :] * rotation[2, c]
+
+    depth = optical_axis(2)
+    near = (depth > -1e-9) & (depth <= params.max_depth_m + 1e-9)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        col = (camera.fx * optical_axis(0) + camera.p[0, 3]) / depth + camera.cx
+        row = (camera.fy * optical_axis(1) + camera.p[1, 3]) / depth + camera.cy
+    near &= (col > -2) & (col < camera.width_px + 1) & (row > -2) & (row < camera.height_px + 1)
+    i, j, k = np.nonzero(near)
+    centres = np.column_stack([ax[i], ay[j], az[k]])
     optical = centres @ rotation  # upright -> optical
     z = optical[:, 2]
     keep = (z > 0) & (z <= params.max_depth_m)
@@ -133,7 +152,22 @@ def visible_voxels(
     inside = (col >= 0) & (col < camera.width_px) & (row >= 0) & (row < camera.height_px)
     centres, z, col, row = centres[inside], z[inside], col[inside], row[inside]
     observed = np.asarray(depth_m, np.float64)[row, col]
-    hidden = np.isfinite(observed) & (observed > 0) & (z > observed + v / 2)
+    observed = np.where(np.isfinite(observed) & (observed > 0), observed, np.nan)
+    return centres, z, observed
+
+
+def visible_voxels(
+    depth_m: np.ndarray,
+    camera: PinholeCamera,
+    r_upright_optical: np.ndarray,
+    *,
+    params: FreeSpaceParams = FreeSpaceParams(),
+) -> np.ndarray:
+    """(N, 3) upright-frame centres of the voxels the free-space IoU counts (module docstring)
+    for a (H, W) depth map in metres (NaN / <= 0: no depth) seen by ``camera``."""
+    centres, z, observed = frustum_voxels(depth_m, camera, r_upright_optical, params=params)
+    with np.errstate(invalid='ignore'):
+        hidden = z > observed + params.voxel_m / 2  # False where nothing was observed
     return centres[~hidden]
 
 
