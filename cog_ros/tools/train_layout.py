@@ -82,6 +82,7 @@ def train_layout_command(
             'visibility': voxel_params.visibility,
             'visibility_voxel_m': VISIBILITY_SPACE.voxel_m,
         },
+        'example_version': 2,  # 2: with the room's reach behind the camera
     }
     cache = ExampleCache(work / 'frames', fingerprint, resume=resume)
     todo = [(name, load) for name, load in loaders if not cache.known(name)]
@@ -117,6 +118,7 @@ def train_layout_command(
         'started_utc': started,
         'finished_utc': datetime.now(UTC).isoformat(timespec='seconds'),
     }
-    npz, _ = save_layout_model(out, LayoutModel(w, hypothesis_params, voxel_params, log))
+    model = LayoutModel(w, hypothesis_params, voxel_params, log, log['behind_camera_m'])
+    npz, _ = save_layout_model(out, model)
     tqdm.write(f'layout: gap {log["duality_gap"]:.5f}, {log["train_seconds"]:.0f} s -> {npz}')
     return log

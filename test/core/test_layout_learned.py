@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import shutil
 from pathlib import Path
 
@@ -16,10 +17,12 @@ from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.layout.learned import (
     LayoutModel,
     LayoutTrainingParams,
+    behind_camera_prior_m,
     layout_example,
     layout_feature_dim,
     mine_layout_example,
     predict_layout,
+    room_behind_camera_m,
     train_layout,
 )
 from cog_ros.core.layout.manhattan_voxels import (
@@ -27,6 +30,7 @@ from cog_ros.core.layout.manhattan_voxels import (
     manhattan_voxel_features,
 )
 from cog_ros.core.layout.model_io import load_layout_model, save_layout_model
+from cog_ros.core.scene3d import RoomLayout
 from cog_ros.core.synthetic.indoor.generate import (
     synthesize_indoor_frame,
     write_synthetic_indoor_frame,
@@ -77,10 +81,14 @@ def test_training_reduces_the_gap_and_the_model_round_trips(frames, tmp_path: Pa
     gaps = [p['duality_gap'] for p in log['passes']]
     assert all(p['primal'] >= p['dual'] - 1e-9 for p in log['passes'])
     assert gaps[-1] < gaps[0] and np.any(w != 0)
-    model = LayoutModel(w, voxel_params=VOXELS, metadata={'passes': len(gaps)})
+    model = LayoutModel(
+        w, voxel_params=VOXELS, metadata={'passes': len(gaps)}, behind_camera_m=0.75
+    )
     npz, meta = save_layout_model(tmp_path / 'layout', model)
     loaded = load_layout_model(npz)
     assert np.array_equal(loaded.w, w) and loaded.voxel_params == VOXELS
+    assert loaded.behind_camera_m == 0.75
+    assert log['behind_camera_m'] == behind_camera_prior_m(examples) >= 0
     assert loaded.metadata == {'passes': 3}
     doc = json.loads(meta.read_text())
     meta.write_text(json.dumps({**doc, 'format_version': 7}))
@@ -105,6 +113,25 @@ def test_prediction_is_a_hypothesis_room(frames, tmp_path: Path) -> None:
     assert prediction.layout.floor_z_m == pytest.approx(examples[0].hyps.floor_z_m)
     blind = predict_layout(np.full_like(depth, np.nan), camera, rotation, LayoutModel(w))
     assert blind.layout is None and 'valid points' in blind.reason
+    # The reach prior moves only a back wall at the camera, 1.5 m behind it, out of view.
+    behind = predict_layout(
+        depth, camera, rotation, LayoutModel(w, voxel_params=VOXELS, behind_camera_m=1.5)
+    )
+    plain, moved = prediction.layout.floor_polygon_xy_m, behind.layout.floor_polygon_xy_m
+    assert np.allclose(plain[2:], moved[2:])  # the front corners stay
+    forward = (plain[3] - plain[0]) / np.linalg.norm(plain[3] - plain[0])
+    v0 = float(plain[0] @ forward)  # the back wall along the room's forward axis (<= 0)
+    assert float(moved[0] @ forward) == pytest.approx(min(v0, -1.5), abs=1e-9)
+    assert float(moved[1] @ forward) == pytest.approx(min(v0, -1.5), abs=1e-9)
+
+
+def test_reach_behind_the_camera_of_a_room() -> None:
+    room = RoomLayout(np.array([[-2.0, -1.2], [3.0, -1.2], [3.0, 4.0], [-2.0, 4.0]]), 0.0, 3.0)
+    assert room_behind_camera_m(room, math.pi / 2) == pytest.approx(1.2)  # forward +y
+    assert room_behind_camera_m(room, 0.0) == pytest.approx(2.0)  # forward +x: back at x = -2
+    assert room_behind_camera_m(room, math.pi) == pytest.approx(3.0)  # forward -x: x = 3
+    ahead = RoomLayout(room.floor_polygon_xy_m + np.array([0.0, 2.0]), 0.0, 3.0)
+    assert room_behind_camera_m(ahead, math.pi / 2) == 0.0  # all of it in front
 
 
 def test_train_and_eval_layout_commands(frames, tmp_path: Path, capsys) -> None:

@@ -36,6 +36,7 @@ def save_example(path: Path, example: LayoutExample) -> None:
         'target': np.array(example.target),
         'target_iou': np.array(example.target_iou),
         'visibility': example.visibility,
+        'behind_camera_m': np.array(example.behind_camera_m),
         **{f'hyp_{k}': getattr(hyps, k) for k in _HYPOTHESIS_ARRAYS},
         **{f'hyp_{k}': np.array(getattr(hyps, k)) for k in _HYPOTHESIS_SCALARS},
     }
@@ -57,6 +58,7 @@ def load_example(path: Path) -> LayoutExample:
                 int(z['target']),
                 float(z['target_iou']),
                 z['visibility'],
+                float(z['behind_camera_m']),
             )
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise DatasetError(f'{path}: not a cached layout example ({exc})') from exc

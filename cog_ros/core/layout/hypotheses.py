@@ -62,14 +62,17 @@ class LayoutHypotheses:
     def __len__(self) -> int:
         return len(self.yaw_rad)
 
-    def layout(self, k: int) -> RoomLayout:
-        """Hypothesis ``k`` as a :class:`RoomLayout` (upright frame)."""
+    def layout(self, k: int, *, behind_camera_m: float = 0.0) -> RoomLayout:
+        """Hypothesis ``k`` as a :class:`RoomLayout` (upright frame); ``behind_camera_m`` > 0
+        moves a back wall at the camera that far behind it (out of view, where the hypotheses
+        cannot tell)."""
         side, forward = orientation_axes(float(self.yaw_rad[k]))
+        v0 = min(float(self.v0_m[k]), -float(behind_camera_m))
         corners = [
             u * side + v * forward
             for u, v in (
-                (self.u0_m[k], self.v0_m[k]),
-                (self.u1_m[k], self.v0_m[k]),
+                (self.u0_m[k], v0),
+                (self.u1_m[k], v0),
                 (self.u1_m[k], self.v1_m[k]),
                 (self.u0_m[k], self.v1_m[k]),
             )

@@ -35,6 +35,7 @@ from cog_ros.core.layout.hypotheses import (
     LayoutHypothesisParams,
     enumerate_layouts,
     hypothesis_free_space_ious,
+    orientation_axes,
 )
 from cog_ros.core.layout.manhattan_scores import manhattan_voxel_scores
 from cog_ros.core.layout.manhattan_voxels import (
@@ -74,6 +75,14 @@ class LayoutExample:
     target: int
     target_iou: float  # the target's free-space IoU to the annotation (percent)
     visibility: np.ndarray  # (K, 8) visibility features, or (K, 0) without them
+    behind_camera_m: float = 0.0  # how far the annotated room reaches behind the camera
+
+
+def room_behind_camera_m(room: RoomLayout, yaw_rad: float) -> float:
+    """How far ``room`` extends behind the camera (the origin) along the forward axis of the
+    orientation ``yaw_rad`` (0 when it does not reach behind it)."""
+    _, forward = orientation_axes(yaw_rad)
+    return max(0.0, -float(np.min(room.floor_polygon_xy_m @ forward)))
 
 
 def layout_feature_dim(params: ManhattanVoxelParams) -> int:
@@ -130,7 +139,10 @@ def layout_example(
     to_target = hypothesis_free_space_ious(hyps, voxels, hyps.layout(target))
     loss = 1.0 - to_target / 100.0
     visibility = _visibility(hyps, depth_m, camera, r_upright_optical, voxel_params)
-    return LayoutExample(name, points, hyps, loss, target, float(to_room[target]), visibility)
+    behind = room_behind_camera_m(room, float(hyps.yaw_rad[target]))
+    return LayoutExample(
+        name, points, hyps, loss, target, float(to_room[target]), visibility, behind
+    )
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -168,6 +180,9 @@ class LayoutModel:
     hypothesis_params: LayoutHypothesisParams = LayoutHypothesisParams()
     voxel_params: ManhattanVoxelParams = ManhattanVoxelParams()
     metadata: dict[str, Any] | None = None
+    # The back wall of a prediction whose back wall is at the camera goes this far behind it:
+    # the median of the training rooms (the hypotheses end at the camera, annotated rooms rarely).
+    behind_camera_m: float = 0.0
 
     def __post_init__(self) -> None:
         w = np.asarray(self.w, np.float64)
@@ -204,7 +219,8 @@ def predict_layout(
     visibility = _visibility(hyps, depth_m, camera, r_upright_optical, model.voxel_params)
     scores = layout_scores_of(points, hyps, visibility, model.w, model.voxel_params)
     best = int(np.argmax(scores))
-    return LayoutPrediction(hyps.layout(best), float(scores[best]), len(hyps))
+    layout = hyps.layout(best, behind_camera_m=model.behind_camera_m)
+    return LayoutPrediction(layout, float(scores[best]), len(hyps))
 
 
 def _layout_solver(
@@ -302,5 +318,11 @@ def train_layout(
         'frames': len(examples),
         'train_seconds': info['seconds'],
         'mean_target_iou': float(np.mean([e.target_iou for e in examples])),
+        'behind_camera_m': behind_camera_prior_m(examples),
     }
     return solver.w.copy(), log
+
+
+def behind_camera_prior_m(examples: Sequence[LayoutExample]) -> float:
+    """The median reach of the training rooms behind the camera (metres, 0.05 m steps)."""
+    return round(float(np.median([e.behind_camera_m for e in examples])) / 0.05) * 0.05

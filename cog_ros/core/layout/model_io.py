@@ -31,6 +31,7 @@ def save_layout_model(path: Path, model: LayoutModel) -> tuple[Path, Path]:
         'feature_dim': layout_feature_dim(model.voxel_params),
         'hypothesis_params': to_flat(model.hypothesis_params),
         'voxel_params': to_flat(model.voxel_params),
+        'behind_camera_m': model.behind_camera_m,
         'metadata': model.metadata or {},
     }
     try:
@@ -72,4 +73,7 @@ def load_layout_model(path: Path) -> LayoutModel:
     metadata = doc.get('metadata', {})
     if not isinstance(metadata, dict):
         raise DatasetError(f'{json_path}: expected an object "metadata", got {metadata!r}')
-    return LayoutModel(w, hyp, voxels, metadata)
+    behind = doc.get('behind_camera_m', 0.0)
+    if not isinstance(behind, int | float) or not 0 <= behind <= 20:
+        raise DatasetError(f'{json_path}: expected "behind_camera_m" in [0, 20] m, got {behind!r}')
+    return LayoutModel(w, hyp, voxels, metadata, float(behind))
