@@ -93,16 +93,16 @@ def main() -> None:
         np.random.default_rng(0).normal(size=layout_feature_dim(ManhattanVoxelParams()))
     )
     sources = sunrgbd_frame_sources(args.data)
-    names = sorted(sources)
-    names = sorted(names, key=lambda n: sources[n]().layout is None)[: args.max_frames]
+    frames = [(name, sources[name]()) for name in sorted(sources)]
+    frames = sorted(frames, key=lambda item: item[1].layout is None)[: args.max_frames]
     columns = (
         'heuristic', 'planefit', 'manhattan', 'points', 'hypotheses', 'scores', 'visibility',
         'phi@w',
     )  # fmt: skip
     print('frame  K  ' + '  '.join(columns) + '  phi@w/scores')
     rows = []
-    for name in names:
-        _, depth, camera, rotation = sunrgbd_rgbd(sources[name]())
+    for name, frame in frames:
+        _, depth, camera, rotation = sunrgbd_rgbd(frame)
         count, times = _time_frame(depth, camera, rotation, model, args.repeats)
         rows.append(times)
         print(f'{name} {count} ' + ' '.join(f'{t:.3f}' for t in times)

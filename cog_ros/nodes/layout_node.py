@@ -18,7 +18,6 @@ ceiling and wall planes; ``planefit.*``) or ``manhattan`` (the learned Manhattan
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,14 +25,12 @@ from geometry_msgs.msg import PolygonStamped
 from sensor_msgs.msg import CameraInfo, Image, Imu
 from visualization_msgs.msg import MarkerArray
 
-from cog_ros.core.errors import InputError
-from cog_ros.core.layout.estimate import LayoutEstimator, estimate_layout
-from cog_ros.core.layout.model_io import load_layout_model
+from cog_ros.core.layout.estimate import estimate_layout
 from cog_ros.core.layout.node_params import LayoutNodeParams
 from cog_ros.nodes.console import run_node
 from cog_ros.nodes.framework import CogNode
 from cog_ros.nodes.gravity import GravityTracker
-from cog_ros.nodes.package_files import find_package_dir
+from cog_ros.nodes.layout_estimator import layout_estimator
 from msg_adapters.camera_info import camera_info_to_pinhole
 from msg_adapters.errors import MessageContentError
 from msg_adapters.header import header_stamp_ns
@@ -43,21 +40,6 @@ from msg_adapters.polygon import floor_to_polygon_stamped
 
 NODE_NAME = 'layout_node'
 REPLAY_NAMESPACE = '/camera'
-PACKAGED_MODEL = 'layout_manhattan'
-
-
-def layout_estimator(params: LayoutNodeParams) -> LayoutEstimator:
-    """What ``params.method`` runs: its parameters, or the learned model read from disk."""
-    if params.method == 'heuristic':
-        return params.room
-    if params.method == 'planefit':
-        return params.planefit
-    if params.model_file:
-        return load_layout_model(Path(params.model_file))
-    models = find_package_dir('models')
-    if models is None:
-        raise InputError("model_file '': no packaged models/ folder (pass model_file)")
-    return load_layout_model(models / PACKAGED_MODEL)
 
 
 class LayoutNode(CogNode):

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -31,9 +32,9 @@ from cog_ros.core.config import load_ros_yaml, to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.errors import InputError
 from cog_ros.core.layout.estimate import LAYOUT_METHODS, LayoutEstimator, estimate_layout
-from cog_ros.core.layout.model_io import load_layout_model
 from cog_ros.core.layout.node_params import LayoutNodeParams
 from cog_ros.core.metrics.layout import FreeSpaceParams, LayoutScores, layout_scores
+from cog_ros.nodes.layout_estimator import layout_estimator
 from cog_ros.nodes.package_files import find_config_file
 from cog_ros.tools.eval_detection import frame_loaders
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
@@ -43,21 +44,20 @@ METRICS = ('free_space_iou', 'room_iou_3d', 'floor_iou_2d')
 
 
 def method_estimator(method: str, model: Path | None) -> LayoutEstimator:
-    """What ``--method`` runs with ``layout_node``'s packaged parameters (``--model`` for
-    ``manhattan``)."""
+    """What ``layout_node`` runs with its packaged parameters and ``method`` (and ``model_file``
+    ``--model`` for ``manhattan``)."""
     if method not in LAYOUT_METHODS:
         raise InputError(f'--method: expected one of {", ".join(LAYOUT_METHODS)}, got {method!r}')
-    if method == 'manhattan':
-        if model is None:
-            raise InputError('--method manhattan needs --model (made by `cog-ros train layout`)')
-        return load_layout_model(model)
+    if method == 'manhattan' and model is None:
+        raise InputError('--method manhattan needs --model (made by `cog-ros train layout`)')
     path = find_config_file('layout_node.yaml')
     params = (
         LayoutNodeParams()
         if path is None
         else load_ros_yaml(path, 'layout_node', LayoutNodeParams)
     )
-    return params.planefit if method == 'planefit' else params.room
+    model_file = '' if model is None else str(model)
+    return layout_estimator(replace(params, method=method, model_file=model_file))
 
 
 def _layout_frame(

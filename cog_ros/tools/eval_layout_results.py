@@ -10,7 +10,6 @@ same three metrics as ``eval layout --data``. A frame the node published no room
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -19,25 +18,14 @@ import numpy as np
 from cog_ros.core.config import to_flat
 from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.layout import FreeSpaceParams, layout_scores
-from cog_ros.nodes.bagio import bag_topics, messages_by_log_time, read_raw_messages
+from cog_ros.nodes.bagio import bag_topics, messages_by_log_time
 from cog_ros.tools.eval_layout import METRICS
-from cog_ros.tools.evaluate import STATS_TOPIC
+from cog_ros.tools.evaluate import node_seconds_per_frame
 from cog_ros.tools.reports import write_json_report
 from msg_adapters.camera_info import camera_info_to_pinhole
 from msg_adapters.image import depth_image_to_metres
 from msg_adapters.imu import imu_to_r_world_camera
 from msg_adapters.markers import marker_array_to_room
-
-
-def node_seconds_per_frame(bag: Path, node: str) -> float | None:
-    """A node's compute seconds per dataset frame, from a results bag's replay stats."""
-    for message in read_raw_messages(bag, [STATS_TOPIC]):
-        stats = json.loads(message.decode().data)
-        entry = stats.get('nodes', {}).get(node)
-        frames = stats.get('dataset_frames') or 0
-        if entry is not None and frames:
-            return float(entry['busy_s']) / frames
-    return None
 
 
 def eval_layout_results(

@@ -37,6 +37,17 @@ from msg_adapters.rgb import image_to_rgb
 STATS_TOPIC = '/replay/stats'
 
 
+def node_seconds_per_frame(bag: Path, node: str) -> float | None:
+    """A node's compute seconds per dataset frame, from a results bag's replay stats."""
+    for message in read_raw_messages(bag, [STATS_TOPIC]):
+        stats = json.loads(message.decode().data)
+        entry = stats.get('nodes', {}).get(node)
+        frames = stats.get('dataset_frames') or 0
+        if entry is not None and frames:
+            return float(entry['busy_s']) / frames
+    return None
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class EvalFrame:
     name: str

@@ -42,7 +42,7 @@ from cog_ros.tools.eval_detection import (
     node_params,
     packaged_model_dir,
 )
-from cog_ros.tools.eval_layout_results import node_seconds_per_frame
+from cog_ros.tools.evaluate import node_seconds_per_frame
 from msg_adapters.camera_info import camera_info_to_pinhole
 from msg_adapters.imu import imu_to_r_world_camera
 from msg_adapters.markers import marker_array_to_cuboids, marker_array_to_room

@@ -82,8 +82,9 @@ def organized_normals(
             image, cv2.CV_64F, ksize, normalize=False, borderType=cv2.BORDER_CONSTANT
         )
 
+    chosen: slice | np.ndarray
     if pixels is None:
-        chosen = np.arange(valid.size)
+        chosen = slice(None)  # every pixel, as views
     else:
         chosen = np.asarray(pixels, np.int64).reshape(-1)
         if len(chosen) and (chosen.min() < 0 or chosen.max() >= valid.size):
@@ -92,7 +93,7 @@ def organized_normals(
             )
     count = box(valid.astype(np.float64)).reshape(-1)[chosen]
     means = [box(p[..., i]).reshape(-1)[chosen] for i in range(3)]
-    cov = np.empty((len(chosen), 3, 3))
+    cov = np.empty((len(count), 3, 3))
     with np.errstate(divide='ignore', invalid='ignore'):
         means = [m / count for m in means]
         for i in range(3):
@@ -100,10 +101,10 @@ def organized_normals(
                 second = box(p[..., i] * p[..., j]).reshape(-1)[chosen] / count
                 cov[:, i, j] = cov[:, j, i] = second - means[i] * means[j]
     usable = valid.reshape(-1)[chosen] & (count >= 3)
-    normals = np.full((len(chosen), 3), np.nan, np.float32)
+    normals = np.full((len(count), 3), np.nan, np.float32)
     if usable.any():
         normals[usable] = _orient_to_camera(
             _smallest_axis(cov[usable]),
-            points_hw3.reshape(-1, 3)[chosen[usable]].astype(np.float64),
+            points_hw3.reshape(-1, 3)[chosen][usable].astype(np.float64),
         )
     return normals if pixels is not None else normals.reshape(*valid.shape, 3)
