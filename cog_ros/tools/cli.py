@@ -166,6 +166,12 @@ def _parser() -> argparse.ArgumentParser:
         default='ssvm',
         help='ssvm: the structural SVM; binary: the binary SVM + hard negatives baseline',
     )
+    train.add_argument(
+        '--features',
+        choices=['geom+cog', 'geom'],
+        default='geom+cog',
+        help='cog: descriptor entries learned from (geom: without COG, the Table 3.1 ablation)',
+    )
     train.add_argument('--seed', type=int, default=0)
     _add_executor(train, workers_default=2, strict=True)
 
@@ -442,7 +448,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             from cog_ros.core.cog.training import TrainingParams
             from cog_ros.tools.train_cog import train_cog_command
 
-            training = _training_params(TrainingParams(), args)
+            training = _training_params(TrainingParams(feature_set=args.features), args)
             train_cog_command(
                 args.data,
                 _frames(args.categories) or [],

@@ -193,6 +193,11 @@ def train_cog_command(
     unreadable frame instead of leaving it out (named in the log's ``frames_unreadable``)."""
     if solver not in ('ssvm', 'binary'):
         raise InputError(f"solver: expected 'ssvm' or 'binary', got {solver!r}")
+    if solver == 'binary' and training.feature_set != TrainingParams().feature_set:
+        raise InputError(
+            f'feature_set: the binary solver learns from every descriptor entry, '
+            f'got {training.feature_set!r}'
+        )
     wanted = sorted({normalize_category(c) for c in categories})
     if not wanted:
         raise InputError('categories: expected at least one category, got none')

@@ -12,7 +12,7 @@ import pytest
 from cog_ros.core.cog.detector import AnnotatedScene, annotate_frame
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, window_grids
 from cog_ros.core.cog.mining import EMPTY_KEY, mine_frame, window_losses
-from cog_ros.core.cog.params import CogParams
+from cog_ros.core.cog.params import CELL_CHANNELS, COG_CHANNELS, CogParams, descriptor_mask
 from cog_ros.core.cog.scene_cache import load_scene_features, save_scene_features
 from cog_ros.core.cog.ssvm import SsvmExample, cuboid_loss, train_ssvm
 from cog_ros.core.cog.training import TrainingFrame, TrainingParams, train_category
@@ -320,3 +320,41 @@ def test_scores_are_calibrated_around_zero(scenes: list[AnnotatedScene], tmp_pat
     ]
     assert np.mean([float(m.phi_true.astype(np.float64) @ w) > 0 for m in positive]) >= 0.5
     assert not math.isnan(outcome.log['duality_gap'])
+
+
+def test_geom_feature_set_learns_without_the_cog_channels(
+    scenes: list[AnnotatedScene], tmp_path: Path
+) -> None:
+    """The Table 3.1 ablation: weights on the COG channels stay exactly zero, the rest learn."""
+    frames = _frames(scenes[:3])
+    templates = SizeTemplates.from_boxes('bed', [b for f in frames for b in f.truths])
+    kwargs = dict(params=PARAMS, hypothesis_params=HYP)
+    geom = TrainingParams(rounds=2, epochs_per_round=2, feature_set='geom')
+    outcome = train_category(frames, 'bed', templates, tmp_path / 'geom', training=geom, **kwargs)
+    cells = outcome.w[: PARAMS.cells * CELL_CHANNELS].reshape(PARAMS.cells, CELL_CHANNELS)
+    assert np.all(cells[:, COG_CHANNELS] == 0.0)
+    assert np.count_nonzero(cells[:, : COG_CHANNELS.start]) > 0 and outcome.w[-1] != 0.0
+    full_set = replace(geom, feature_set='geom+cog')
+    full = train_category(frames, 'bed', templates, tmp_path / 'full', training=full_set, **kwargs)
+    full_cells = full.w[: PARAMS.cells * CELL_CHANNELS].reshape(PARAMS.cells, CELL_CHANNELS)
+    assert np.count_nonzero(full_cells[:, COG_CHANNELS]) > 0
+    mask = descriptor_mask(PARAMS, 'geom')
+    mined = mine_frame(
+        *frames[0].load(),
+        frames[0].truths,
+        templates,
+        outcome.w,
+        params=PARAMS,
+        hypothesis_params=HYP,
+        feature_mask=mask,
+    )
+    assert all(
+        np.all(m.psi * (1 - mask) == 0) and np.all(m.phi_true * (1 - mask) == 0) for m in mined
+    )
+    assert descriptor_mask(PARAMS, 'geom+cog') is None
+    with pytest.raises(InputError, match='feature_set'):
+        TrainingParams(feature_set='hog')
+    with pytest.raises(InputError, match='made for other'):
+        train_category(
+            frames, 'bed', templates, tmp_path / 'geom', training=full_set, resume=True, **kwargs
+        )

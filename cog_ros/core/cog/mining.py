@@ -167,6 +167,10 @@ class _TopK:
         del self.items[self.k :]
 
 
+def _masked(phi: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
+    return phi if mask is None else phi * mask
+
+
 def mine_frame(
     scene: SceneFeatures,
     floor_z_m: float,
@@ -177,11 +181,14 @@ def mine_frame(
     params: CogParams = CogParams(),
     hypothesis_params: HypothesisParams = HypothesisParams(),
     top_k: int = 4,
+    feature_mask: np.ndarray | None = None,
 ) -> list[MinedExample]:
     """Loss-augmented inference of the examples of one frame (module docstring).
 
     ``truths``: the frame's boxes of the category (one positive example each), or none (one
-    negative example). Returns the examples in the order of ``truths``.
+    negative example). Returns the examples in the order of ``truths``. ``feature_mask``:
+    (D,) 0/1 multiplied into every returned feature vector (a feature-set ablation,
+    :func:`~cog_ros.core.cog.params.descriptor_mask`); ``w`` must be zero where it is 0.
     """
     if top_k < 1:
         raise InputError(f'top_k: expected >= 1, got {top_k}')
@@ -194,6 +201,8 @@ def mine_frame(
         phis = cuboid_features(scene, truths, params=params)
     else:
         phis = np.zeros((1, params.descriptor_dim), np.float32)
+    if feature_mask is not None:
+        phis = phis * feature_mask
     count = len(phis)
     best_window = np.full(count, -math.inf)  # max over windows of Δ + w·φ
     tops = [_TopK(top_k) for _ in range(count)]
@@ -221,7 +230,9 @@ def mine_frame(
                 v,
                 float(loss[b, j]),
                 key,
-                lambda grid=grid, b=b: grid.features(np.array([b]), params=params)[0],
+                lambda grid=grid, b=b: _masked(
+                    grid.features(np.array([b]), params=params)[0], feature_mask
+                ),
             )
     out = []
     for j in range(count):

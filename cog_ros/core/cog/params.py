@@ -36,6 +36,7 @@ NORMAL_CHANNELS = slice(1, 1 + NORMAL_BINS)
 COG_CHANNELS = slice(1 + NORMAL_BINS, CELL_CHANNELS)
 VIEW_RBF_CENTERS = np.round(np.linspace(-1.0, 1.0, 11), 10)
 NORMAL_METHODS = ('knn', 'organized')
+FEATURE_SETS = ('geom+cog', 'geom')
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,3 +86,21 @@ class CogParams:
     @property
     def descriptor_dim(self) -> int:
         return self.cells * CELL_CHANNELS + len(VIEW_RBF_CENTERS) + 1
+
+
+def descriptor_mask(params: CogParams, feature_set: str) -> np.ndarray | None:
+    """(D,) float32 0/1 mask of the descriptor entries ``feature_set`` keeps, None for all.
+
+    ``'geom+cog'``: everything (the detector); ``'geom'``: point density, normal bins,
+    view-to-camera RBFs and bias, without the COG channels (the "Geom" row of thesis Table 3.1).
+    A model trained on masked descriptors has zero weights on the masked entries, so detection
+    needs no mask.
+    """
+    if feature_set not in FEATURE_SETS:
+        raise InputError(f'feature_set: expected one of {FEATURE_SETS}, got {feature_set!r}')
+    if feature_set == 'geom+cog':
+        return None
+    mask = np.ones(params.descriptor_dim, np.float32)
+    cells = mask[: params.cells * CELL_CHANNELS].reshape(params.cells, CELL_CHANNELS)
+    cells[:, COG_CHANNELS] = 0.0
+    return mask

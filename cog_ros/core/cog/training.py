@@ -27,7 +27,7 @@ import numpy as np
 
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates
 from cog_ros.core.cog.mining import EMPTY_KEY, MinedExample, mine_frame
-from cog_ros.core.cog.params import CogParams
+from cog_ros.core.cog.params import FEATURE_SETS, CogParams, descriptor_mask
 from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.cog.working_set import WorkingSetSsvm
 from cog_ros.core.config import param, to_flat
@@ -49,6 +49,15 @@ class TrainingParams:
     max_constraints: int = param(24, 'working-set size per example', (2, 10000))
     gap_tolerance: float = param(1e-3, 'stop when the exact duality gap falls below', (0, 1e9))
     checkpoint_every_frames: int = param(50, 'checkpoint period of a mining pass', (1, 10**9))
+    feature_set: str = param(
+        'geom+cog', f"descriptor entries learned from, one of {FEATURE_SETS} ('geom': ablation)"
+    )
+
+    def __post_init__(self) -> None:
+        if self.feature_set not in FEATURE_SETS:
+            raise InputError(
+                f'feature_set: expected one of {FEATURE_SETS}, got {self.feature_set!r}'
+            )
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -88,6 +97,7 @@ def mine_training_frame(
     params: CogParams,
     hypothesis_params: HypothesisParams,
     top_k: int,
+    feature_mask: np.ndarray | None = None,
 ) -> tuple[list[MinedExample], float]:
     """Loss-augmented inference on one training frame under ``w`` (loads its features), and
     the seconds it took: the unit of work a mining pass hands to ``parallel_map``."""
@@ -102,6 +112,7 @@ def mine_training_frame(
         params=params,
         hypothesis_params=hypothesis_params,
         top_k=top_k,
+        feature_mask=feature_mask,
     )
     return mined, time.perf_counter() - t0
 
@@ -128,6 +139,7 @@ def _fingerprint(
         'hypothesis_params': to_flat(hypothesis_params),
         'lam': training.lam,
         'max_constraints': training.max_constraints,
+        'feature_set': training.feature_set,
     }
 
 
@@ -232,6 +244,7 @@ def train_category(
                 params=params,
                 hypothesis_params=hypothesis_params,
                 top_k=training.top_k,
+                feature_mask=descriptor_mask(params, training.feature_set),
             )
             period = training.checkpoint_every_frames
             for chunk_start in range(info['next_frame'], len(frames), period):
