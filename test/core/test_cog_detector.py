@@ -25,6 +25,7 @@ from cog_ros.core.cog.hypotheses import (
     HypothesisParams,
     SizeTemplates,
     generate_windows,
+    mirrored_grid,
     scene_floor_z,
     window_grid,
     window_grids,
@@ -195,17 +196,31 @@ def test_shared_yaw_points_give_the_per_size_results(scenes: list[AnnotatedScene
     )
     w = np.random.default_rng(5).normal(size=PARAMS.descriptor_dim)
     assert len(shared) == 12 and sum(len(g) for g in shared) > 100
+    yaw_order = [0, 2, 1, 3]  # each binned yaw, then its opposite mirrored from it
     for g, grid in enumerate(shared):
-        yaw, k = float(hyp.yaws_rad()[g // 3]), g % 3
+        yaw, k = float(hyp.yaws_rad()[yaw_order[g // 3]]), g % 3
         alone = window_grid(
             item.scene, yaw, sizes.sizes_m[k], item.floor_z_m, params=PARAMS, hypothesis_params=hyp
         )
-        assert grid.template == k and grid.yaw_rad == yaw
+        assert grid.template == k and grid.yaw_rad == yaw and grid.mirrored == (g // 3 % 2 == 1)
+        np.testing.assert_array_equal(grid.starts, alone.starts)
+        np.testing.assert_array_equal(grid.points, alone.points)
+        if grid.mirrored:  # the same cells binned from the other end: equal up to rounding
+            np.testing.assert_allclose(grid.centers_m, alone.centers_m, rtol=0, atol=1e-9)
+            np.testing.assert_allclose(grid.view, alone.view, rtol=0, atol=1e-6)
+            np.testing.assert_allclose(
+                grid.scores(w, params=PARAMS), alone.scores(w, params=PARAMS), atol=1e-4
+            )
+            np.testing.assert_allclose(
+                grid.features(np.arange(len(grid)), params=PARAMS),
+                alone.features(np.arange(len(alone)), params=PARAMS),
+                rtol=0,
+                atol=1e-5,
+            )
+            continue
         np.testing.assert_array_equal(grid.volume.cells, alone.volume.cells)
         np.testing.assert_array_equal(grid.volume.origin_q, alone.volume.origin_q)
-        np.testing.assert_array_equal(grid.starts, alone.starts)
         np.testing.assert_array_equal(grid.centers_m, alone.centers_m)
-        np.testing.assert_array_equal(grid.points, alone.points)
         np.testing.assert_array_equal(
             grid.scores(w, params=PARAMS), alone.scores(w, params=PARAMS)
         )
@@ -221,6 +236,10 @@ def test_shared_yaw_points_give_the_per_size_results(scenes: list[AnnotatedScene
         accumulate_cell_volume(item.scene, 0.0, np.full(3, 0.1), bins=other.bins)
     with pytest.raises(InputError, match=r'points: expected the points of this \d+-point scene'):
         window_grid(scenes[2].scene, 0.3, sizes.sizes_m[0], item.floor_z_m, points=other)
+    with pytest.raises(InputError, match=r'yaw_rad: expected the opposite of 0.0'):
+        mirrored_grid(shared[0], 1.0)
+    with pytest.raises(InputError, match='got a mirrored one'):
+        mirrored_grid(shared[3], 0.0)
 
 
 def test_generate_windows_chunks(scenes: list[AnnotatedScene]) -> None:
@@ -459,5 +478,6 @@ def test_time_budget_skips_the_finer_yaws_and_says_which(
     hurried = detect_rgbd(
         *inputs, [bed_model], params=DetectionParams(time_budget_s=1e-9), skipped_yaws=skipped
     )
-    assert sorted(skipped) == sorted(float(y) for y in yaws[1:])  # only the first yaw ran
-    assert hurried and {b.yaw_rad for b in hurried} <= {float(yaws[0]), float(yaws[0]) + np.pi}
+    ran = {0, len(yaws) // 2}  # only the first yaw and its opposite, mirrored from it
+    assert sorted(skipped) == sorted(float(y) for i, y in enumerate(yaws) if i not in ran)
+    assert hurried and {b.yaw_rad for b in hurried} <= {float(yaws[i]) for i in ran}

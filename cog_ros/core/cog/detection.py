@@ -23,7 +23,13 @@ import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.detector import CogModel
-from cog_ros.core.cog.hypotheses import scene_floor_z, window_grid, yaw_points
+from cog_ros.core.cog.hypotheses import (
+    mirrored_grid,
+    opposite_yaws,
+    scene_floor_z,
+    window_grid,
+    yaw_points,
+)
 from cog_ros.core.cog.refinement import RefinementParams, refine_cuboids
 from cog_ros.core.cog.scene_features import (
     SceneFeatures,
@@ -182,7 +188,8 @@ def detect_models(
     over threads, ``nms``, ``refine``) are added to it (for benchmarks). ``deadline_s``
     (``time.monotonic()``): yaws not started by then are skipped, in the coarse-to-fine order of
     :func:`coarse_to_fine`, the first one always runs; their angles are appended to
-    ``skipped_yaws``.
+    ``skipped_yaws``. A yaw and its opposite (+ π, :func:`~cog_ros.core.cog.hypotheses.
+    mirrored_grid`) are scored together from one binning.
     """
     clock = _StageClock(timings)
     if max_detections < 0 or pre_nms < 1:
@@ -204,20 +211,27 @@ def detect_models(
     thresholds = np.broadcast_to(np.asarray(score_threshold, np.float64), (len(models),))
     best = [_Best(pre_nms) for _ in models]
 
-    def one_yaw(yaw: float, first: bool) -> tuple[list[list[tuple]], dict[str, float]] | None:
+    yaws = [float(y) for y in hyp.yaws_rad()]
+
+    def one_yaw(i: int, first: bool) -> dict[int, tuple[list[list[tuple]], dict[str, float]]]:
+        """The windows above threshold of yaw ``i`` and of its opposite (mirrored)."""
         if not first and deadline_s is not None and time.monotonic() > deadline_s:
-            return None
+            return {}
+        opposite = partner[i]
         stages: dict[str, float] = {}
         yaw_clock = _StageClock(stages)
-        points = yaw_points(scene, yaw)
+        points = yaw_points(scene, yaws[i])
         yaw_clock.stop('yaw_bins')
-        found: list[list[tuple]] = []
+        found: dict[int, list[list[tuple]]] = {i: []} | (
+            {} if opposite is None else {opposite: []}
+        )
         for model, threshold in zip(models, thresholds):
-            found.append([])
+            for lists in found.values():
+                lists.append([])
             for k, size in enumerate(model.templates.sizes_m):
                 grid = window_grid(
                     scene,
-                    yaw,
+                    yaws[i],
                     size,
                     floor_z_m,
                     template=k,
@@ -228,23 +242,30 @@ def detect_models(
                 yaw_clock.stop('grids')
                 if not len(grid):
                     continue
-                s = grid.scores(model.w, params=params)
-                above = s > threshold
-                found[-1].append((s[above], grid.centers_m[above], grid.size_m, grid.yaw_rad))
+                grids = [(i, grid)]
+                if opposite is not None:
+                    grids.append((opposite, mirrored_grid(grid, yaws[opposite])))
+                for index, g in grids:
+                    s = g.scores(model.w, params=params)
+                    above = s > threshold
+                    found[index][-1].append((s[above], g.centers_m[above], g.size_m, g.yaw_rad))
                 yaw_clock.stop('scores')
-        return found, stages
+        return {index: (lists, stages if index == i else {}) for index, lists in found.items()}
 
-    yaws = [float(y) for y in hyp.yaws_rad()]
-    order = coarse_to_fine(len(yaws))
+    pairs = opposite_yaws(len(yaws))
+    partner = dict(pairs)
+    binned = [i for i, _ in pairs]
+    order = [binned[j] for j in coarse_to_fine(len(binned))]
     firsts = [i == order[0] for i in order]
     if threads > 1:
         with ThreadPoolExecutor(threads) as pool:  # the compiled kernels release the GIL
-            done = list(pool.map(one_yaw, [yaws[i] for i in order], firsts))
+            done = list(pool.map(one_yaw, order, firsts))
     else:
-        done = [one_yaw(yaws[i], f) for i, f in zip(order, firsts)]
-    per_yaw = [None] * len(yaws)
-    for i, result in zip(order, done):
-        per_yaw[i] = result
+        done = [one_yaw(i, f) for i, f in zip(order, firsts)]
+    per_yaw: list = [None] * len(yaws)
+    for result in done:
+        for index, value in result.items():
+            per_yaw[index] = value
     for index, result in enumerate(per_yaw):  # in yaw order: the same boxes for any thread count
         if result is None:
             if skipped_yaws is not None:

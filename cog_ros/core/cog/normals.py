@@ -3,7 +3,7 @@
 Two estimators with the same output (unit normals, float32, pointing to the camera centre):
 
 * :func:`knn_normals`: smallest principal axis of the k nearest 3D neighbours (thesis: k = 15,
-  scipy ``cKDTree``). About 0.55 s for 160 k points on two cores.
+  scipy ``cKDTree``; covariance and 3x3 eigenvector in one compiled loop).
 * :func:`organized_normals`: the same plane fit over a square pixel window of the organised
   point map, moments by box filters: about 0.25 s (the batched 3x3 ``eigh`` dominates both). It
   mixes surfaces across depth discontinuities, which the 3D neighbourhood avoids, so it is the
@@ -12,7 +12,10 @@ Two estimators with the same output (unit normals, float32, pointing to the came
 
 from __future__ import annotations
 
+import math
+
 import cv2
+import numba
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -30,6 +33,75 @@ def _orient_to_camera(normals: np.ndarray, points: np.ndarray) -> np.ndarray:
     flip = np.einsum('ij,ij->i', normals, points) > 0
     normals[flip] *= -1
     return normals.astype(np.float32)
+
+
+@numba.njit(cache=True, nogil=True)
+def _neighbourhood_normals(cloud, query, index):  # pragma: no cover
+    """(M, 3) float64 smallest principal axes of the neighbourhoods ``cloud[index[m]]``
+    (covariance about their mean, cyclic Jacobi rotations), oriented so that the dot with
+    ``query[m]`` is <= 0 (the camera centre is the origin)."""
+    m, k = index.shape
+    out = np.empty((m, 3))
+    a = np.empty((3, 3))
+    v = np.empty((3, 3))
+    for row in range(m):
+        mean = np.zeros(3)
+        for t in range(k):
+            for i in range(3):
+                mean[i] += cloud[index[row, t], i] - query[row, i]
+        mean /= k
+        a[:] = 0.0
+        for t in range(k):
+            d0 = cloud[index[row, t], 0] - query[row, 0] - mean[0]
+            d1 = cloud[index[row, t], 1] - query[row, 1] - mean[1]
+            d2 = cloud[index[row, t], 2] - query[row, 2] - mean[2]
+            a[0, 0] += d0 * d0
+            a[0, 1] += d0 * d1
+            a[0, 2] += d0 * d2
+            a[1, 1] += d1 * d1
+            a[1, 2] += d1 * d2
+            a[2, 2] += d2 * d2
+        a[1, 0], a[2, 0], a[2, 1] = a[0, 1], a[0, 2], a[1, 2]
+        v[:] = 0.0
+        v[0, 0] = v[1, 1] = v[2, 2] = 1.0
+        scale = a[0, 0] * a[0, 0] + a[1, 1] * a[1, 1] + a[2, 2] * a[2, 2]
+        for _ in range(32):
+            off = a[0, 1] * a[0, 1] + a[0, 2] * a[0, 2] + a[1, 2] * a[1, 2]
+            if off <= 1e-30 * scale or off == 0.0:
+                break
+            for p, q, r in ((0, 1, 2), (0, 2, 1), (1, 2, 0)):
+                apq = a[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (a[q, q] - a[p, p]) / (2.0 * apq)
+                t = 1.0 / (abs(theta) + math.sqrt(theta * theta + 1.0))
+                if theta < 0.0:
+                    t = -t
+                c = 1.0 / math.sqrt(t * t + 1.0)
+                s = t * c
+                a[p, p] -= t * apq
+                a[q, q] += t * apq
+                a[p, q] = a[q, p] = 0.0
+                arp, arq = a[r, p], a[r, q]
+                a[r, p] = a[p, r] = c * arp - s * arq
+                a[r, q] = a[q, r] = s * arp + c * arq
+                for i in range(3):
+                    vip, viq = v[i, p], v[i, q]
+                    v[i, p] = c * vip - s * viq
+                    v[i, q] = s * vip + c * viq
+        best = 0
+        if a[1, 1] < a[best, best]:
+            best = 1
+        if a[2, 2] < a[best, best]:
+            best = 2
+        dot = 0.0
+        for i in range(3):
+            out[row, i] = v[i, best]
+            dot += v[i, best] * query[row, i]
+        if dot > 0.0:
+            for i in range(3):
+                out[row, i] = -out[row, i]
+    return out
 
 
 def knn_normals(
@@ -52,10 +124,11 @@ def knn_normals(
     k = min(neighbors, len(cloud_m))
     tree = cKDTree(cloud_m) if tree is None else tree
     _, index = tree.query(query_m, k=k, workers=-1)
-    local = cloud_m[index] - query_m[:, None, :]
-    mean = local.sum(axis=1) / k
-    cov = np.matmul(local.transpose(0, 2, 1), local) / k - mean[:, :, None] * mean[:, None, :]
-    return _orient_to_camera(_smallest_axis(cov), query_m)
+    return _neighbourhood_normals(
+        np.ascontiguousarray(cloud_m, np.float64),
+        np.ascontiguousarray(query_m, np.float64),
+        np.ascontiguousarray(index, np.int64),
+    ).astype(np.float32)
 
 
 def organized_normals(

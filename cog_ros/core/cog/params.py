@@ -39,6 +39,18 @@ NORMAL_METHODS = ('knn', 'organized')
 FEATURE_SETS = ('geom+cog', 'geom')
 
 
+def _opposite_yaw_channels() -> np.ndarray:
+    """(35,) source channel of each cell channel when the yaw turns by π (heading and side
+    axes negated): normal azimuth sectors shift by 4 of 8 (up/down unchanged), COG angle α
+    becomes π - α (bin b -> (9 - b) mod 9), density unchanged. An involution."""
+    normal = [0] + [1 + 8 * (k // 8) + (k % 8 + 4) % 8 for k in range(NORMAL_BINS - 1)]
+    cog = [1 + NORMAL_BINS + (COG_BINS - b) % COG_BINS for b in range(COG_BINS)]
+    return np.array([DENSITY_CHANNEL, *(1 + np.array(normal)), *cog], np.int64)
+
+
+OPPOSITE_YAW_CHANNELS = _opposite_yaw_channels()
+
+
 @dataclass(frozen=True, slots=True)
 class CogParams:
     """Per-image (``prepare_scene``) and per-hypothesis (``cuboid_features``) tunables."""
