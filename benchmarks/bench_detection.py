@@ -2,9 +2,10 @@
 
 Runs ``detect_rgbd`` (what ``cog_detector`` runs per frame) on a 561×427 synthetic Kinect v1
 frame with every model of ``--models`` (default the packaged ones), and prints per stage the
-median seconds over repeats (wall and process CPU), next to the same pipeline with 250,000
-points per frame (the subsampling used before 60,000 became the default) as the baseline,
-measured in the same process, and the ratio.
+median seconds over repeats (wall and process CPU), next to two baselines measured in the same
+process, with the ratios: every yaw binned on its own (before a yaw + π was mirrored from its
+opposite, :func:`cog_ros.core.cog.hypotheses.mirrored_grid`) and 250,000 points per frame (the
+subsampling used before 60,000 became the default).
 
     .venv/bin/python benchmarks/bench_detection.py [--repeats 5] [--models models/]
         [--min-confidence 0] [--refine-iterations 0]
@@ -13,11 +14,14 @@ measured in the same process, and the ratio.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
 import time
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
+from cog_ros.core.cog import detection
 from cog_ros.core.cog.detection import DetectionParams, detect_rgbd
 from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.synthetic.indoor.generate import synthesize_indoor_frame
@@ -32,6 +36,17 @@ def _kinect_v1_frame(seed: int = 7):
         if frame.rgb.shape[:2] == (427, 561):
             return frame
     raise RuntimeError('no 561x427 frame among the first 200 synthetic frames')
+
+
+@contextlib.contextmanager
+def _every_yaw_binned() -> Iterator[None]:
+    """The pipeline as it was before opposite yaws were mirrored (the odd-yaw-count path)."""
+    paired = detection.opposite_yaws
+    detection.opposite_yaws = lambda n: [(i, None) for i in range(n)]
+    try:
+        yield
+    finally:
+        detection.opposite_yaws = paired
 
 
 def _run(frame, models, repeats: int, params: DetectionParams) -> dict[str, float]:
@@ -70,11 +85,21 @@ def main() -> int:
         f'{frame.rgb.shape[0]}; {params}; median of {args.repeats}'
     )
     base = _run(frame, baseline, args.repeats, params)
+    with _every_yaw_binned():
+        unpaired = _run(frame, current, args.repeats, params)
     now = _run(frame, current, args.repeats, params)
-    print(f'{"stage":10s} {"60k pts s":>10s} {"250k pts s":>11s} {"ratio":>6s}')
+    print(
+        f'{"stage":10s} {"now s":>8s} {"every yaw s":>12s} {"ratio":>6s} '
+        f'{"250k pts s":>11s} {"ratio":>6s}'
+    )
     for stage in (*STAGES, 'total', 'cpu'):
-        ratio = now[stage] / base[stage] if base[stage] > 0 else float('nan')
-        print(f'{stage:10s} {now[stage]:10.3f} {base[stage]:11.3f} {ratio:6.2f}')
+        r1, r2 = (
+            now[stage] / b[stage] if b[stage] > 0 else float('nan') for b in (unpaired, base)
+        )
+        print(
+            f'{stage:10s} {now[stage]:8.3f} {unpaired[stage]:12.3f} {r1:6.2f} '
+            f'{base[stage]:11.3f} {r2:6.2f}'
+        )
     return 0
 
 

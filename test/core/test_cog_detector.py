@@ -428,6 +428,9 @@ def test_train_and_eval_commands(tmp_path: Path) -> None:
     assert eval_cog_command(data, tmp_path / 'binary', max_frames=None)['frames'] == 3
     with pytest.raises(InputError, match='solver'):
         train_cog_command(data, ['bed'], models, solver='svm', progress=False)
+    with pytest.raises(InputError, match='binary solver learns from every descriptor entry'):
+        geom = TrainingParams(feature_set='geom')
+        train_cog_command(data, ['bed'], models, solver='binary', training=geom, progress=False)
 
 
 def test_training_leaves_out_frames_without_depth_points(tmp_path: Path, capsys) -> None:
