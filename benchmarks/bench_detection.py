@@ -4,7 +4,7 @@ Runs ``detect_rgbd`` (what ``cog_detector`` runs per frame) on a 561×427 synthe
 frame with every model of ``--models`` (default the packaged ones), and prints per stage the
 median seconds over repeats (wall and process CPU), next to two baselines measured in the same
 process, with the ratios: every yaw binned on its own (before a yaw + π was mirrored from its
-opposite, :func:`cog_ros.core.cog.hypotheses.mirrored_grid`) and 250,000 points per frame (the
+opposite, :func:`cog_ros.core.cog.window_grid.mirrored_grid`) and 250,000 points per frame (the
 subsampling used before 60,000 became the default).
 
     .venv/bin/python benchmarks/bench_detection.py [--repeats 5] [--models models/]

@@ -25,7 +25,6 @@ from cog_ros.core.cog.hypotheses import (
     HypothesisParams,
     SizeTemplates,
     generate_windows,
-    mirrored_grid,
     scene_floor_z,
     window_grid,
     window_grids,
@@ -34,6 +33,7 @@ from cog_ros.core.cog.hypotheses import (
 from cog_ros.core.cog.model_io import load_cog_model, model_paths, save_cog_model
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.training import TrainingParams
+from cog_ros.core.cog.window_grid import mirrored_grid
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.metrics.sunrgbd import average_precision, cuboid_iou_matrix, nms_3d

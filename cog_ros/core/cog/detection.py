@@ -23,13 +23,7 @@ import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.detector import CogModel
-from cog_ros.core.cog.hypotheses import (
-    mirrored_grid,
-    opposite_yaws,
-    scene_floor_z,
-    window_grid,
-    yaw_points,
-)
+from cog_ros.core.cog.hypotheses import scene_floor_z, window_grid, yaw_points
 from cog_ros.core.cog.refinement import RefinementParams, refine_cuboids
 from cog_ros.core.cog.scene_features import (
     SceneFeatures,
@@ -37,6 +31,7 @@ from cog_ros.core.cog.scene_features import (
     sunrgbd_rgbd,
     toolbox_depth_m,
 )
+from cog_ros.core.cog.window_grid import mirrored_grid, opposite_yaws
 from cog_ros.core.config import param
 from cog_ros.core.datasets.sunrgbd import TOOLBOX_MAX_DEPTH_M, SunRgbdFrame
 from cog_ros.core.errors import InputError
@@ -188,7 +183,7 @@ def detect_models(
     over threads, ``nms``, ``refine``) are added to it (for benchmarks). ``deadline_s``
     (``time.monotonic()``): yaws not started by then are skipped, in the coarse-to-fine order of
     :func:`coarse_to_fine`, the first one always runs; their angles are appended to
-    ``skipped_yaws``. A yaw and its opposite (+ π, :func:`~cog_ros.core.cog.hypotheses.
+    ``skipped_yaws``. A yaw and its opposite (+ π, :func:`~cog_ros.core.cog.window_grid.
     mirrored_grid`) are scored together from one binning.
     """
     clock = _StageClock(timings)

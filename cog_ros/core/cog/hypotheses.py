@@ -12,10 +12,7 @@ coordinates) is done once per yaw and shared by all its sizes; with an even numb
 the first half turn is binned: a yaw + π sees the same cells from the other end
 (:func:`mirrored_grid`), which halves the binning.
 
-A :class:`WindowGrid` scores all its windows at once: with the z start fixed, the score of the
-window at cell (i, j) is ``sum_{a,b} T[i+a, j+b, a, b]`` with ``T = V.reshape(X*Y, n*35) @ W``
-(``W`` the cell part of ``w`` arranged per (a, b)), plus the view and bias terms — the same
-number as ``window_features(...) @ w`` without building any (M, D) descriptor.
+Scoring a grid of windows: :mod:`cog_ros.core.cog.window_grid`.
 """
 
 from __future__ import annotations
@@ -27,10 +24,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from cog_ros.core.cog.binning import YawBins, view_to_camera, yaw_bins
-from cog_ros.core.cog.cell_volume import CellVolume, accumulate_cell_volume, window_features
+from cog_ros.core.cog.cell_volume import accumulate_cell_volume
 from cog_ros.core.cog.fused import slab_extent
-from cog_ros.core.cog.params import CELL_CHANNELS, OPPOSITE_YAW_CHANNELS, CogParams
+from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
+from cog_ros.core.cog.window_grid import WindowGrid, mirrored_grid, opposite_yaws
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError, check_shape
 from cog_ros.core.scene3d import Cuboid
@@ -153,128 +151,6 @@ def scene_floor_z(
     if scene.num_points == 0:
         raise InputError('scene: expected points to estimate the floor height from, got none')
     return float(np.quantile(scene.points_m[:, 2], quantile))
-
-
-@dataclass(frozen=True, slots=True, eq=False)
-class WindowGrid:
-    """The kept windows of one (yaw, size template) cell volume.
-
-    Attributes:
-        volume: cell volume with exactly ``n`` cells in z (z start 0 = the floor); for a
-            ``mirrored`` grid the volume of the opposite yaw (``yaw_rad - π``).
-        template: index into the templates' sizes.
-        size_m: (3,) window size.
-        starts: (M, 3) int64 first cells of the kept windows (z = 0), in this grid's own yaw
-            frame (for a mirrored grid: of ``volume`` turned by π, see :func:`mirrored_grid`).
-        centers_m: (M, 3) upright-frame window centres.
-        view: (M, 11) float32 view-to-camera RBFs of the windows.
-        points: (M,) weighted point counts of the windows.
-        yaw_rad: the windows' yaw.
-        mirrored: the windows are those of ``volume`` seen from the opposite heading.
-    """
-
-    volume: CellVolume
-    template: int
-    size_m: np.ndarray
-    starts: np.ndarray
-    centers_m: np.ndarray
-    view: np.ndarray
-    points: np.ndarray
-    yaw_rad: float
-    mirrored: bool = False
-
-    def __len__(self) -> int:
-        return len(self.starts)
-
-    def _volume_starts(self) -> np.ndarray:
-        """(M, 2) the windows' first cells in ``volume``'s own indexing."""
-        if not self.mirrored:
-            return self.starts[:, :2]
-        n = self.volume.shape[2]
-        return np.array(self.volume.shape[:2]) - n - self.starts[:, :2]
-
-    def scores(self, w: np.ndarray, *, params: CogParams) -> np.ndarray:
-        """(M,) float64 ``w · φ`` of every kept window."""
-        if len(self.starts) == 0:
-            return np.zeros(0)
-        n = params.cells_per_axis
-        split = params.cells * CELL_CHANNELS
-        nx, ny, nz = self.volume.shape
-        assert nz == n
-        w_cells = np.asarray(w[:split], np.float32).reshape(n, n, n, CELL_CHANNELS)
-        if self.mirrored:  # the mirrored window's cell (a, b) is the volume's (n-1-a, n-1-b)
-            w_cells = w_cells[::-1, ::-1][..., OPPOSITE_YAW_CHANNELS]
-        w_cells = w_cells.reshape(n * n, n * CELL_CHANNELS)
-        table = (self.volume.cells.reshape(nx * ny, n * CELL_CHANNELS) @ w_cells.T).reshape(
-            nx, ny, n, n
-        )
-        mx, my = nx - n + 1, ny - n + 1
-        full = np.zeros((mx, my), np.float64)
-        for a in range(n):
-            for b in range(n):
-                full += table[a : a + mx, b : b + my, a, b]
-        view_bias = self.view.astype(np.float64) @ w[split:-1] + w[-1]
-        at = self._volume_starts()
-        return full[at[:, 0], at[:, 1]] + view_bias
-
-    def features(self, index: np.ndarray, *, params: CogParams) -> np.ndarray:
-        """(m, D) float32 descriptors of the kept windows ``index``."""
-        index = np.asarray(index)
-        if not self.mirrored:
-            return window_features(self.volume, self.starts[index], params=params)
-        n = params.cells_per_axis
-        at = np.column_stack([self._volume_starts()[index], self.starts[index, 2]])
-        out = window_features(self.volume, at, params=params)
-        split = params.cells * CELL_CHANNELS
-        cells = out[:, :split].reshape(len(at), n, n, n, CELL_CHANNELS)
-        out[:, :split] = cells[:, ::-1, ::-1][..., OPPOSITE_YAW_CHANNELS].reshape(len(at), split)
-        out[:, split:-1] = self.view[index]
-        return out
-
-    def cuboids(self, index: np.ndarray, category: str = '') -> list[Cuboid]:
-        """The kept windows ``index`` as cuboids."""
-        return [
-            Cuboid(category, self.centers_m[i], self.size_m, self.yaw_rad)
-            for i in np.asarray(index).reshape(-1)
-        ]
-
-
-def mirrored_grid(grid: WindowGrid, yaw_rad: float) -> WindowGrid:
-    """The windows of the opposite yaw (``yaw_rad`` = ``grid.yaw_rad`` + π, passed exactly)
-    read from ``grid``'s cells, without binning again.
-
-    Turning the yaw frame by π negates the heading and side axes: the same physical cells,
-    indexed from the other end, with each cell's channels permuted
-    (:data:`~cog_ros.core.cog.params.OPPOSITE_YAW_CHANNELS`), the same silhouette areas and
-    counts, and the view-to-camera input negated (the RBF centres are symmetric, so the RBF
-    vector reverses). So this equals :func:`window_grid` at ``yaw_rad`` up to float rounding
-    at cell and bin boundaries, in the same window order.
-    """
-    if grid.mirrored:
-        raise InputError('grid: expected a grid binned at its own yaw, got a mirrored one')
-    if abs(math.remainder(yaw_rad - grid.yaw_rad - math.pi, 2 * math.pi)) > 1e-9:
-        raise InputError(f'yaw_rad: expected the opposite of {grid.yaw_rad} (+ pi), got {yaw_rad}')
-    nx, ny, n = grid.volume.shape
-    back = grid.starts[::-1]
-    starts = np.column_stack([nx - n - back[:, 0], ny - n - back[:, 1], back[:, 2]])
-    view = np.ascontiguousarray(grid.view[::-1, ::-1])
-    centers = np.ascontiguousarray(grid.centers_m[::-1])
-    points = np.ascontiguousarray(grid.points[::-1])
-    for array in (starts, view, centers, points):
-        array.setflags(write=False)
-    return WindowGrid(
-        grid.volume, grid.template, grid.size_m, starts, centers, view, points,
-        float(yaw_rad), mirrored=True,
-    )  # fmt: skip
-
-
-def opposite_yaws(num_yaws: int) -> list[tuple[int, int | None]]:
-    """Yaw indices binned at their own yaw, each with the index of its opposite (+ π) whose
-    windows are mirrored from it, or None (odd ``num_yaws``: every yaw binned)."""
-    if num_yaws % 2:
-        return [(i, None) for i in range(num_yaws)]
-    half = num_yaws // 2
-    return [(i, i + half) for i in range(half)]
 
 
 def _window_point_counts(columns: np.ndarray, n: int) -> np.ndarray:

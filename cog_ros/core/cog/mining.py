@@ -32,9 +32,10 @@ import numpy as np
 
 from cog_ros.core.cog.descriptor import cuboid_features
 from cog_ros.core.cog.fused import box_quad_overlap_areas
-from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, WindowGrid, window_grids
+from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, window_grids
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
+from cog_ros.core.cog.window_grid import WindowGrid
 from cog_ros.core.errors import InputError
 from cog_ros.core.scene3d import Cuboid
 
