@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cog_ros.core.cog.cell_volume import CellVolume, window_features
+from cog_ros.core.cog.fused import window_sums
 from cog_ros.core.cog.params import CELL_CHANNELS, OPPOSITE_YAW_CHANNELS, CogParams
 from cog_ros.core.errors import InputError
 from cog_ros.core.scene3d import Cuboid
@@ -75,11 +76,7 @@ class WindowGrid:
         table = (self.volume.cells.reshape(nx * ny, n * CELL_CHANNELS) @ w_cells.T).reshape(
             nx, ny, n, n
         )
-        mx, my = nx - n + 1, ny - n + 1
-        full = np.zeros((mx, my), np.float64)
-        for a in range(n):
-            for b in range(n):
-                full += table[a : a + mx, b : b + my, a, b]
+        full = window_sums(table, nx - n + 1, ny - n + 1)
         view_bias = self.view.astype(np.float64) @ w[split:-1] + w[-1]
         at = self._volume_starts()
         return full[at[:, 0], at[:, 1]] + view_bias
