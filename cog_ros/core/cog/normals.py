@@ -5,7 +5,7 @@ Two estimators with the same output (unit normals, float32, pointing to the came
 * :func:`knn_normals`: smallest principal axis of the k nearest 3D neighbours (thesis: k = 15,
   scipy ``cKDTree``; covariance and 3x3 eigenvector in one compiled loop).
 * :func:`organized_normals`: the same plane fit over a square pixel window of the organised
-  point map, moments by box filters: about 0.25 s (the batched 3x3 ``eigh`` dominates both). It
+  point map, moments by box filters: about 0.25 s (its batched 3x3 ``eigh`` dominates). It
   mixes surfaces across depth discontinuities, which the 3D neighbourhood avoids, so it is the
   approximation, not the default.
 """
@@ -67,7 +67,7 @@ def _neighbourhood_normals(cloud, query, index):  # pragma: no cover
         scale = a[0, 0] * a[0, 0] + a[1, 1] * a[1, 1] + a[2, 2] * a[2, 2]
         for _ in range(32):
             off = a[0, 1] * a[0, 1] + a[0, 2] * a[0, 2] + a[1, 2] * a[1, 2]
-            if off <= 1e-30 * scale or off == 0.0:
+            if off <= 1e-30 * scale:
                 break
             for p, q, r in ((0, 1, 2), (0, 2, 1), (1, 2, 0)):
                 apq = a[p, q]

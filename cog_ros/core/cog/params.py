@@ -100,6 +100,12 @@ class CogParams:
         return self.cells * CELL_CHANNELS + len(VIEW_RBF_CENTERS) + 1
 
 
+def check_feature_set(feature_set: str) -> None:
+    """Raises InputError unless ``feature_set`` is one of :data:`FEATURE_SETS`."""
+    if feature_set not in FEATURE_SETS:
+        raise InputError(f'feature_set: expected one of {FEATURE_SETS}, got {feature_set!r}')
+
+
 def descriptor_mask(params: CogParams, feature_set: str) -> np.ndarray | None:
     """(D,) float32 0/1 mask of the descriptor entries ``feature_set`` keeps, None for all.
 
@@ -108,8 +114,7 @@ def descriptor_mask(params: CogParams, feature_set: str) -> np.ndarray | None:
     A model trained on masked descriptors has zero weights on the masked entries, so detection
     needs no mask.
     """
-    if feature_set not in FEATURE_SETS:
-        raise InputError(f'feature_set: expected one of {FEATURE_SETS}, got {feature_set!r}')
+    check_feature_set(feature_set)
     if feature_set == 'geom+cog':
         return None
     mask = np.ones(params.descriptor_dim, np.float32)

@@ -27,7 +27,7 @@ import numpy as np
 
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates
 from cog_ros.core.cog.mining import EMPTY_KEY, MinedExample, mine_frame
-from cog_ros.core.cog.params import FEATURE_SETS, CogParams, descriptor_mask
+from cog_ros.core.cog.params import FEATURE_SETS, CogParams, check_feature_set, descriptor_mask
 from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.cog.working_set import WorkingSetSsvm
 from cog_ros.core.config import param, to_flat
@@ -54,10 +54,7 @@ class TrainingParams:
     )
 
     def __post_init__(self) -> None:
-        if self.feature_set not in FEATURE_SETS:
-            raise InputError(
-                f'feature_set: expected one of {FEATURE_SETS}, got {self.feature_set!r}'
-            )
+        check_feature_set(self.feature_set)
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -112,8 +112,7 @@ def mirrored_grid(grid: WindowGrid, yaw_rad: float) -> WindowGrid:
     (:data:`~cog_ros.core.cog.params.OPPOSITE_YAW_CHANNELS`), the same silhouette areas and
     counts, and the view-to-camera input negated (the RBF centres are symmetric, so the RBF
     vector reverses). So this equals :func:`~cog_ros.core.cog.hypotheses.window_grid` at
-    ``yaw_rad`` up to float rounding
-    at cell and bin boundaries, in the same window order.
+    ``yaw_rad`` up to float rounding at cell and bin boundaries, in the same window order.
     """
     if grid.mirrored:
         raise InputError('grid: expected a grid binned at its own yaw, got a mirrored one')
