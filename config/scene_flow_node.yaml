@@ -49,5 +49,7 @@
         charbonnier_nu: 1.0
         grow_px: 8            # grow into unexplained pixels of the object's disparity (+-5 %)
         grow_disparity_ratio: 0.05
+        instance_moving_fraction: 0.25  # use_segmentation: an instance moves if this much of it does
     max_frame_gap_s: 0.5      # no flow across gaps longer than this (dropouts, bag jumps)
     publish_color: true
+    use_segmentation: false   # true: + left/segmentation instance ids, one motion per instance

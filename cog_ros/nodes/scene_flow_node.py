@@ -2,7 +2,9 @@
 
 Subscribes (relative, remappable; sensor-data QoS): ``left/image_rect``, ``right/image_rect``
 (rgb8, bgr8 or mono8), ``left/camera_info``, ``right/camera_info`` — the four synchronized
-exactly or approximately (``sync.*`` parameters).
+exactly or approximately (``sync.*`` parameters). With ``use_segmentation`` also
+``left/segmentation`` (instance ids of the left image from any segmenter: mono8, 16UC1 or
+32SC1, 0 = no object), in the same set: the cascade fits one motion per instance.
 
 Publishes for every synchronized stereo frame t:
 - ``disparity`` (stereo_msgs/DisparityImage, stereo_image_proc conventions), stamped t;
@@ -15,7 +17,8 @@ stamped with frame t (the reference frame, as KITTI):
   (KITTI's ``disp_1``);
 - ``ego_motion`` (geometry_msgs/TransformStamped, methods ego_motion and cascade, when the fit
   succeeds): the pose of the left camera at t+1 (``<frame>_next``) in the left camera frame at t;
-- ``segmentation`` (16UC1, cascade): 0 static background, k the k-th moving object;
+- ``segmentation`` (16UC1, cascade): 0 static background, k the k-th moving object (with
+  ``use_segmentation``: the input's id of each instance with a motion);
 - ``object_motions`` (MarkerArray, cascade): per object an arrow from its centre at t to its
   centre at t+1 (both in the camera frame at t: the object's own motion) and its speed.
 
@@ -56,6 +59,7 @@ from msg_adapters.errors import MessageContentError
 from msg_adapters.flow import flow_color_image, flow_to_image
 from msg_adapters.header import header_stamp_ns, stamp_to_ns
 from msg_adapters.image import array_to_image
+from msg_adapters.instances import image_to_instances
 from msg_adapters.motion_markers import object_motions_to_marker_array
 from msg_adapters.rgb import image_to_rgb
 from msg_adapters.transform import rigid_to_transform
@@ -72,6 +76,7 @@ class _StereoFrame:
     right: np.ndarray
     disparity: np.ndarray
     stereo: StereoCamera
+    instances: np.ndarray | None = None
 
 
 class SceneFlowNode(CogNode):
@@ -94,6 +99,8 @@ class SceneFlowNode(CogNode):
             (CameraInfo, 'left/camera_info'),
             (CameraInfo, 'right/camera_info'),
         ]
+        if params.use_segmentation:
+            inputs.append((Image, 'left/segmentation'))
         self.subscribe_synchronized(
             params.sync, inputs, self._on_stereo, name='stereo', with_previous=True
         )
@@ -104,11 +111,12 @@ class SceneFlowNode(CogNode):
         right_msg: Image,
         left_info: CameraInfo,
         right_info: CameraInfo,
+        segmentation: Image | None = None,
         *,
         previous: tuple | None,
     ) -> None:
         params: SceneFlowNodeParams = self.params
-        current = self._stereo_frame(left_msg, right_msg, left_info, right_info)
+        current = self._stereo_frame(left_msg, right_msg, left_info, right_info, segmentation)
         self._publish_disparity(
             self._pub_disparity, current.disparity, current.stereo, current.header
         )
@@ -150,6 +158,7 @@ class SceneFlowNode(CogNode):
             rng=np.random.default_rng(stamp_to_ns(partner.header.stamp)),  # same frames, same flow
             disparity_0=partner.disparity,
             disparity_1=current.disparity,
+            instances=partner.instances,
         )
         self._pub_flow.publish(flow_to_image(result.flow, header=partner.header))
         if params.publish_color:
@@ -201,9 +210,15 @@ class SceneFlowNode(CogNode):
             return None
 
     def _stereo_frame(
-        self, left_msg: Image, right_msg: Image, left_info: CameraInfo, right_info: CameraInfo
+        self,
+        left_msg: Image,
+        right_msg: Image,
+        left_info: CameraInfo,
+        right_info: CameraInfo,
+        segmentation: Image | None = None,
     ) -> _StereoFrame:
-        """Validated images and their disparity; MessageContentError with a reason."""
+        """Validated images (and instance map) and the disparity; MessageContentError with a
+        reason."""
         params: SceneFlowNodeParams = self.params
         stereo = camera_infos_to_stereo(left_info, right_info)
         left, right = image_to_rgb(left_msg), image_to_rgb(right_msg)
@@ -225,8 +240,17 @@ class SceneFlowNode(CogNode):
         too_small = flow_size_problem(left.shape, params.algorithm.flow)
         if too_small is not None:
             raise MessageContentError(too_small, reason='image_too_small')
+        instances = None
+        if segmentation is not None:
+            instances = image_to_instances(segmentation)
+            if instances.shape != left.shape[:2]:
+                raise MessageContentError(
+                    f'segmentation is {instances.shape[1]}x{instances.shape[0]} but the left '
+                    f'image is {left.shape[1]}x{left.shape[0]}',
+                    reason='segmentation_size_mismatch',
+                )
         disparity = compute_disparity(left, right, params=params.algorithm.stereo)
-        return _StereoFrame(left_msg.header, left, right, disparity, stereo)
+        return _StereoFrame(left_msg.header, left, right, disparity, stereo, instances)
 
     def _publish_disparity(
         self, publisher: Any, disparity: np.ndarray, stereo: StereoCamera, header: Any

@@ -236,6 +236,14 @@ def _add_eval_inputs(parser: argparse.ArgumentParser) -> None:
         choices=['baseline', 'ego_motion', 'cascade'],
         help="compute in process with scene_flow_node's core and packaged parameters",
     )
+    parser.add_argument(
+        '--segmentation',
+        default='motion',
+        help='--method cascade: the objects whose motions are fitted: motion (the cascade finds '
+        'moving segments itself, as the node without a segmentation input), gt (each obj_map '
+        'instance: the upper bound), or a folder of <frame>_10.png instance maps (any '
+        'segmenter; 8/16-bit, 0 = no object)',
+    )
 
 
 def _safe_environment(out_dir: Path) -> None:

@@ -48,6 +48,7 @@ def _run_one(title: str, bag: Path, out: Path, data: Path | None) -> dict:
         data=data,
         frames=None,
         calib=None,
+        segmentation='motion',
         json=out / f'{bag.stem}_metrics.json',
         out=out / f'{bag.stem}_png',
     )

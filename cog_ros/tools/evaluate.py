@@ -13,7 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from cog_ros.core.config import load_ros_yaml
-from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
+from cog_ros.core.datasets.kitti import (
+    KittiFrame,
+    find_kitti_frames,
+    read_instance_map,
+    read_kitti_frame,
+)
 from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.kitti import (
     OutlierCount,
@@ -142,13 +147,48 @@ def node_algorithm_params(method: str) -> SceneFlowParams:
     return replace(params.algorithm, method=method)
 
 
-def in_process_frame(
-    job: tuple[Path, str, int, SceneFlowParams, Path | None],
-) -> tuple[EvalFrame, float]:
+SEGMENTATION_SOURCES = ('motion', 'gt')
+
+
+def check_segmentation_source(source: str | Path, method: str) -> None:
+    """InputError unless ``source`` is motion, gt or a folder, and usable with ``method``."""
+    if str(source) in SEGMENTATION_SOURCES:
+        if str(source) == 'gt' and method != 'cascade':
+            raise InputError(f'--segmentation gt needs --method cascade, got {method}')
+        return
+    if not Path(source).is_dir():
+        raise InputError(
+            f'--segmentation: expected motion, gt or a folder of <frame>_10.png instance maps, '
+            f'got {source}'
+        )
+    if method != 'cascade':
+        raise InputError(f'--segmentation {source} needs --method cascade, got {method}')
+
+
+def frame_instances(frame: KittiFrame, source: str | Path) -> np.ndarray | None:
+    """The instance map the cascade is given for ``frame``: None for motion segmentation, the
+    frame's ``obj_map`` for gt, else ``<folder>/<frame>_10.png``."""
+    if str(source) == 'motion':
+        return None
+    if str(source) == 'gt':
+        if 'obj_map' not in frame.ground_truth:
+            raise InputError(
+                f'frame {frame.frame_id}: --segmentation gt needs obj_map/{frame.frame_id}_10.png '
+                '(the bundled real KITTI samples have none; synthetic road scenes do)'
+            )
+        return frame.ground_truth['obj_map'].astype(np.int32)
+    return read_instance_map(Path(source) / f'{frame.frame_id}_10.png', frame.left_0.shape[:2])
+
+
+Job = tuple[Path, str, int, SceneFlowParams, Path | None, str]
+
+
+def in_process_frame(job: Job) -> tuple[EvalFrame, float]:
     """One frame of :func:`in_process_frames`: ``(root, frame_id, index in the converted bag,
-    params, calib)`` -> the frame and its compute seconds."""
-    root, frame_id, index, params, calib = job
+    params, calib, segmentation source)`` -> the frame and its compute seconds."""
+    root, frame_id, index, params, calib, segmentation = job
     frame = read_kitti_frame(root, frame_id, calib_fallback=calib)
+    instances = frame_instances(frame, segmentation)
     started = time.perf_counter()
     if frame.left_1 is None or frame.right_1 is None:
         from_core = estimate_stereo_only(frame.left_0, frame.right_0, params.stereo)
@@ -161,6 +201,7 @@ def in_process_frame(
             frame.stereo,
             params=params,
             rng=np.random.default_rng(frame_stamp_ns(index)),
+            instances=instances,
         )
         from_core = SceneFlowEstimate(result.disparity_0, result.disparity_1_ref, result.flow)
     seconds = time.perf_counter() - started
@@ -168,9 +209,7 @@ def in_process_frame(
     return EvalFrame(frame_id, truth, from_core, frame.left_0), seconds
 
 
-def in_process_counts(
-    job: tuple[Path, str, int, SceneFlowParams, Path | None],
-) -> tuple[dict[str, OutlierCount], float]:
+def in_process_counts(job: Job) -> tuple[dict[str, OutlierCount], float]:
     """:func:`in_process_frame` reduced to the frame's outlier counts (small enough to travel
     back from a remote worker) and its compute seconds."""
     frame, seconds = in_process_frame(job)
@@ -178,11 +217,18 @@ def in_process_counts(
 
 
 def in_process_jobs(
-    root: Path, frames: Sequence[str] | None, *, params: SceneFlowParams, calib: Path | None
-) -> list[tuple[Path, str, int, SceneFlowParams, Path | None]]:
+    root: Path,
+    frames: Sequence[str] | None,
+    *,
+    params: SceneFlowParams,
+    calib: Path | None,
+    segmentation: str | Path = 'motion',
+) -> list[Job]:
     """The jobs of :func:`in_process_frame` for the selected KITTI frames, in bag order."""
+    check_segmentation_source(segmentation, params.method)
     selected = select_frames(find_kitti_frames(root), frames)
-    return [(Path(root), frame_id, i, params, calib) for i, frame_id in enumerate(selected)]
+    source = str(segmentation)
+    return [(Path(root), f, i, params, calib, source) for i, f in enumerate(selected)]
 
 
 def in_process_frames(
@@ -191,11 +237,14 @@ def in_process_frames(
     *,
     params: SceneFlowParams,
     calib: Path | None = None,
+    segmentation: str | Path = 'motion',
 ) -> Iterator[tuple[EvalFrame, float]]:
     """Run the node's core in process on KITTI frames; yields each frame and its compute
     seconds. Each frame's RANSAC is seeded with the stamp ``convert kitti`` gives it, as the
-    node seeds it, so a replay of the converted frames computes the same numbers."""
-    for job in in_process_jobs(root, frames, params=params, calib=calib):
+    node seeds it, so a replay of the converted frames computes the same numbers.
+    ``segmentation``: motion (the cascade's own), gt (``obj_map``) or a folder of instance maps."""
+    jobs = in_process_jobs(root, frames, params=params, calib=calib, segmentation=segmentation)
+    for job in jobs:
         yield in_process_frame(job)
 
 

@@ -55,8 +55,17 @@ def collect_frames(args: argparse.Namespace) -> tuple[list[EvalFrame], float | N
         if args.data is None:
             raise InputError(f'--method {args.method} needs --data KITTI_ROOT')
         params = node_algorithm_params(args.method)
-        pairs = list(in_process_frames(args.data, frames, params=params, calib=args.calib))
+        pairs = list(
+            in_process_frames(
+                args.data, frames, params=params, calib=args.calib, segmentation=args.segmentation
+            )
+        )
         return [f for f, _ in pairs], median(s for _, s in pairs) if pairs else None
+    if args.segmentation != 'motion':
+        raise InputError(
+            '--segmentation applies to --method cascade; a results bag holds what the node '
+            'computed with its own inputs'
+        )
     estimates, seconds = estimates_from_results_bag(args.results)
     if args.data is not None:
         names = frames or sorted(estimates)
@@ -86,7 +95,9 @@ def _eval_in_process(args: argparse.Namespace) -> tuple[SceneFlowReport, float |
         raise InputError(f'--method {args.method} needs --data KITTI_ROOT')
     frames = [f.strip() for f in args.frames.split(',')] if args.frames else None
     params = node_algorithm_params(args.method)
-    jobs = in_process_jobs(args.data, frames, params=params, calib=args.calib)
+    jobs = in_process_jobs(
+        args.data, frames, params=params, calib=args.calib, segmentation=args.segmentation
+    )
     failures = Failures(getattr(args, 'strict', False), tqdm.write)
     counted, seconds = [], []
     with open_executor(getattr(args, 'executor', None) or ExecutorSpec(workers=1)) as pool:

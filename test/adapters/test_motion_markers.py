@@ -17,8 +17,9 @@ from msg_adapters.header import make_header
 from msg_adapters.motion_markers import object_motions_to_marker_array
 
 
-def _object(mask: np.ndarray, t: tuple[float, float, float]) -> ObjectMotion:
-    return ObjectMotion(np.eye(3), np.array(t), mask, 10, 10, np.array([1.0, 0.5, 12.0]))
+def _object(mask: np.ndarray, t: tuple[float, float, float], instance_id: int = 1) -> ObjectMotion:
+    centre = np.array([1.0, 0.5, 12.0])
+    return ObjectMotion(np.eye(3), np.array(t), mask, 10, 10, centre, instance_id)
 
 
 def test_arrows_and_speeds() -> None:
@@ -39,7 +40,7 @@ def test_a_static_object_does_not_travel_and_segments_are_numbered() -> None:
     mask[1:3, 1:3] = True
     static = _object(mask, (0.0, 0.0, -1.0))  # moves with the background
     np.testing.assert_allclose(object_travel(static, ego), static.centre_m)
-    moving = _object(np.roll(mask, 2, axis=1), (0.0, 0.0, 0.5))  # 1.5 m further than static
+    moving = _object(np.roll(mask, 2, axis=1), (0.0, 0.0, 0.5), 2)  # 1.5 m further than static
     np.testing.assert_allclose(object_travel(moving, ego) - moving.centre_m, [0.0, 0.0, 1.5])
     ids = segmentation_image([static, moving], mask.shape)
     assert ids.dtype == np.uint16 and ids[1, 1] == 1 and ids[1, 3] == 2 and ids[0, 0] == 0

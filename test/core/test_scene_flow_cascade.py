@@ -15,6 +15,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cog_ros.core.camera import StereoCamera
+from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.kitti import (
     SceneFlowEstimate,
     SceneFlowGroundTruth,
@@ -208,3 +209,52 @@ def test_object_motion_recovers_a_moving_block_and_its_second_frame_disparity() 
     flow, d1 = apply_object_motions(objects, disparity, STEREO, broken, np.zeros_like(disparity))
     np.testing.assert_allclose(flow[block], truth_flow[block], atol=0.05)
     np.testing.assert_allclose(d1[block], car_rigid.disparity_1_ref[block], rtol=1e-3)
+
+
+def test_instance_map_gives_one_motion_per_moving_instance_and_leaves_parked_ones() -> None:
+    from cog_ros.core.scene_flow.object_motion import (
+        ObjectMotionParams,
+        estimate_instance_motions,
+        segmentation_image,
+    )
+
+    disparity = _road_disparity(np.random.default_rng(6))
+    disparity[np.isnan(disparity)] = 20.0
+    car, parked = np.zeros(disparity.shape, dtype=bool), np.zeros(disparity.shape, dtype=bool)
+    car[40:120, 200:330] = True
+    parked[60:110, 20:120] = True
+    disparity[car], disparity[parked] = 30.0, 25.0
+    ego, car_motion = _motion(0.5, (0.0, 0.0, -1.0)), _motion(-3.0, (0.4, 0.0, 1.2))
+    flow = rigid_flow(disparity, STEREO, ego).flow.copy()  # the parked car moves like the road
+    flow[car] = rigid_flow(disparity, STEREO, car_motion).flow[car]
+    instances = np.zeros(disparity.shape, dtype=np.int32)
+    instances[car], instances[parked] = 7, 3
+    trusted = np.ones(disparity.shape, dtype=bool)
+    moving = car.copy()  # what the motion test finds
+    objects = estimate_instance_motions(
+        instances, moving, disparity, flow, trusted, STEREO,
+        params=ObjectMotionParams(), rng=np.random.default_rng(0),
+    )  # fmt: skip
+    assert [o.instance_id for o in objects] == [7]
+    np.testing.assert_allclose(objects[0].t, car_motion.t, atol=0.02)
+    np.testing.assert_array_equal(objects[0].mask, car)  # the segmenter's mask, not grown
+    ids = segmentation_image(objects, disparity.shape)
+    assert (ids[car] == 7).all() and not ids[~car].any()
+    everything = estimate_instance_motions(
+        instances, moving, disparity, flow, trusted, STEREO,
+        params=ObjectMotionParams(instance_moving_fraction=0.0), rng=np.random.default_rng(0),
+    )  # fmt: skip
+    assert [o.instance_id for o in everything] == [3, 7]
+    np.testing.assert_allclose(everything[0].t, ego.t, atol=0.02)  # parked: the ego-motion
+
+
+def test_a_wrong_instance_map_is_refused() -> None:
+    scene = render_stereo_scene(StereoSceneParams(), rng=np.random.default_rng(5))
+    pairs = (scene.left_0, scene.right_0, scene.left_1, scene.right_1, scene.stereo)
+    h, w = scene.left_0.shape[:2]
+    for bad, why in (
+        (np.zeros((h, w - 1), np.int32), 'expected shape'),
+        (np.zeros((h, w), np.float32), 'integer id map'),
+    ):
+        with pytest.raises(InputError, match=why):
+            estimate_scene_flow(*pairs, params=SMALL, rng=np.random.default_rng(0), instances=bad)

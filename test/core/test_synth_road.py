@@ -5,17 +5,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
-from cog_ros.core.errors import InputError
+from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.metrics.kitti import evaluate_scene_flow
 from cog_ros.core.synthetic.stereo_scenes import StereoSceneParams, render_stereo_scene
 from cog_ros.tools.evaluate import in_process_frames, node_algorithm_params
 from cog_ros.tools.synth_road import KITTI_ROAD, write_road_dataset
 
 SMALL = StereoSceneParams()  # 384 x 128: fast
+REAL_KITTI = Path(__file__).resolve().parents[3] / 'shared' / 'data' / 'kitti_scene_flow_2015'
 
 
 def test_written_frames_read_back_with_their_ground_truth(tmp_path: Path) -> None:
@@ -57,3 +59,34 @@ def test_scenes_are_scored_on_foreground_and_background(tmp_path: Path) -> None:
 
 def test_kitti_road_params_are_kitti_sized() -> None:
     assert (KITTI_ROAD.width_px, KITTI_ROAD.height_px) == (1242, 375)
+
+
+def test_segmentation_from_the_obj_map_or_a_folder_of_instance_maps(tmp_path: Path) -> None:
+    out = tmp_path / 'road'
+    write_road_dataset(out, n_frames=1, seed=5, params=SMALL, progress=False)
+    params = node_algorithm_params('cascade')
+    ((from_gt, _),) = in_process_frames(out, None, params=params, segmentation='gt')
+    maps = tmp_path / 'segmenter'
+    maps.mkdir()
+    obj_map = read_kitti_frame(out, '000000').ground_truth['obj_map']
+    assert obj_map.any()
+    cv2.imwrite(str(maps / '000000_10.png'), obj_map.astype(np.uint16))  # 16-bit, same ids
+    ((from_folder, _),) = in_process_frames(out, None, params=params, segmentation=maps)
+    np.testing.assert_array_equal(from_folder.estimate.flow, from_gt.estimate.flow)
+    ((own, _),) = in_process_frames(out, None, params=params)
+    assert not np.array_equal(own.estimate.flow, from_gt.estimate.flow)  # the map was used
+    (maps / '000000_10.png').unlink()
+    with pytest.raises(DatasetError, match=r'000000_10\.png: file not found'):
+        list(in_process_frames(out, None, params=params, segmentation=maps))
+    baseline = node_algorithm_params('baseline')
+    with pytest.raises(InputError, match='needs --method cascade'):
+        list(in_process_frames(out, None, params=baseline, segmentation='gt'))
+    with pytest.raises(InputError, match='expected motion, gt or a folder'):
+        list(in_process_frames(out, None, params=params, segmentation=tmp_path / 'nothing'))
+
+
+@pytest.mark.skipif(not REAL_KITTI.is_dir(), reason='no KITTI samples')
+def test_ground_truth_segmentation_of_real_samples_names_the_missing_obj_map() -> None:
+    params = node_algorithm_params('cascade')
+    with pytest.raises(InputError, match=r'needs obj_map/000002_10\.png'):
+        list(in_process_frames(REAL_KITTI, ['000002'], params=params, segmentation='gt'))

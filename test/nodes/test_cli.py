@@ -134,6 +134,9 @@ def test_render_detection_writes_the_pictures(tmp_path: Path, capsys) -> None:
 def test_errors_are_reported_not_raised(tmp_path: Path, capsys) -> None:
     assert main(['convert', 'kitti', str(tmp_path), '-o', str(tmp_path / 'x.mcap')]) == 2
     assert 'expected a KITTI 2015 folder' in capsys.readouterr().err
+    bag = tmp_path / 'results.mcap'
+    assert main(['eval', 'sceneflow', '--results', str(bag), '--segmentation', 'gt']) == 2
+    assert '--segmentation applies to --method cascade' in capsys.readouterr().err
 
 
 def _assert_same_messages(shipped_bag: Path, made_bag: Path, *, ray_cast: bool = False) -> None:

@@ -65,13 +65,13 @@ def _stereo_messages(scene, which: int, stamp_ns: int) -> dict[str, object]:
 class Rig:
     """The node under test plus a tester node publishing inputs and collecting outputs."""
 
-    def __init__(self, context, executor, overrides=()) -> None:
+    def __init__(self, context, executor, overrides=(), inputs=INPUTS) -> None:
         self.node = SceneFlowNode(
             context=context, namespace=NS, parameter_overrides=[*OVERRIDES, *overrides]
         )
         self.tester = Node('tester', context=context)
         self.pubs = {
-            t: self.tester.create_publisher(m, f'{NS}/{t}', 10) for t, m in INPUTS.items()
+            t: self.tester.create_publisher(m, f'{NS}/{t}', 10) for t, m in inputs.items()
         }
         self.out = Collector(self.tester, {f'{NS}/{t}': m for t, m in OUTPUTS.items()})
         self.executor = executor
@@ -221,3 +221,40 @@ def test_no_flow_across_a_gap() -> None:
         executor.spin_once(timeout_sec=0.2)
         assert rig.received('flow') == []
         assert rig.node.partial == {'no_flow_first_frame': 1, 'no_flow_frame_gap': 1}
+
+
+def test_a_segmentation_input_gives_one_motion_per_moving_instance() -> None:
+    scene = _scene(3)
+    t0, t1 = 3_000_000_000, 3_100_000_000
+    ids_0 = scene.ground_truth['obj_map'].astype(np.uint16) * 10  # a segmenter's ids: 10, 20
+    h, w = ids_0.shape
+    with_seg = {**INPUTS, 'left/segmentation': Image}
+
+    def frame(which: int, stamp_ns: int, ids: np.ndarray, encoding: str = '16UC1') -> dict:
+        messages = _stereo_messages(scene, which, stamp_ns)
+        header = messages['left/image_rect'].header
+        return {**messages, 'left/segmentation': array_to_image(ids, encoding, header=header)}
+
+    with ros_context() as (context, executor):
+        rig = Rig(context, executor, [Parameter('use_segmentation', value=True)], with_seg)
+        rig.send(frame(0, t0, ids_0))
+        rig.send(frame(1, t1, np.zeros_like(ids_0)))  # only the reference frame's map is used
+        rig.wait_for('segmentation', 1)
+        rig.wait_for('flow', 1)
+        core = estimate_scene_flow(
+            scene.left_0, scene.right_0, scene.left_1, scene.right_1, scene.stereo,
+            params=_core_params(), rng=np.random.default_rng(t0), instances=ids_0.astype(np.int32),
+        )  # fmt: skip
+        assert core.objects and {o.instance_id for o in core.objects} <= {10, 20}
+        published = image_to_array(rig.received('segmentation')[0])
+        np.testing.assert_array_equal(published, segmentation_image(core.objects, (h, w)))
+        np.testing.assert_allclose(image_to_flow(rig.received('flow')[0]), core.flow, atol=1e-4)
+        # A map of the wrong size and ids beyond 16 bits are rejected, counted, survived.
+        rig.send(frame(0, t1 + 10**9, np.zeros((h, w - 4), np.uint16)))
+        huge = np.zeros((h, w), np.int32)
+        huge[0, 0] = 70_000
+        rig.send(frame(0, t1 + 2 * 10**9, huge, '32SC1'))
+        rejected = rig.node.rejected
+        assert rejected['segmentation_size_mismatch'] == 1
+        assert rejected['instance_id_out_of_range'] == 1
+        assert rejected['internal_error'] == 0

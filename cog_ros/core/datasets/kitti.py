@@ -163,6 +163,23 @@ def _read_obj_map(path: Path) -> np.ndarray:
     return raw
 
 
+def read_instance_map(path: Path, shape: tuple[int, int]) -> np.ndarray:
+    """An instance-id PNG (8- or 16-bit, one channel, 0 = no object; KITTI's ``obj_map`` or a
+    segmenter's output) of an image of ``shape`` (H, W), as int32."""
+    path = Path(path)
+    if not path.is_file():
+        raise DatasetError(f'{path}: file not found (an instance map per frame is needed)')
+    raw = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if raw is None or raw.ndim != 2 or raw.dtype not in (np.uint8, np.uint16):
+        found = 'undecodable' if raw is None else f'{raw.dtype.name} {raw.shape}'
+        raise DatasetError(f'{path}: expected a single-channel 8- or 16-bit PNG, got {found}')
+    if raw.shape != tuple(shape):
+        raise DatasetError(
+            f'{path}: size {raw.shape[::-1]} differs from the image size {tuple(shape)[::-1]}'
+        )
+    return raw.astype(np.int32)
+
+
 def _read_ground_truth(base: Path, frame_id: str, shape: tuple[int, int]) -> dict[str, np.ndarray]:
     readers = {
         **dict.fromkeys(DISPARITY_KEYS, read_kitti_disparity_png),

@@ -1,4 +1,5 @@
-"""The scene-flow cascade (thesis Ch. 4), as far as it is built: initializer, ego-motion, fusion.
+"""The scene-flow cascade (thesis Ch. 4), as far as it is built: initializer, ego-motion, fusion,
+per-object rigid motions.
 
 1. Initializer: SGBM disparity of both pairs and DIS flow forward and backward
    (:mod:`cog_ros.core.scene_flow.baseline`).
@@ -11,9 +12,11 @@
    outlier threshold; small specks are opened away. Moving pixels keep DIS flow and the
    disparity of the second pair sampled along it; every other pixel takes the rigid flow and
    rigid second-frame disparity, which are far less noisy wherever the scene is static.
+4. Objects (:mod:`cog_ros.core.scene_flow.object_motion`): one rigid motion per large moving
+   segment, or, given an instance map (a segmenter's, or ground truth), per moving instance;
+   the object's pixels take its motion flow and second-frame disparity.
 
-Still to come (issue 9): segmentation refinement, per-segment stereo, per-object rigid motion,
-flow CRF and fusion, temporal stages.
+Still to come (issue 9): segmentation refinement, per-segment stereo, flow CRF, temporal stages.
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ from cog_ros.core.scene_flow.object_motion import (
     ObjectMotion,
     ObjectMotionParams,
     apply_object_motions,
+    estimate_instance_motions,
     estimate_object_motions,
 )
 from cog_ros.core.scene_flow.params import BaselineSceneFlowParams, FlowParams, StereoParams
@@ -120,6 +124,17 @@ def _from_baseline(result: BaselineSceneFlow) -> SceneFlow:
     )
 
 
+def check_instance_map(instances: np.ndarray, shape: tuple[int, int]) -> None:
+    """InputError unless ``instances`` is an integer (H, W) map of the image's size."""
+    if not isinstance(instances, np.ndarray) or instances.dtype.kind not in 'iu':
+        found = getattr(instances, 'dtype', type(instances).__name__)
+        raise InputError(f'instances: expected an integer id map, got {found}')
+    if instances.shape != tuple(shape):
+        raise InputError(
+            f'instances: expected shape {tuple(shape)} (the image), got {instances.shape}'
+        )
+
+
 def forward_backward_error(forward: np.ndarray, backward: np.ndarray) -> np.ndarray:
     """(H, W) |f(p) + b(p + f(p))| in pixels (NaN where p + f(p) leaves the image)."""
     back_u = warp_to_reference(backward[..., 0], forward)
@@ -162,13 +177,19 @@ def estimate_scene_flow(
     rng: np.random.Generator,
     disparity_0: np.ndarray | None = None,
     disparity_1: np.ndarray | None = None,
+    instances: np.ndarray | None = None,
 ) -> SceneFlow:
     """Scene flow of two consecutive rectified stereo pairs with ``params.method``.
 
     ``disparity_0`` / ``disparity_1`` may be passed when already computed (they must equal
     :func:`compute_disparity` with ``params.stereo``); ``rng`` seeds the ego-motion RANSAC.
-    Without an ego-motion (too few matches) the cascade returns the initializer's estimate.
+    ``instances``: an optional (H, W) integer instance map of the reference image (ids <= 0 =
+    no object, e.g. from a segmenter): the cascade then fits one motion per moving instance
+    instead of per moving segment. Without an ego-motion (too few matches) the cascade returns
+    the initializer's estimate.
     """
+    if instances is not None:
+        check_instance_map(instances, left_0.shape[:2])
     initial = estimate_baseline_scene_flow(
         left_0,
         right_0,
@@ -195,14 +216,17 @@ def estimate_scene_flow(
     rigid_d1 = use_rigid & np.isfinite(rigid.disparity_1_ref) & (rigid.disparity_1_ref > 0)
     disparity_1_ref = np.where(rigid_d1, rigid.disparity_1_ref, initial.disparity_1_ref)
     objects: list[ObjectMotion] = []
-    if params.method == 'cascade':
+    if params.method == 'cascade' and instances is not None:
+        objects = estimate_instance_motions(
+            instances, moving, initial.disparity_0, initial.flow, trusted, stereo,
+            params=params.objects, rng=rng,
+        )  # fmt: skip
+    elif params.method == 'cascade':
         objects = estimate_object_motions(
             moving, explained, initial.disparity_0, filled, initial.flow, trusted, stereo,
             params=params.objects, rng=rng,
         )  # fmt: skip
-        flow, disparity_1_ref = apply_object_motions(
-            objects, filled, stereo, flow, disparity_1_ref
-        )
+    flow, disparity_1_ref = apply_object_motions(objects, filled, stereo, flow, disparity_1_ref)
     return SceneFlow(
         disparity_0=initial.disparity_0,
         disparity_1=initial.disparity_1,

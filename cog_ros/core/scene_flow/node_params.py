@@ -19,3 +19,9 @@ class SceneFlowNodeParams:
         (0.0, 3600.0),
     )
     publish_color: bool = param(True, 'also publish rgb8 views: disparity_color and flow_color')
+    use_segmentation: bool = param(
+        False,
+        'also subscribe to left/segmentation (instance ids of the left image: mono8, 16UC1 or '
+        '32SC1, 0 = no object), synchronized with the stereo set; the cascade then fits one '
+        'motion per instance instead of per moving segment',
+    )

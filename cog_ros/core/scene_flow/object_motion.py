@@ -8,12 +8,17 @@ L1 (soft_l1) least-squares solver. The segment is then grown into neighbouring p
 ego-motion does not explain and whose disparity is close to the object's (where optical flow
 failed on the object, e.g. at its leading edge or leaving the image), and every segment pixel
 gets the motion flow and the second-frame disparity of its point under M.
+
+With an instance map from a segmenter (or ground truth), each instance is one object instead
+(the thesis' cascade segments instances first): an instance enough of whose trusted pixels
+move gets its motion fitted the same way, and its whole mask (no growth: the mask is the
+segmenter's) takes it; a static instance (a parked car) keeps the ego-motion.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -42,12 +47,20 @@ class ObjectMotionParams:
     grow_disparity_ratio: float = param(
         0.05, 'grown pixels must be within this fraction of the object disparity', (0.0, 10.0)
     )
+    instance_moving_fraction: float = param(
+        0.25,
+        'with an instance map: an instance gets its own motion when at least this fraction of '
+        'its trusted pixels moves (else it keeps the ego-motion, e.g. a parked car)',
+        (0.0, 1.0),
+    )
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class ObjectMotion:
     """One object: X_1 = r @ X_0 + t for its points; ``mask`` its (grown) pixels;
-    ``centre_m`` the mean of its fitted points at t (left camera frame at t)."""
+    ``centre_m`` the mean of its fitted points at t (left camera frame at t); ``instance_id``
+    its id in the segmentation output (the input instance's id when an instance map was given,
+    else 1, 2, ... in the order found)."""
 
     r: np.ndarray
     t: np.ndarray
@@ -55,6 +68,7 @@ class ObjectMotion:
     inliers: int
     points: int
     centre_m: np.ndarray
+    instance_id: int
 
 
 def _charbonnier_fit(
@@ -108,6 +122,28 @@ def fit_object_motion(
     return cv2.Rodrigues(rvec)[0], tvec.copy(), len(index)
 
 
+def _fit_segment(
+    segment: np.ndarray,
+    disparity_0: np.ndarray,
+    flow: np.ndarray,
+    trusted: np.ndarray,
+    stereo: StereoCamera,
+    params: ObjectMotionParams,
+    rng: np.random.Generator,
+) -> ObjectMotion | None:
+    """The motion of a segment's trusted, valid pixels (mask: the segment, id 0)."""
+    use = segment & trusted & np.isfinite(disparity_0) & (disparity_0 > 0)
+    use &= np.isfinite(flow).all(axis=-1)
+    ys, xs = np.nonzero(use)
+    points = points_at(xs, ys, disparity_0[use], stereo)
+    seen = np.stack([xs + flow[use][:, 0], ys + flow[use][:, 1]], axis=-1)
+    fit = fit_object_motion(points, seen.astype(np.float64), stereo, params=params, rng=rng)
+    if fit is None:
+        return None
+    r, t, inliers = fit
+    return ObjectMotion(r, t, segment, inliers, len(points), points.mean(0), instance_id=0)
+
+
 def estimate_object_motions(
     moving: np.ndarray,
     explained: np.ndarray,
@@ -129,19 +165,13 @@ def estimate_object_motions(
     count, labels, stats, _ = cv2.connectedComponentsWithStats(
         moving.astype(np.uint8), connectivity=8
     )
-    h, w = moving.shape
-    ys, xs = np.mgrid[0:h, 0:w]
     objects = []
     for label in range(1, count):
         if stats[label, cv2.CC_STAT_AREA] < params.min_object_px:
             continue
         segment = labels == label
-        use = segment & trusted & np.isfinite(disparity_0) & (disparity_0 > 0)
-        use &= np.isfinite(flow).all(axis=-1)
-        points = points_at(xs[use], ys[use], disparity_0[use], stereo)
-        seen = np.stack([xs[use] + flow[use][:, 0], ys[use] + flow[use][:, 1]], axis=-1)
-        fit = fit_object_motion(points, seen.astype(np.float64), stereo, params=params, rng=rng)
-        if fit is None:
+        found = _fit_segment(segment, disparity_0, flow, trusted, stereo, params, rng)
+        if found is None:
             continue
         mask = segment
         if params.grow_px > 0:
@@ -153,7 +183,35 @@ def estimate_object_motions(
             with np.errstate(invalid='ignore'):
                 close = np.abs(filled_disparity_0 - median) <= params.grow_disparity_ratio * median
             mask = segment | (band & close & ~explained)
-        objects.append(ObjectMotion(fit[0], fit[1], mask, fit[2], len(points), points.mean(0)))
+        objects.append(replace(found, mask=mask, instance_id=len(objects) + 1))
+    return objects
+
+
+def estimate_instance_motions(
+    instances: np.ndarray,
+    moving: np.ndarray,
+    disparity_0: np.ndarray,
+    flow: np.ndarray,
+    trusted: np.ndarray,
+    stereo: StereoCamera,
+    *,
+    params: ObjectMotionParams,
+    rng: np.random.Generator,
+) -> list[ObjectMotion]:
+    """The rigid motion of every moving instance of an (H, W) id map (ids <= 0 are no object)
+    with at least ``min_object_px`` pixels, in increasing id order; its mask is the instance.
+    An instance moves when ``instance_moving_fraction`` of its trusted pixels are ``moving``;
+    the others are left to the ego-motion, which is fitted to far more points."""
+    ids, areas = np.unique(instances[instances > 0], return_counts=True)
+    objects = []
+    for instance_id in ids[areas >= params.min_object_px]:
+        segment = instances == instance_id
+        seen = np.count_nonzero(segment & trusted)
+        if np.count_nonzero(segment & moving) < params.instance_moving_fraction * max(seen, 1):
+            continue
+        found = _fit_segment(segment, disparity_0, flow, trusted, stereo, params, rng)
+        if found is not None:
+            objects.append(replace(found, instance_id=int(instance_id)))
     return objects
 
 
@@ -181,10 +239,11 @@ def apply_object_motions(
 
 
 def segmentation_image(objects: Sequence[ObjectMotion], shape: tuple[int, int]) -> np.ndarray:
-    """(H, W) uint16 instance ids: 0 static background, k the k-th object (later ones win)."""
+    """(H, W) uint16 ids: 0 static background, else each object's ``instance_id`` (later
+    objects win where grown masks overlap)."""
     ids = np.zeros(shape, dtype=np.uint16)
-    for index, obj in enumerate(objects, start=1):
-        ids[obj.mask] = index
+    for obj in objects:
+        ids[obj.mask] = obj.instance_id
     return ids
 
 
