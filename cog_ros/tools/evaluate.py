@@ -147,16 +147,11 @@ def node_algorithm_params(method: str) -> SceneFlowParams:
     return replace(params.algorithm, method=method)
 
 
-SEGMENTATION_SOURCES = ('motion', 'gt')
-
-
 def check_segmentation_source(source: str | Path, method: str) -> None:
     """InputError unless ``source`` is motion, gt or a folder, and usable with ``method``."""
-    if str(source) in SEGMENTATION_SOURCES:
-        if str(source) == 'gt' and method != 'cascade':
-            raise InputError(f'--segmentation gt needs --method cascade, got {method}')
+    if str(source) == 'motion':
         return
-    if not Path(source).is_dir():
+    if str(source) != 'gt' and not Path(source).is_dir():
         raise InputError(
             f'--segmentation: expected motion, gt or a folder of <frame>_10.png instance maps, '
             f'got {source}'
