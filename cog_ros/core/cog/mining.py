@@ -202,8 +202,7 @@ def mine_frame(
         phis = cuboid_features(scene, truths, params=params)
     else:
         phis = np.zeros((1, params.descriptor_dim), np.float32)
-    if feature_mask is not None:
-        phis = phis * feature_mask
+    phis = _masked(phis, feature_mask)
     count = len(phis)
     best_window = np.full(count, -math.inf)  # max over windows of Δ + w·φ
     tops = [_TopK(top_k) for _ in range(count)]

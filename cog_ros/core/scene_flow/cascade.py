@@ -216,17 +216,20 @@ def estimate_scene_flow(
     rigid_d1 = use_rigid & np.isfinite(rigid.disparity_1_ref) & (rigid.disparity_1_ref > 0)
     disparity_1_ref = np.where(rigid_d1, rigid.disparity_1_ref, initial.disparity_1_ref)
     objects: list[ObjectMotion] = []
-    if params.method == 'cascade' and instances is not None:
-        objects = estimate_instance_motions(
-            instances, moving, initial.disparity_0, initial.flow, trusted, stereo,
-            params=params.objects, rng=rng,
-        )  # fmt: skip
-    elif params.method == 'cascade':
-        objects = estimate_object_motions(
-            moving, explained, initial.disparity_0, filled, initial.flow, trusted, stereo,
-            params=params.objects, rng=rng,
-        )  # fmt: skip
-    flow, disparity_1_ref = apply_object_motions(objects, filled, stereo, flow, disparity_1_ref)
+    if params.method == 'cascade':
+        if instances is None:
+            objects = estimate_object_motions(
+                moving, explained, initial.disparity_0, filled, initial.flow, trusted, stereo,
+                params=params.objects, rng=rng,
+            )  # fmt: skip
+        else:
+            objects = estimate_instance_motions(
+                instances, moving, initial.disparity_0, initial.flow, trusted, stereo,
+                params=params.objects, rng=rng,
+            )  # fmt: skip
+        flow, disparity_1_ref = apply_object_motions(
+            objects, filled, stereo, flow, disparity_1_ref
+        )
     return SceneFlow(
         disparity_0=initial.disparity_0,
         disparity_1=initial.disparity_1,
