@@ -115,8 +115,14 @@ def flow_table(frames, repeats: int) -> None:
 def method_table(frames, repeats: int) -> None:
     print(f'\n{"method (one frame pair)":32s} {"s":>7s} {"ratio":>6s}  D1 / D2 / Fl / SF-all %')
     base = None
-    for method in ('baseline', 'ego_motion', 'cascade'):
-        params = SceneFlowParams(method=method)
+    variants = {
+        'baseline': SceneFlowParams(method='baseline'),
+        'ego_motion': SceneFlowParams(method='ego_motion'),
+        'cascade, 1 pass': SceneFlowParams(iterations=1),
+        'cascade, 2 passes (default)': SceneFlowParams(iterations=2),
+        'cascade, 3 passes': SceneFlowParams(iterations=3),
+    }
+    for method, params in variants.items():
 
         def run(f, params=params):
             return estimate_scene_flow(
@@ -191,6 +197,19 @@ def cascade_stages(frame, repeats: int) -> None:
     baseline = stages['disparity, both pairs'] + stages['flow, forward']
     print(f'\n{"cascade stage":32s} {"s":>7s} {"/ baseline":>10s}')
     for name, seconds in stages.items():
+        print(f'{name:32s} {seconds:7.3f} {seconds / baseline:10.2f}')
+    # The same split as the core records it (SceneFlow.stages) for the default cascade.
+    recorded: dict[str, list[float]] = {}
+    for _ in range(repeats):
+        result = estimate_scene_flow(
+            f.left_0, f.right_0, f.left_1, f.right_1, f.stereo,
+            params=params, rng=np.random.default_rng(0),
+        )  # fmt: skip
+        for stage in result.stages:
+            recorded.setdefault(stage.name, []).append(stage.seconds)
+    print(f'\n{"recorded stage (default cascade)":32s} {"s":>7s} {"/ baseline":>10s}')
+    for name, times in recorded.items():
+        seconds = statistics.median(times)
         print(f'{name:32s} {seconds:7.3f} {seconds / baseline:10.2f}')
 
 

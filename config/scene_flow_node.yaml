@@ -50,6 +50,9 @@
         grow_px: 8            # grow into unexplained pixels of the object's disparity (+-5 %)
         grow_disparity_ratio: 0.05
         instance_moving_fraction: 0.25  # use_segmentation: an instance moves if this much of it does
+      iterations: 2           # cascade passes (1-3); later ones fill stereo holes from the second pair
+      temporal:
+        round_trip_px: 1.0    # ... when the point, moved back by its motion, lands this close
     max_frame_gap_s: 0.5      # no flow across gaps longer than this (dropouts, bag jumps)
     publish_color: true
     use_segmentation: false   # true: + left/segmentation instance ids, one motion per instance

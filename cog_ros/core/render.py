@@ -6,6 +6,7 @@ OpenCV are used (no global plotting state).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
@@ -270,3 +271,40 @@ def save_png(path: Path, rgb: np.ndarray) -> None:
         raise CogError(f'{path}: cannot write PNG ({exc})') from exc
     if not ok:
         raise CogError(f'{path}: cannot write PNG')
+
+
+def instance_colors(ids: np.ndarray) -> np.ndarray:
+    """(N, 3) uint8 RGB colours of integer instance ids: stable per id (golden-ratio hues)."""
+    ids = np.asarray(ids, dtype=np.int64)
+    hue = (ids * 0.618033988749895) % 1.0
+    hsv = np.stack([hue * 179.0, np.full(hue.shape, 220.0), np.full(hue.shape, 255.0)], axis=-1)
+    rgb = cv2.cvtColor(hsv.reshape(1, -1, 3).astype(np.uint8), cv2.COLOR_HSV2RGB)
+    return rgb.reshape(-1, 3)
+
+
+def segmentation_panel(
+    image_rgb: np.ndarray,
+    instance_ids: np.ndarray,
+    *,
+    arrows_px: Sequence[tuple[tuple[float, float], tuple[float, float], str]] = (),
+    title: str = 'segmentation',
+) -> np.ndarray:
+    """The image in grey with each instance (id > 0) tinted in its colour, and an arrow with a
+    label per object (start pixel, end pixel, text), e.g. its own motion between the frames."""
+    image = _as_rgb(image_rgb)
+    ids = np.asarray(instance_ids)
+    check_shape('instance_ids', ids, image.shape[:2])
+    grey = cv2.cvtColor(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY), cv2.COLOR_GRAY2RGB)
+    out = (grey // 2).astype(np.uint8)
+    objects = ids > 0
+    if objects.any():
+        unique, inverse = np.unique(ids[objects], return_inverse=True)
+        tint = instance_colors(unique)[inverse].astype(np.uint16)
+        out[objects] = ((grey[objects].astype(np.uint16) + tint) // 2).astype(np.uint8)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for start, end, text in arrows_px:
+        p0 = tuple(round(float(v)) for v in start)
+        p1 = tuple(round(float(v)) for v in end)
+        cv2.arrowedLine(out, p0, p1, (255, 255, 255), 2, cv2.LINE_AA, tipLength=0.25)
+        cv2.putText(out, text, (p0[0] + 4, p0[1] - 6), font, 0.5, (255, 255, 0), 1, cv2.LINE_AA)
+    return _label(out, title)

@@ -17,6 +17,9 @@ stamped with frame t (the reference frame, as KITTI):
   (KITTI's ``disp_1``);
 - ``ego_motion`` (geometry_msgs/TransformStamped, methods ego_motion and cascade, when the fit
   succeeds): the pose of the left camera at t+1 (``<frame>_next``) in the left camera frame at t;
+- ``disparity_refined`` (DisparityImage, cascade): the disparity of frame t after the cascade
+  (with ``algorithm.iterations`` >= 2 its stereo holes are filled from pair t+1; else equal to
+  ``disparity``, which is published at once, before frame t+1 exists);
 - ``segmentation`` (16UC1, cascade): 0 static background, k the k-th moving object (with
   ``use_segmentation``: the input's id of each instance with a motion);
 - ``object_motions`` (MarkerArray, cascade): per object an arrow from its centre at t to its
@@ -86,6 +89,7 @@ class SceneFlowNode(CogNode):
         self._previous: _StereoFrame | None = None
         self._pub_disparity = self.advertise(DisparityImage, 'disparity')
         self._pub_disparity_next = self.advertise(DisparityImage, 'disparity_next')
+        self._pub_disparity_refined = self.advertise(DisparityImage, 'disparity_refined')
         self._pub_flow = self.advertise(Image, 'flow')
         self._pub_ego_motion = self.advertise(TransformStamped, 'ego_motion')
         self._pub_segmentation = self.advertise(Image, 'segmentation')
@@ -172,6 +176,9 @@ class SceneFlowNode(CogNode):
                 self.note_partial('no_ego_motion')
             return
         if params.algorithm.method == 'cascade':
+            self._publish_disparity(
+                self._pub_disparity_refined, result.disparity_0, partner.stereo, partner.header
+            )
             ids = segmentation_image(result.objects, current.disparity.shape)
             self._pub_segmentation.publish(array_to_image(ids, '16UC1', header=partner.header))
             self._pub_objects.publish(

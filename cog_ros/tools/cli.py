@@ -29,6 +29,11 @@ def _parser() -> argparse.ArgumentParser:
     convert.add_argument(
         '--calib', type=Path, help='KITTI: calib_cam_to_cam file for frames without one'
     )
+    convert.add_argument(
+        '--segmentation',
+        help='KITTI: also write /stereo/left/segmentation for scene_flow_node use_segmentation: '
+        'gt (obj_map) or a folder of <frame>_10.png (and optional _11.png) instance maps',
+    )
 
     replay = sub.add_parser('replay', help='bag -> real rclpy nodes -> results bag')
     replay.add_argument('bag', type=Path)
@@ -384,9 +389,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             if args.dataset == 'kitti':
                 written = convert_kitti(
-                    args.root, args.out, frames=_frames(args.frames), calib=args.calib
+                    args.root,
+                    args.out,
+                    frames=_frames(args.frames),
+                    calib=args.calib,
+                    segmentation=args.segmentation,
                 )
             else:
+                if args.segmentation is not None:
+                    raise InputError('--segmentation applies to convert kitti')
                 written = convert_sunrgbd(args.root, args.out, frames=_frames(args.frames))
             print(f'wrote {len(written)} frame(s) to {args.out}')
         elif args.command == 'replay':

@@ -16,7 +16,12 @@ from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 from tqdm import tqdm
 
-from cog_ros.core.datasets.kitti import KittiFrame, find_kitti_frames, read_kitti_frame
+from cog_ros.core.datasets.kitti import (
+    KittiFrame,
+    find_kitti_frames,
+    read_instance_map,
+    read_kitti_frame,
+)
 from cog_ros.core.datasets.sunrgbd import (
     SunRgbdFrame,
     r_world_camera_from_r_tilt,
@@ -26,6 +31,7 @@ from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
 from cog_ros.core.errors import InputError
 from cog_ros.core.synthetic.stereo_scenes import SyntheticStereoScene
 from cog_ros.nodes.bagio import McapWriter
+from cog_ros.tools.segmentation_source import check_segmentation_source, frame_instances
 from msg_adapters.camera_info import pinhole_to_camera_info
 from msg_adapters.flow import flow_to_image
 from msg_adapters.header import make_header
@@ -40,6 +46,7 @@ LEFT_FRAME = 'stereo_left_optical_frame'
 RIGHT_FRAME = 'stereo_right_optical_frame'
 COLOR_FRAME = 'camera_color_optical_frame'
 UPRIGHT_FRAME = 'camera_upright'
+SEGMENTATION_TOPIC = '/stereo/left/segmentation'
 
 # KITTI ground truth -> topic (the estimate topics of scene_flow_node carry the same quantities).
 KITTI_GT_TOPICS = {
@@ -68,13 +75,25 @@ def select_frames(available: Sequence[str], wanted: Sequence[str] | None) -> lis
 
 
 def write_stereo_frame(
-    writer: McapWriter, frame: KittiFrame | SyntheticStereoScene, name: str, stamp_ns: int
+    writer: McapWriter,
+    frame: KittiFrame | SyntheticStereoScene,
+    name: str,
+    stamp_ns: int,
+    instances: Sequence[np.ndarray] = (),
 ) -> None:
-    """One scene-flow frame (two stereo pairs + ground truth) in the KITTI bag layout."""
+    """One scene-flow frame (two stereo pairs + ground truth) in the KITTI bag layout;
+    ``instances``: an instance map per stereo pair for ``/stereo/left/segmentation`` (none:
+    no segmentation topic)."""
     writer.write('/dataset/frame', string_msg(name), stamp_ns)
     pairs = [(stamp_ns, frame.left_0, frame.right_0)]
     if frame.left_1 is not None and frame.right_1 is not None:
         pairs.append((stamp_ns + KITTI_DT_NS, frame.left_1, frame.right_1))
+    if instances and len(instances) != len(pairs):
+        raise InputError(f'{name}: expected {len(pairs)} instance maps, got {len(instances)}')
+    for (t, _, _), ids in zip(pairs, instances, strict=False):
+        header = make_header(t, LEFT_FRAME)
+        image = array_to_image(ids.astype(np.uint16), '16UC1', header=header)
+        writer.write(SEGMENTATION_TOPIC, image, t)
     for t, left, right in pairs:
         for side, image, camera, frame_id in (
             ('left', left, frame.stereo.left, LEFT_FRAME),
@@ -107,17 +126,42 @@ def convert_kitti(
     *,
     frames: Sequence[str] | None = None,
     calib: Path | None = None,
+    segmentation: str | Path | None = None,
     progress: bool = True,
 ) -> list[str]:
-    """Write KITTI 2015 scene-flow frames to ``out`` (.mcap); returns the frame ids written."""
+    """Write KITTI 2015 scene-flow frames to ``out`` (.mcap); returns the frame ids written.
+
+    ``segmentation`` (gt or a folder, as ``eval sceneflow --segmentation``) adds a 16UC1
+    ``/stereo/left/segmentation`` to every stereo pair, for ``scene_flow_node`` with
+    ``use_segmentation``: the reference pair's map (``obj_map`` or ``<frame>_10.png``) and the
+    second pair's ``<frame>_11.png`` from a folder, else an empty map (the node uses the map of
+    a pair's reference frame only, so the second map never reaches the cascade).
+    """
     selected = select_frames(find_kitti_frames(root), frames)
     if not selected:
         raise InputError(f'no KITTI frames (image_2/*_10.png + image_3) found under {root}')
+    if segmentation is not None:
+        check_segmentation_source(segmentation, 'cascade')
+        if str(segmentation) == 'motion':
+            raise InputError('--segmentation: the converter writes gt or a folder, not motion')
     with McapWriter(out) as writer:
         for index, frame_id in enumerate(tqdm(selected, desc='kitti', disable=not progress)):
             frame = read_kitti_frame(root, frame_id, calib_fallback=calib)
-            write_stereo_frame(writer, frame, frame_id, frame_stamp_ns(index))
+            maps = () if segmentation is None else _pair_instances(frame, segmentation)
+            write_stereo_frame(writer, frame, frame_id, frame_stamp_ns(index), maps)
     return selected
+
+
+def _pair_instances(frame: KittiFrame, source: str | Path) -> tuple[np.ndarray, ...]:
+    """The instance map of each stereo pair of ``frame`` (see :func:`convert_kitti`)."""
+    first = frame_instances(frame, source)
+    assert first is not None  # motion is refused before
+    if frame.left_1 is None:
+        return (first,)
+    second_path = Path(source) / f'{frame.frame_id}_11.png'
+    if str(source) != 'gt' and second_path.is_file():
+        return first, read_instance_map(second_path, frame.left_1.shape[:2])
+    return first, np.zeros(frame.left_1.shape[:2], dtype=np.int32)
 
 
 def _tf_static_raw(r_world_camera: np.ndarray, stamp_ns: int) -> bytes:

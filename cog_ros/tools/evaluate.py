@@ -12,11 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
+from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import load_ros_yaml
 from cog_ros.core.datasets.kitti import (
-    KittiFrame,
     find_kitti_frames,
-    read_instance_map,
     read_kitti_frame,
 )
 from cog_ros.core.errors import InputError
@@ -27,16 +26,23 @@ from cog_ros.core.metrics.kitti import (
     count_scene_flow_frame,
 )
 from cog_ros.core.scene_flow.baseline import compute_disparity
-from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
+from cog_ros.core.scene_flow.cascade import (
+    SceneFlow,
+    SceneFlowParams,
+    estimate_scene_flow,
+    method_stages,
+)
 from cog_ros.core.scene_flow.node_params import SceneFlowNodeParams
 from cog_ros.core.scene_flow.params import StereoParams
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.nodes.package_files import find_config_file
 from cog_ros.tools.convert import KITTI_GT_TOPICS, frame_stamp_ns, select_frames
+from cog_ros.tools.segmentation_source import check_segmentation_source, frame_instances
 from msg_adapters.disparity import disparity_msg_to_array
 from msg_adapters.flow import image_to_flow
 from msg_adapters.header import header_stamp_ns
 from msg_adapters.image import image_to_array
+from msg_adapters.instances import image_to_instances
 from msg_adapters.rgb import image_to_rgb
 
 STATS_TOPIC = '/replay/stats'
@@ -59,6 +65,20 @@ class EvalFrame:
     ground_truth: SceneFlowGroundTruth
     estimate: SceneFlowEstimate
     left_image: np.ndarray | None = None
+    scene_flow: SceneFlow | None = None  # the core's whole result, when computed in process
+    stereo: StereoCamera | None = None  # the frame's cameras, with scene_flow
+    segmentation: np.ndarray | None = None  # instance ids the node published (results bag)
+    stage_estimates: tuple[tuple[str, SceneFlowEstimate, float], ...] = ()
+
+
+@dataclass(frozen=True, slots=True)
+class FrameCounts:
+    """What one in-process frame sends back: the outlier counts of the final estimate and of
+    each stage of the method (name, counts, seconds), and its compute seconds."""
+
+    counts: dict[str, OutlierCount]
+    seconds: float
+    stages: tuple[tuple[str, dict[str, OutlierCount], float], ...]
 
 
 def ground_truth_from_maps(maps: dict[str, np.ndarray]) -> SceneFlowGroundTruth:
@@ -89,7 +109,9 @@ def ground_truth_from_bag(bag: Path) -> dict[str, SceneFlowGroundTruth]:
 def estimates_from_results_bag(
     bag: Path, *, namespace: str = '/stereo'
 ) -> tuple[dict[str, SceneFlowEstimate], float | None]:
-    """What scene_flow_node published, per dataset frame, and its seconds per frame if known."""
+    """What scene_flow_node published, per dataset frame, and its seconds per frame if known:
+    ``disparity_refined`` (the cascade's) as the first-frame disparity where published, else
+    ``disparity``."""
     names = _frame_names(bag)
     if not names:
         raise InputError(
@@ -98,6 +120,7 @@ def estimates_from_results_bag(
     fields: dict[str, dict[str, np.ndarray]] = {name: {} for name in names.values()}
     topics = {
         f'{namespace}/disparity': 'disparity_0',
+        f'{namespace}/disparity_refined': 'refined',
         f'{namespace}/disparity_next': 'disparity_1',
         f'{namespace}/flow': 'flow',
     }
@@ -115,6 +138,9 @@ def estimates_from_results_bag(
         fields[name][key] = (
             image_to_flow(msg) if key == 'flow' else disparity_msg_to_array(msg).disparity_px
         )
+    for found in fields.values():  # the cascade's own first-frame disparity, when it has one
+        if 'refined' in found:
+            found['disparity_0'] = found.pop('refined')
     estimates = {n: SceneFlowEstimate(**f) for n, f in fields.items() if 'disparity_0' in f}
     if not estimates:
         raise InputError(
@@ -124,16 +150,26 @@ def estimates_from_results_bag(
     return estimates, seconds
 
 
-def left_images_from_bag(bag: Path, *, namespace: str = '/stereo') -> dict[str, np.ndarray]:
-    """The reference left image of every dataset frame in a bag."""
+def _per_frame(bag: Path, topic: str, convert) -> dict[str, np.ndarray]:
+    """``convert(msg)`` of every ``topic`` message stamped like a dataset frame, by frame name."""
     names = _frame_names(bag)
-    images = {}
-    for message in read_raw_messages(bag, [f'{namespace}/left/image_rect']):
+    found = {}
+    for message in read_raw_messages(bag, [topic]):
         msg = message.decode()
         name = names.get(header_stamp_ns(msg))
         if name is not None:
-            images[name] = image_to_rgb(msg)
-    return images
+            found[name] = convert(msg)
+    return found
+
+
+def segmentations_from_bag(bag: Path, *, namespace: str = '/stereo') -> dict[str, np.ndarray]:
+    """The instance ids scene_flow_node published (``segmentation``) per dataset frame."""
+    return _per_frame(bag, f'{namespace}/segmentation', image_to_instances)
+
+
+def left_images_from_bag(bag: Path, *, namespace: str = '/stereo') -> dict[str, np.ndarray]:
+    """The reference left image of every dataset frame in a bag."""
+    return _per_frame(bag, f'{namespace}/left/image_rect', image_to_rgb)
 
 
 def node_algorithm_params(method: str) -> SceneFlowParams:
@@ -147,34 +183,6 @@ def node_algorithm_params(method: str) -> SceneFlowParams:
     return replace(params.algorithm, method=method)
 
 
-def check_segmentation_source(source: str | Path, method: str) -> None:
-    """InputError unless ``source`` is motion, gt or a folder, and usable with ``method``."""
-    if str(source) == 'motion':
-        return
-    if str(source) != 'gt' and not Path(source).is_dir():
-        raise InputError(
-            f'--segmentation: expected motion, gt or a folder of <frame>_10.png instance maps, '
-            f'got {source}'
-        )
-    if method != 'cascade':
-        raise InputError(f'--segmentation {source} needs --method cascade, got {method}')
-
-
-def frame_instances(frame: KittiFrame, source: str | Path) -> np.ndarray | None:
-    """The instance map the cascade is given for ``frame``: None for motion segmentation, the
-    frame's ``obj_map`` for gt, else ``<folder>/<frame>_10.png``."""
-    if str(source) == 'motion':
-        return None
-    if str(source) == 'gt':
-        if 'obj_map' not in frame.ground_truth:
-            raise InputError(
-                f'frame {frame.frame_id}: --segmentation gt needs obj_map/{frame.frame_id}_10.png '
-                '(the bundled real KITTI samples have none; synthetic road scenes do)'
-            )
-        return frame.ground_truth['obj_map'].astype(np.int32)
-    return read_instance_map(Path(source) / f'{frame.frame_id}_10.png', frame.left_0.shape[:2])
-
-
 Job = tuple[Path, str, int, SceneFlowParams, Path | None, str]
 
 
@@ -185,6 +193,7 @@ def in_process_frame(job: Job) -> tuple[EvalFrame, float]:
     frame = read_kitti_frame(root, frame_id, calib_fallback=calib)
     instances = frame_instances(frame, segmentation)
     started = time.perf_counter()
+    result = None
     if frame.left_1 is None or frame.right_1 is None:
         from_core = estimate_stereo_only(frame.left_0, frame.right_0, params.stereo)
     else:
@@ -201,14 +210,52 @@ def in_process_frame(job: Job) -> tuple[EvalFrame, float]:
         from_core = SceneFlowEstimate(result.disparity_0, result.disparity_1_ref, result.flow)
     seconds = time.perf_counter() - started
     truth = ground_truth_from_maps(frame.ground_truth)
-    return EvalFrame(frame_id, truth, from_core, frame.left_0), seconds
+    return (
+        EvalFrame(
+            frame_id,
+            truth,
+            from_core,
+            frame.left_0,
+            scene_flow=result,
+            stereo=frame.stereo,
+            stage_estimates=stage_estimates(params, result, from_core, seconds),
+        ),
+        seconds,
+    )
 
 
-def in_process_counts(job: Job) -> tuple[dict[str, OutlierCount], float]:
-    """:func:`in_process_frame` reduced to the frame's outlier counts (small enough to travel
-    back from a remote worker) and its compute seconds."""
+def stage_estimates(
+    params: SceneFlowParams, result: SceneFlow | None, final: SceneFlowEstimate, seconds: float
+) -> tuple[tuple[str, SceneFlowEstimate, float], ...]:
+    """(stage, estimate after it, its seconds) for every stage ``params`` runs. A stage the core
+    did not reach (no ego-motion found; a stereo-only frame) repeats the final estimate at 0 s:
+    that is what the frame's pipeline delivers after that stage."""
+    ran = {} if result is None else {stage.name: stage for stage in result.stages}
+    if not ran:
+        ran_seconds = {'initializer': seconds}
+    else:
+        ran_seconds = {name: stage.seconds for name, stage in ran.items()}
+    rows = []
+    for name in method_stages(params.method, params.iterations):
+        stage = ran.get(name)
+        if stage is None:
+            rows.append((name, final, ran_seconds.get(name, 0.0)))
+        else:
+            estimate = SceneFlowEstimate(stage.disparity_0, stage.disparity_1_ref, stage.flow)
+            rows.append((name, estimate, stage.seconds))
+    return tuple(rows)
+
+
+def in_process_counts(job: Job) -> FrameCounts:
+    """:func:`in_process_frame` reduced to outlier counts (small enough to travel back from a
+    remote worker): the final estimate's, each stage's, and the compute seconds."""
     frame, seconds = in_process_frame(job)
-    return count_scene_flow_frame(frame.ground_truth, frame.estimate), seconds
+    truth = frame.ground_truth
+    stages = tuple(
+        (name, count_scene_flow_frame(truth, estimate), stage_seconds)
+        for name, estimate, stage_seconds in frame.stage_estimates
+    )
+    return FrameCounts(count_scene_flow_frame(truth, frame.estimate), seconds, stages)
 
 
 def in_process_jobs(

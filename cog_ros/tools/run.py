@@ -14,10 +14,12 @@ from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.kitti import (
     SceneFlowReport,
     evaluate_scene_flow,
+    format_stage_table,
     format_table,
     report_from_counts,
 )
-from cog_ros.core.render import result_panel, save_png
+from cog_ros.core.render import result_panel, save_png, segmentation_panel
+from cog_ros.core.scene_flow.object_motion import object_arrows_px, segmentation_image
 from cog_ros.nodes.replay import replay_bag
 from cog_ros.tools.evaluate import (
     EvalFrame,
@@ -29,6 +31,7 @@ from cog_ros.tools.evaluate import (
     in_process_jobs,
     left_images_from_bag,
     node_algorithm_params,
+    segmentations_from_bag,
 )
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
 from cog_ros.tools.reports import write_json_report
@@ -89,8 +92,10 @@ def collect_frames(args: argparse.Namespace) -> tuple[list[EvalFrame], float | N
     return [EvalFrame(n, truths[n], estimates[n], images.get(n)) for n in names], seconds
 
 
-def _eval_in_process(args: argparse.Namespace) -> tuple[SceneFlowReport, float | None, list]:
-    """``--method``: the frames on ``args.executor``, only their outlier counts sent back."""
+def _eval_in_process(args: argparse.Namespace) -> tuple[SceneFlowReport, float | None, list, list]:
+    """``--method``: the frames on ``args.executor``, only their outlier counts sent back.
+    Returns the report, the median seconds per frame, the failed frames and the per-stage rows
+    (stage, devkit means over the frames, median seconds of that stage)."""
     if args.data is None:
         raise InputError(f'--method {args.method} needs --data KITTI_ROOT')
     frames = [f.strip() for f in args.frames.split(',')] if args.frames else None
@@ -100,31 +105,48 @@ def _eval_in_process(args: argparse.Namespace) -> tuple[SceneFlowReport, float |
     )
     failures = Failures(getattr(args, 'strict', False), tqdm.write)
     counted, seconds = [], []
+    stage_counts: dict[str, list] = {}
+    stage_seconds: dict[str, list[float]] = {}
     with open_executor(getattr(args, 'executor', None) or ExecutorSpec(workers=1)) as pool:
         results = pool.imap(in_process_counts, jobs)
         bar = tqdm(results, total=len(jobs), desc='scene flow', unit='frame', disable=None)
         for job, result in zip(jobs, bar, strict=True):
             if failures.ok(job[1], result):
-                counted.append((job[1], result[0]))
-                seconds.append(result[1])
+                counted.append((job[1], result.counts))
+                seconds.append(result.seconds)
+                for name, counts, stage_s in result.stages:
+                    stage_counts.setdefault(name, []).append((job[1], counts))
+                    stage_seconds.setdefault(name, []).append(stage_s)
     if not counted:
         raise InputError(f'{args.data}: no frame could be evaluated')
-    return report_from_counts(counted), median(seconds), failures.failed
+    stages = [
+        (name, report_from_counts(rows).mean, median(stage_seconds[name]))
+        for name, rows in stage_counts.items()
+    ]
+    return report_from_counts(counted), median(seconds), failures.failed, stages
 
 
 def eval_command(args: argparse.Namespace) -> dict:
     failed: list = []
+    stages: list = []
     if args.method is not None:
-        report, seconds, failed = _eval_in_process(args)
+        report, seconds, failed, stages = _eval_in_process(args)
     else:
         frames, seconds = collect_frames(args)
         report = evaluate_scene_flow([(f.name, f.ground_truth, f.estimate) for f in frames])
     print(format_table(report))
+    if stages:
+        print(format_stage_table(stages))
     if seconds is not None:
         print(f'seconds per frame: {seconds:.3f}')
     result = report.to_json_dict(seconds if seconds is not None else float('nan'))
     if args.method is not None:
         result['failed_frames'] = failed
+        result['segmentation'] = str(args.segmentation)
+        result['stages'] = [
+            {'stage': name, 'mean': mean, 'seconds_per_frame': stage_s}
+            for name, mean, stage_s in stages
+        ]
     if args.json is not None:
         write_json_report(args.json, result, allow_nan=True)
         print(f'metrics: {args.json}')
@@ -132,7 +154,11 @@ def eval_command(args: argparse.Namespace) -> dict:
 
 
 def render_command(args: argparse.Namespace) -> list[Path]:
+    """One PNG per frame: image, disparity, flow and their errors; below them the cascade's
+    segmentation with an arrow per object's own motion (in process), or the segmentation the
+    node published (results bag), when there is one."""
     frames, _ = collect_frames(args)
+    segmentations = {} if args.results is None else segmentations_from_bag(args.results)
     args.out.mkdir(parents=True, exist_ok=True)
     written = []
     for frame in frames:
@@ -147,8 +173,26 @@ def render_command(args: argparse.Namespace) -> list[Path]:
             flow_px=est.flow,
             flow_gt_px=gt.flow_occ,
         )
+        motion = _motion_panel(frame, image, segmentations.get(frame.name))
+        if motion is not None:
+            panel = np.concatenate([panel, motion], axis=0)
         path = args.out / f'{frame.name}.png'
         save_png(path, panel)
         written.append(path)
     print(f'pictures: {", ".join(str(p) for p in written)}')
     return written
+
+
+def _motion_panel(
+    frame: EvalFrame, image: np.ndarray, published: np.ndarray | None
+) -> np.ndarray | None:
+    result = frame.scene_flow
+    if result is not None and result.ego_motion is not None and frame.stereo is not None:
+        ids = segmentation_image(result.objects, image.shape[:2])
+        arrows = object_arrows_px(result.objects, result.ego_motion, frame.stereo)
+        title = f'segmentation: {len(result.objects)} moving objects, arrows = own motion'
+        return segmentation_panel(image, ids, arrows_px=arrows, title=title)
+    if published is not None and published.shape == image.shape[:2]:
+        count = len(np.unique(published[published > 0]))
+        return segmentation_panel(image, published, title=f'segmentation: {count} objects')
+    return None

@@ -225,6 +225,8 @@ def test_dask_scene_flow_eval_matches_local(cluster, tmp_path: Path, capsys) -> 
         assert main([*argv, '--method', 'baseline', '--json', str(out), *extra]) == 0
         doc = json.loads(out.read_text())
         doc.pop('seconds_per_frame', None)
+        for stage in doc['stages']:
+            stage.pop('seconds_per_frame')
         return doc
 
     local = run()

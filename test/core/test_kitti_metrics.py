@@ -20,6 +20,7 @@ from cog_ros.core.metrics.kitti import (
     evaluate_scene_flow_frame,
     flow_for_scoring,
     flow_outliers,
+    format_stage_table,
     format_table,
     interpolate_background_disparity,
     interpolate_background_flow,
@@ -271,6 +272,11 @@ def test_dataset_mean_sums_counts_over_frames():
     table = format_table(report)
     assert 'D1-all' in table and 'D2' not in table
     assert table.splitlines()[4].split() == ['mean', f'{100 * 15 / 110:.2f}']
+    stages = format_stage_table([('initializer', report.mean, 0.5), ('objects', {}, 0.25)])
+    lines = stages.splitlines()
+    assert lines[1].split() == ['stage', 'D1-all', 's']
+    assert lines[2].split() == ['initializer', f'{100 * 15 / 110:.2f}', '0.500']
+    assert lines[3].split() == ['objects', '-', '0.250']
 
 
 def test_evaluation_errors():

@@ -15,8 +15,10 @@ from cog_ros.core.render import (
     disparity_error_image,
     disparity_to_color,
     flow_error_image,
+    instance_colors,
     result_panel,
     save_png,
+    segmentation_panel,
 )
 
 REPO = Path(__file__).resolve().parents[2]
@@ -170,6 +172,23 @@ def test_result_panel_on_the_devkit_example(tmp_path):
     path = tmp_path / 'panel.png'
     save_png(path, panel)
     np.testing.assert_array_equal(cv2.imread(str(path), cv2.IMREAD_COLOR)[..., ::-1], panel)
+
+
+def test_segmentation_panel_tints_each_instance_and_draws_its_arrow():
+    h, w = 60, 200
+    image = np.full((h, w, 3), 100, np.uint8)
+    ids = np.zeros((h, w), np.int32)
+    ids[30:50, 20:60], ids[30:50, 120:180] = 3, 9
+    panel = segmentation_panel(image, ids, arrows_px=[((140.0, 40.0), (170.0, 40.0), '9: 1 m')])
+    assert panel.shape == (h, w, 3) and panel.dtype == np.uint8
+    np.testing.assert_array_equal(panel[55, 100], [50, 50, 50])  # background: grey, dimmed
+    colours = instance_colors(np.array([3, 9]))
+    assert not (colours[0] == colours[1]).all()
+    np.testing.assert_array_equal(panel[45, 40], (100 + colours[0].astype(int)) // 2)
+    assert (panel[40, 150:165] == 255).all()  # the white arrow shaft
+    np.testing.assert_array_equal(instance_colors(np.array([9, 3])), colours[::-1])
+    with pytest.raises(ShapeError, match='instance_ids'):
+        segmentation_panel(image, ids[:, 1:])
 
 
 def test_save_png_errors(tmp_path):

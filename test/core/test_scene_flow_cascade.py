@@ -26,6 +26,7 @@ from cog_ros.core.scene_flow.cascade import (
     SceneFlowParams,
     estimate_scene_flow,
     forward_backward_error,
+    method_stages,
     moving_mask,
 )
 from cog_ros.core.scene_flow.ego_motion import EgoMotion, estimate_ego_motion, rigid_flow
@@ -136,16 +137,46 @@ def test_static_stereo_pair_gives_zero_flow_everywhere() -> None:
     )
 
 
-def _evaluate(method: str, scenes) -> dict[str, float]:
+def _evaluate(method: str, scenes, iterations: int = SMALL.iterations) -> dict[str, float]:
     rows = []
+    params = replace(SMALL, method=method, iterations=iterations)
     for index, scene in enumerate(scenes):
         result = estimate_scene_flow(
             scene.left_0, scene.right_0, scene.left_1, scene.right_1, scene.stereo,
-            params=replace(SMALL, method=method), rng=np.random.default_rng(index),
+            params=params, rng=np.random.default_rng(index),
         )  # fmt: skip
         estimate = SceneFlowEstimate(result.disparity_0, result.disparity_1_ref, result.flow)
         rows.append((str(index), SceneFlowGroundTruth(**scene.ground_truth), estimate))
     return evaluate_scene_flow(rows).mean
+
+
+def test_each_method_reports_its_stages_and_the_last_is_the_result() -> None:
+    scene = render_stereo_scene(StereoSceneParams(), rng=np.random.default_rng(7))
+    pairs = (scene.left_0, scene.right_0, scene.left_1, scene.right_1, scene.stereo)
+    results = {
+        method: estimate_scene_flow(
+            *pairs, params=replace(SMALL, method=method), rng=np.random.default_rng(0)
+        )
+        for method in ('baseline', 'ego_motion', 'cascade')
+    }
+    for method, result in results.items():
+        assert tuple(s.name for s in result.stages) == method_stages(method, SMALL.iterations)
+        last = result.stages[-1]
+        assert last.flow is result.flow and last.disparity_1_ref is result.disparity_1_ref
+        assert all(s.seconds > 0 for s in result.stages)
+    cascade, baseline = results['cascade'], results['baseline']
+    first, ego = cascade.stages[0], cascade.stages[1]
+    np.testing.assert_array_equal(first.flow, baseline.flow)  # same initializer
+    np.testing.assert_array_equal(ego.flow, results['ego_motion'].flow)
+    # The second pass only fills stereo holes (from the second pair, through the first pass).
+    measured = np.isfinite(first.disparity_0)
+    second = cascade.stages[-1].disparity_0
+    np.testing.assert_array_equal(second[measured], first.disparity_0[measured])
+    assert np.isfinite(second[~measured]).any()
+    moved = cascade.objects[0].mask
+    assert not np.allclose(ego.flow[moved], cascade.flow[moved])  # objects changed their flow
+    with pytest.raises(InputError, match='method must be one of'):
+        method_stages('fancy')
 
 
 def test_cascade_beats_the_initializer_on_procedural_road_scenes() -> None:
@@ -153,7 +184,8 @@ def test_cascade_beats_the_initializer_on_procedural_road_scenes() -> None:
         render_stereo_scene(StereoSceneParams(), rng=np.random.default_rng(s)) for s in (7, 8)
     ]
     baseline, cascade = _evaluate('baseline', scenes), _evaluate('cascade', scenes)
-    assert cascade['D1-all'] == baseline['D1-all']  # same initializer
+    single = _evaluate('cascade', scenes, iterations=1)
+    assert single['D1-all'] == baseline['D1-all']  # same initializer, one pass
     for key in ('D2-bg', 'Fl-bg', 'SF-bg', 'SF-all'):
         assert cascade[key] < 0.5 * baseline[key], (key, baseline[key], cascade[key])
 
@@ -170,10 +202,11 @@ def test_cascade_beats_the_initializer_on_real_kitti_frames() -> None:
         for method, found in frames.items()
     }
     for base_row, row in zip(scores['baseline'].frames, scores['cascade'].frames, strict=True):
-        assert row['D1-all'] == base_row['D1-all']
+        assert row['D1-all'] <= base_row['D1-all']  # the same stereo, holes filled in pass 2
         for key in ('D2-all', 'Fl-all', 'SF-all'):
             assert row[key] < base_row[key], (row['frame'], key, base_row[key], row[key])
     assert scores['cascade'].mean['SF-all'] < 0.8 * scores['baseline'].mean['SF-all']
+    assert scores['cascade'].mean['D1-all'] < scores['baseline'].mean['D1-all']
 
 
 def test_object_motion_recovers_a_moving_block_and_its_second_frame_disparity() -> None:
@@ -215,6 +248,8 @@ def test_instance_map_gives_one_motion_per_moving_instance_and_leaves_parked_one
     from cog_ros.core.scene_flow.object_motion import (
         ObjectMotionParams,
         estimate_instance_motions,
+        object_arrows_px,
+        object_travel,
         segmentation_image,
     )
 
@@ -246,6 +281,13 @@ def test_instance_map_gives_one_motion_per_moving_instance_and_leaves_parked_one
     )  # fmt: skip
     assert [o.instance_id for o in everything] == [3, 7]
     np.testing.assert_allclose(everything[0].t, ego.t, atol=0.02)  # parked: the ego-motion
+    # Pictures: the parked car's own motion is nil; the moving car's arrow starts at its centre.
+    (parked_arrow, car_arrow) = object_arrows_px(everything, ego, STEREO)
+    assert parked_arrow[2].startswith('3: 0.0') and car_arrow[2].startswith('7: ')
+    travelled = float(np.linalg.norm(object_travel(everything[1], ego) - everything[1].centre_m))
+    assert car_arrow[2] == f'7: {travelled:.2f} m' and travelled > 0.5
+    ys, xs = np.nonzero(car)
+    assert abs(car_arrow[0][0] - xs.mean()) < 10 and abs(car_arrow[0][1] - ys.mean()) < 10
 
 
 def test_a_wrong_instance_map_is_refused() -> None:

@@ -12,13 +12,17 @@ import numpy as np
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
+from cog_ros.core.datasets.kitti import read_kitti_frame
 from cog_ros.core.synthetic.indoor.generate import (
     synthesize_indoor_frame,
     write_synthetic_indoor_frame,
 )
+from cog_ros.core.synthetic.stereo_scenes import StereoSceneParams
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.tools.cli import main
+from cog_ros.tools.convert import SEGMENTATION_TOPIC
 from cog_ros.tools.synth import write_indoor_demo_bag, write_stereo_demo_bag
+from cog_ros.tools.synth_road import write_road_dataset
 from msg_adapters.image import image_to_array
 from msg_adapters.imu import imu_to_r_world_camera
 from msg_adapters.markers import marker_array_to_cuboids, marker_array_to_room
@@ -50,9 +54,72 @@ def test_eval_of_replayed_results_equals_in_process_cascade(tmp_path: Path) -> N
         assert a['mean'][key] == pytest.approx(b['mean'][key], abs=0.05), key
     assert a['frames'][0]['frame'] == '000002'
     assert 0 < a['mean']['D1-all'] < 40 and 0 < a['mean']['Fl-all'] < 60
+    # In process, one row per stage: the last is the result, the first the baseline method's.
+    stages = ['initializer', 'ego_motion', 'objects', 'iteration_2']  # the packaged 2 passes
+    assert [row['stage'] for row in b['stages']] == stages
+    assert b['stages'][-1]['mean'] == b['mean'] and b['segmentation'] == 'motion'
+    baseline = evaluate('--method', 'baseline')
+    assert [row['stage'] for row in baseline['stages']] == ['initializer']
+    assert b['stages'][0]['mean'] == baseline['stages'][0]['mean'] == baseline['mean']
+    assert all(row['seconds_per_frame'] > 0 for row in b['stages'])
+    assert b['stages'][1]['mean']['SF-all'] < b['stages'][0]['mean']['SF-all']
     command = ['render', 'sceneflow', '--results', str(results), '-o', str(tmp_path / 'png')]
     assert main(command) == 0
     assert (tmp_path / 'png' / '000002.png').stat().st_size > 10_000
+    # Image, disparity + error, flow + error, and the segmentation the node published.
+    assert cv2.imread(str(tmp_path / 'png' / '000002.png')).shape[0] == 6 * 375
+    # In process: the cascade's own segmentation, with its objects' motions.
+    command = ['render', 'sceneflow', '--data', str(KITTI), '--method', 'cascade']
+    assert main([*command, '--frames', '000002', '-o', str(tmp_path / 'own')]) == 0
+    own = cv2.imread(str(tmp_path / 'own' / '000002.png'))
+    assert own.shape[0] == 6 * 375
+
+
+def test_segmentation_through_convert_and_replay_equals_the_in_process_run(
+    tmp_path: Path,
+) -> None:
+    data, bag, results = tmp_path / 'road', tmp_path / 'road.mcap', tmp_path / 'r.mcap'
+    write_road_dataset(data, n_frames=1, seed=5, params=StereoSceneParams(), progress=False)
+    command = ['convert', 'kitti', str(data), '-o', str(bag), '--segmentation', 'gt']
+    assert main(command) == 0
+    maps = [image_to_array(m.decode()) for m in read_raw_messages(bag, [SEGMENTATION_TOPIC])]
+    obj_map = read_kitti_frame(data, '000000').ground_truth['obj_map']
+    assert len(maps) == 2 and maps[0].dtype == np.uint16  # one per stereo pair
+    np.testing.assert_array_equal(maps[0], obj_map)
+    assert not maps[1].any()  # no map for the second pair: empty (never the reference)
+    params = tmp_path / 'segmentation.yaml'
+    params.write_text('/**/scene_flow_node:\n  ros__parameters:\n    use_segmentation: true\n')
+    replay = ['replay', str(bag), '-o', str(results), '--nodes', 'scene_flow_node']
+    assert main([*replay, '--params', str(params)]) == 0
+    published = [
+        image_to_array(m.decode()) for m in read_raw_messages(results, ['/stereo/segmentation'])
+    ]
+    assert len(published) == 1 and set(np.unique(published[0])) <= set(np.unique(obj_map))
+
+    def evaluate(*source: str) -> dict:
+        out = tmp_path / f'{source[1]}.json'
+        assert main(['eval', 'sceneflow', '--data', str(data), *source, '--json', str(out)]) == 0
+        return json.loads(out.read_text())
+
+    replayed = evaluate('--results', str(results))
+    in_process = evaluate('--method', 'cascade', '--segmentation', 'gt')
+    for key in ('D1-all', 'D2-fg', 'Fl-fg', 'SF-fg', 'SF-all'):
+        assert replayed['mean'][key] == pytest.approx(in_process['mean'][key], abs=0.05), key
+    assert (
+        main(
+            [
+                'convert',
+                'kitti',
+                str(data),
+                '-o',
+                str(tmp_path / 'x.mcap'),
+                '--segmentation',
+                'motion',
+            ]
+        )
+        == 2
+    )
+    assert not (tmp_path / 'x.mcap').exists()
 
 
 def test_eval_detection_writes_the_report(tmp_path: Path, capsys) -> None:

@@ -34,6 +34,7 @@ INPUTS = {
 OUTPUTS = {
     'disparity': DisparityImage,
     'disparity_next': DisparityImage,
+    'disparity_refined': DisparityImage,
     'flow': Image,
     'flow_color': Image,
     'disparity_color': Image,
@@ -139,7 +140,15 @@ def test_outputs_match_core_and_conventions() -> None:
         data = disparity_msg_to_array(first)
         assert data.focal_px == pytest.approx(scene.stereo.focal_px)
         assert data.baseline_m == pytest.approx(scene.stereo.baseline_m)
-        np.testing.assert_allclose(data.disparity_px, core.disparity_0, equal_nan=True)
+        # disparity: the stereo matcher's at once; disparity_refined: the cascade's, with t+1.
+        initial = core.stages[0].disparity_0
+        np.testing.assert_allclose(data.disparity_px, initial, equal_nan=True)
+        rig.wait_for('disparity_refined', 1)
+        refined_msg = rig.received('disparity_refined')[0]
+        assert header_stamp_ns(refined_msg) == t0
+        refined = disparity_msg_to_array(refined_msg).disparity_px
+        np.testing.assert_allclose(refined, core.disparity_0, equal_nan=True)
+        assert np.isnan(initial).sum() > np.isnan(refined).sum()  # holes filled from t+1
         flow_msg = rig.received('flow')[0]
         assert flow_msg.encoding == '32FC2' and header_stamp_ns(flow_msg) == t0
         np.testing.assert_allclose(image_to_flow(flow_msg), core.flow, atol=1e-4)

@@ -372,3 +372,24 @@ def format_table(report: SceneFlowReport) -> str:
             lines.append(str(row['frame']).ljust(first_width) + cells)
         lines.append('')
     return '\n'.join(lines).rstrip('\n') + '\n'
+
+
+def format_stage_table(stages: Sequence[tuple[str, Mapping[str, float], float]]) -> str:
+    """Readable per-stage table (thesis Table 4.3 style): one row per cascade stage with its
+    devkit outlier percentages (all pixels, occ GT; bg/fg where an object map exists) and the
+    median seconds that stage took per frame."""
+    rows = [mean for _, mean, _ in stages]
+    columns = _columns(rows, '')
+    width = max(7, *(len(header) for _, header in columns)) if columns else 7
+    first_width = max(5, *(len(name) for name, _, _ in stages))
+    lines = [
+        'outliers [%] after each stage, all pixels (occ GT); s = median seconds of the stage',
+        'stage'.ljust(first_width) + ''.join(f' {h:>{width}}' for _, h in columns) + '       s',
+    ]
+    for name, mean, seconds in stages:
+        cells = ''.join(
+            f' {mean[key]:>{width}.2f}' if key in mean else f' {"-":>{width}}'
+            for key, _ in columns
+        )
+        lines.append(name.ljust(first_width) + cells + f' {seconds:7.3f}')
+    return '\n'.join(lines) + '\n'

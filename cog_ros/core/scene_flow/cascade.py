@@ -15,13 +15,20 @@ per-object rigid motions.
 4. Objects (:mod:`cog_ros.core.scene_flow.object_motion`): one rigid motion per large moving
    segment, or, given an instance map (a segmenter's, or ground truth), per moving instance;
    the object's pixels take its motion flow and second-frame disparity.
+5. Further passes (``iterations`` 2-3, thesis §4.3): the first-frame stereo holes are filled
+   from the second pair through the previous pass's flow and motions
+   (:mod:`cog_ros.core.scene_flow.temporal`), then stages 2-4 run again on that disparity (the
+   initial flows are reused).
 
-Still to come (issue 9): segmentation refinement, per-segment stereo, flow CRF, temporal stages.
+The result carries the estimate after each stage (``SceneFlow.stages``) for per-stage
+evaluation. Still to come (issue 9): segmentation refinement, per-segment stereo, flow CRF,
+the temporal segmentation and stereo CRFs.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import time
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -50,8 +57,10 @@ from cog_ros.core.scene_flow.object_motion import (
     estimate_object_motions,
 )
 from cog_ros.core.scene_flow.params import BaselineSceneFlowParams, FlowParams, StereoParams
+from cog_ros.core.scene_flow.temporal import TemporalParams, fill_holes_from_second_pair
 
 METHODS = ('baseline', 'ego_motion', 'cascade')
+MAX_ITERATIONS = 3
 
 
 @dataclass(frozen=True, slots=True)
@@ -80,14 +89,52 @@ class SceneFlowParams:
     ego_motion: EgoMotionParams = EgoMotionParams()
     fusion: FusionParams = FusionParams()
     objects: ObjectMotionParams = ObjectMotionParams()
+    iterations: int = param(
+        2,
+        'cascade passes; from the second on, stereo holes are filled from the second pair '
+        'through the previous pass (temporal consistency, thesis 4.3); 1 = single pass',
+        (1, 3),
+    )
+    temporal: TemporalParams = TemporalParams()
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
             raise InputError(f'method must be one of {METHODS}, got {self.method!r}')
+        if not 1 <= self.iterations <= MAX_ITERATIONS:
+            raise InputError(f'iterations must be 1..{MAX_ITERATIONS}, got {self.iterations}')
 
     @property
     def initializer(self) -> BaselineSceneFlowParams:
         return BaselineSceneFlowParams(stereo=self.stereo, flow=self.flow)
+
+
+STAGES = ('initializer', 'ego_motion', 'objects')
+
+
+def method_stages(method: str, iterations: int = 1) -> tuple[str, ...]:
+    """The stages ``method`` runs, in order (baseline: the initializer alone; the cascade's
+    passes after the first are ``iteration_2``, ``iteration_3``)."""
+    if method not in METHODS:
+        raise InputError(f'method must be one of {METHODS}, got {method!r}')
+    stages = STAGES[: METHODS.index(method) + 1]
+    if method == 'cascade':
+        stages += tuple(f'iteration_{k}' for k in range(2, iterations + 1))
+    return stages
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class StageEstimate:
+    """What the cascade estimated after one stage (for per-stage evaluation).
+
+    ``name``: one of :data:`STAGES`; arrays as in :class:`SceneFlow`, in the reference image;
+    ``seconds``: compute time of this stage alone (wall clock, this process).
+    """
+
+    name: str
+    disparity_0: np.ndarray
+    disparity_1_ref: np.ndarray
+    flow: np.ndarray
+    seconds: float
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -102,6 +149,7 @@ class SceneFlow:
         moving: (H, W) bool pixels judged to move independently (cascade), else all False.
         ego_motion: the camera motion (cascade, when one was found), else None.
         objects: the rigid motions of the large moving segments (cascade).
+        stages: the estimate after each stage that ran, in order (the last one is this result).
     """
 
     disparity_0: np.ndarray
@@ -111,9 +159,10 @@ class SceneFlow:
     moving: np.ndarray
     ego_motion: EgoMotion | None
     objects: tuple[ObjectMotion, ...] = ()
+    stages: tuple[StageEstimate, ...] = ()
 
 
-def _from_baseline(result: BaselineSceneFlow) -> SceneFlow:
+def _from_baseline(result: BaselineSceneFlow, stage: StageEstimate) -> SceneFlow:
     return SceneFlow(
         disparity_0=result.disparity_0,
         disparity_1=result.disparity_1,
@@ -121,6 +170,7 @@ def _from_baseline(result: BaselineSceneFlow) -> SceneFlow:
         flow=result.flow,
         moving=np.zeros(result.disparity_0.shape, dtype=bool),
         ego_motion=None,
+        stages=(stage,),
     )
 
 
@@ -190,6 +240,7 @@ def estimate_scene_flow(
     """
     if instances is not None:
         check_instance_map(instances, left_0.shape[:2])
+    started = time.perf_counter()
     initial = estimate_baseline_scene_flow(
         left_0,
         right_0,
@@ -199,43 +250,123 @@ def estimate_scene_flow(
         disparity_0=disparity_0,
         disparity_1=disparity_1,
     )
-    if params.method == 'baseline':
-        return _from_baseline(initial)
-    motion = estimate_ego_motion(
-        initial.disparity_0, initial.flow, stereo, params=params.ego_motion, rng=rng
+    first = StageEstimate(
+        'initializer',
+        initial.disparity_0,
+        initial.disparity_1_ref,
+        initial.flow,
+        time.perf_counter() - started,
     )
-    if motion is None:
-        return _from_baseline(initial)
-    filled = interpolate_background_disparity(initial.disparity_0)
+    if params.method == 'baseline':
+        return _from_baseline(initial, first)
+    stages = [first]
+    fb_error, result = None, None
+    disparity = initial.disparity_0
+    rounds = params.iterations if params.method == 'cascade' else 1
+    for iteration in range(1, rounds + 1):
+        started = time.perf_counter()
+        if result is not None:
+            disparity = fill_holes_from_second_pair(
+                disparity, initial.disparity_1, result.flow, _motions(result), stereo,
+                params=params.temporal,
+            )  # fmt: skip
+        motion = estimate_ego_motion(
+            disparity, initial.flow, stereo, params=params.ego_motion, rng=rng
+        )
+        if motion is None:
+            break
+        if fb_error is None:
+            backward = compute_optical_flow(left_1, left_0, params=params.flow)
+            fb_error = forward_backward_error(initial.flow, backward)
+        fused, evidence = _fuse(initial, disparity, motion, fb_error, stereo, params.fusion)
+        if iteration == 1:
+            stages.append(
+                StageEstimate(
+                    'ego_motion', disparity, fused.disparity_1_ref, fused.flow,
+                    time.perf_counter() - started,
+                )
+            )  # fmt: skip
+            started = time.perf_counter()
+        result = fused
+        if params.method == 'cascade':
+            result = _with_objects(fused, evidence, initial, stereo, params, rng, instances)
+            name = 'objects' if iteration == 1 else f'iteration_{iteration}'
+            stages.append(
+                StageEstimate(
+                    name, disparity, result.disparity_1_ref, result.flow,
+                    time.perf_counter() - started,
+                )
+            )  # fmt: skip
+    if result is None:
+        return _from_baseline(initial, first)
+    return replace(result, stages=tuple(stages))
+
+
+def _motions(result: SceneFlow) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """(r, t, mask) of every pixel's current motion: its object's, else the camera's."""
+    assert result.ego_motion is not None
+    everywhere = np.ones(result.disparity_0.shape, dtype=bool)
+    objects = [(o.r, o.t, o.mask) for o in result.objects]
+    return [*objects, (result.ego_motion.r, result.ego_motion.t, everywhere)]
+
+
+def _fuse(
+    initial: BaselineSceneFlow,
+    disparity_0: np.ndarray,
+    motion: EgoMotion,
+    fb_error: np.ndarray,
+    stereo: StereoCamera,
+    params: FusionParams,
+) -> tuple[SceneFlow, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """Stages 2-3 with ``disparity_0``: the ego-motion's rigid flow wherever the scene is not
+    judged moving, the initial flow elsewhere. Also returns what stage 4 needs: the filled
+    disparity and the trusted and explained pixels."""
+    filled = interpolate_background_disparity(disparity_0)
     rigid = rigid_flow(filled, stereo, motion)
-    backward = compute_optical_flow(left_1, left_0, params=params.flow)
-    fb_error = forward_backward_error(initial.flow, backward)
-    trusted, explained, moving = motion_evidence(initial.flow, rigid.flow, fb_error, params.fusion)
+    trusted, explained, moving = motion_evidence(initial.flow, rigid.flow, fb_error, params)
     use_rigid = ~moving & np.isfinite(rigid.flow).all(axis=-1)
     flow = np.where(use_rigid[..., None], rigid.flow, initial.flow).astype(np.float32)
     rigid_d1 = use_rigid & np.isfinite(rigid.disparity_1_ref) & (rigid.disparity_1_ref > 0)
     disparity_1_ref = np.where(rigid_d1, rigid.disparity_1_ref, initial.disparity_1_ref)
-    objects: list[ObjectMotion] = []
-    if params.method == 'cascade':
-        if instances is None:
-            objects = estimate_object_motions(
-                moving, explained, initial.disparity_0, filled, initial.flow, trusted, stereo,
-                params=params.objects, rng=rng,
-            )  # fmt: skip
-        else:
-            objects = estimate_instance_motions(
-                instances, moving, initial.disparity_0, initial.flow, trusted, stereo,
-                params=params.objects, rng=rng,
-            )  # fmt: skip
-        flow, disparity_1_ref = apply_object_motions(
-            objects, filled, stereo, flow, disparity_1_ref
-        )
-    return SceneFlow(
-        disparity_0=initial.disparity_0,
+    fused = SceneFlow(
+        disparity_0=disparity_0,
         disparity_1=initial.disparity_1,
         disparity_1_ref=disparity_1_ref.astype(np.float32),
         flow=flow,
         moving=moving,
         ego_motion=motion,
+    )
+    return fused, (filled, trusted, explained)
+
+
+def _with_objects(
+    fused: SceneFlow,
+    evidence: tuple[np.ndarray, np.ndarray, np.ndarray],
+    initial: BaselineSceneFlow,
+    stereo: StereoCamera,
+    params: SceneFlowParams,
+    rng: np.random.Generator,
+    instances: np.ndarray | None,
+) -> SceneFlow:
+    """Stage 4: the fused estimate with every moving object's pixels moved by its own motion."""
+    filled, trusted, explained = evidence
+    disparity_0, moving = fused.disparity_0, fused.moving
+    if instances is None:
+        objects = estimate_object_motions(
+            moving, explained, disparity_0, filled, initial.flow, trusted, stereo,
+            params=params.objects, rng=rng,
+        )  # fmt: skip
+    else:
+        objects = estimate_instance_motions(
+            instances, moving, disparity_0, initial.flow, trusted, stereo,
+            params=params.objects, rng=rng,
+        )  # fmt: skip
+    flow, disparity_1_ref = apply_object_motions(
+        objects, filled, stereo, fused.flow, fused.disparity_1_ref
+    )
+    return replace(
+        fused,
+        flow=flow,
+        disparity_1_ref=disparity_1_ref.astype(np.float32),
         objects=tuple(objects),
     )

@@ -122,19 +122,26 @@ def fit_object_motion(
     return cv2.Rodrigues(rvec)[0], tvec.copy(), len(index)
 
 
+def _fit_points(disparity_0: np.ndarray, flow: np.ndarray, trusted: np.ndarray) -> np.ndarray:
+    """(H, W) pixels a motion can be fitted to: trusted flow, a finite flow and a disparity."""
+    with np.errstate(invalid='ignore'):
+        usable = trusted & np.isfinite(disparity_0) & (disparity_0 > 0)
+    return usable & np.isfinite(flow).all(axis=-1)
+
+
 def _fit_segment(
     segment: np.ndarray,
+    usable: np.ndarray,
     disparity_0: np.ndarray,
     flow: np.ndarray,
-    trusted: np.ndarray,
     stereo: StereoCamera,
     params: ObjectMotionParams,
     rng: np.random.Generator,
 ) -> ObjectMotion | None:
-    """The motion of a segment's trusted, valid pixels (mask: the segment, id 0)."""
-    use = segment & trusted & np.isfinite(disparity_0) & (disparity_0 > 0)
-    use &= np.isfinite(flow).all(axis=-1)
-    ys, xs = np.nonzero(use)
+    """The motion of a segment's ``usable`` pixels (:func:`_fit_points`; mask: the segment,
+    id 0)."""
+    ys, xs = np.nonzero(segment & usable)
+    use = (ys, xs)
     points = points_at(xs, ys, disparity_0[use], stereo)
     seen = np.stack([xs + flow[use][:, 0], ys + flow[use][:, 1]], axis=-1)
     fit = fit_object_motion(points, seen.astype(np.float64), stereo, params=params, rng=rng)
@@ -142,6 +149,16 @@ def _fit_segment(
         return None
     r, t, inliers = fit
     return ObjectMotion(r, t, segment, inliers, len(points), points.mean(0), instance_id=0)
+
+
+def _grown_box(stat: np.ndarray, grow_px: int, shape: tuple[int, int]) -> tuple[slice, slice]:
+    """The rows and columns of a component's bounding box (OpenCV stats row) plus ``grow_px``
+    on every side, clipped to the image: all a dilation by ``grow_px`` can reach."""
+    x, y = int(stat[cv2.CC_STAT_LEFT]), int(stat[cv2.CC_STAT_TOP])
+    w, h = int(stat[cv2.CC_STAT_WIDTH]), int(stat[cv2.CC_STAT_HEIGHT])
+    rows = slice(max(y - grow_px, 0), min(y + h + grow_px, shape[0]))
+    cols = slice(max(x - grow_px, 0), min(x + w + grow_px, shape[1]))
+    return rows, cols
 
 
 def estimate_object_motions(
@@ -165,24 +182,28 @@ def estimate_object_motions(
     count, labels, stats, _ = cv2.connectedComponentsWithStats(
         moving.astype(np.uint8), connectivity=8
     )
+    usable = _fit_points(disparity_0, flow, trusted)
     objects = []
     for label in range(1, count):
         if stats[label, cv2.CC_STAT_AREA] < params.min_object_px:
             continue
         segment = labels == label
-        found = _fit_segment(segment, disparity_0, flow, trusted, stereo, params, rng)
+        found = _fit_segment(segment, usable, disparity_0, flow, stereo, params, rng)
         if found is None:
             continue
         mask = segment
         if params.grow_px > 0:
+            box = _grown_box(stats[label], params.grow_px, segment.shape)
             median = float(np.nanmedian(filled_disparity_0[segment]))
             kernel = cv2.getStructuringElement(
                 cv2.MORPH_ELLIPSE, (2 * params.grow_px + 1, 2 * params.grow_px + 1)
             )
-            band = cv2.dilate(segment.astype(np.uint8), kernel).astype(bool)
+            band = cv2.dilate(segment[box].astype(np.uint8), kernel).astype(bool)
             with np.errstate(invalid='ignore'):
-                close = np.abs(filled_disparity_0 - median) <= params.grow_disparity_ratio * median
-            mask = segment | (band & close & ~explained)
+                near = filled_disparity_0[box] - median
+                close = np.abs(near) <= params.grow_disparity_ratio * median
+            mask = segment.copy()
+            mask[box] |= band & close & ~explained[box]
         objects.append(replace(found, mask=mask, instance_id=len(objects) + 1))
     return objects
 
@@ -203,13 +224,14 @@ def estimate_instance_motions(
     An instance moves when ``instance_moving_fraction`` of its trusted pixels are ``moving``;
     the others are left to the ego-motion, which is fitted to far more points."""
     ids, areas = np.unique(instances[instances > 0], return_counts=True)
+    usable = _fit_points(disparity_0, flow, trusted)
     objects = []
     for instance_id in ids[areas >= params.min_object_px]:
         segment = instances == instance_id
         seen = np.count_nonzero(segment & trusted)
         if np.count_nonzero(segment & moving) < params.instance_moving_fraction * max(seen, 1):
             continue
-        found = _fit_segment(segment, disparity_0, flow, trusted, stereo, params, rng)
+        found = _fit_segment(segment, usable, disparity_0, flow, stereo, params, rng)
         if found is not None:
             objects.append(replace(found, instance_id=int(instance_id)))
     return objects
@@ -252,3 +274,23 @@ def object_travel(obj: ObjectMotion, ego: EgoMotion) -> np.ndarray:
     the object's own motion, not the camera's)."""
     moved = obj.r @ obj.centre_m + obj.t  # camera frame at t+1
     return ego.r.T @ (moved - ego.t)
+
+
+def object_arrows_px(
+    objects: Sequence[ObjectMotion], ego: EgoMotion, stereo: StereoCamera
+) -> list[tuple[tuple[float, float], tuple[float, float], str]]:
+    """Per object, for pictures: its centre's pixel at t, the pixel of where its own motion takes
+    that centre (in the camera frame at t, see :func:`object_travel`), and a label
+    ``"<id>: <metres> m"`` with the distance travelled. Objects behind the camera are skipped."""
+    camera, arrows = stereo.left, []
+    for obj in objects:
+        end = object_travel(obj, ego)
+        if obj.centre_m[2] <= 1e-6 or end[2] <= 1e-6:
+            continue
+        pixels = [
+            (camera.fx * p[0] / p[2] + camera.cx, camera.fy * p[1] / p[2] + camera.cy)
+            for p in (obj.centre_m, end)
+        ]
+        metres = float(np.linalg.norm(end - obj.centre_m))
+        arrows.append((pixels[0], pixels[1], f'{obj.instance_id}: {metres:.2f} m'))
+    return arrows
