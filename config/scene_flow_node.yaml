@@ -39,15 +39,15 @@
         ransac_iterations: 300
         min_inliers: 50
       fusion:                 # moving = flow trusted (forward-backward) but not rigid
-        moving_residual_px: 2.0   # chosen on procedural scenes (benchmarks), not on KITTI
+        moving_residual_px: 3.0   # fusion + objects: cog-ros train sceneflow on synth road seed 77
         forward_backward_px: 2.0
-        moving_open_px: 5
+        moving_open_px: 9
       objects:                # rigid motion per moving segment (thesis Eq. 4.5)
-        min_object_px: 400
+        min_object_px: 800
         max_fit_points: 3000
         ransac_reprojection_px: 2.0
         charbonnier_nu: 1.0
-        grow_px: 8            # grow into unexplained pixels of the object's disparity (+-5 %)
+        grow_px: 4            # grow into unexplained pixels of the object's disparity (+-5 %)
         grow_disparity_ratio: 0.05
         instance_moving_fraction: 0.25  # use_segmentation: an instance moves if this much of it does
       iterations: 2           # cascade passes (1-3); later ones fill stereo holes from the second pair

@@ -144,9 +144,16 @@ def _parser() -> argparse.ArgumentParser:
     sheet.add_argument('--count', type=int, default=16)
     sheet.add_argument('--seed', type=int, default=0)
 
-    train = sub.add_parser('train', help='train detectors (resumable) and room layouts')
-    train.add_argument('model_kind', choices=['cog', 'layout'])
-    train.add_argument('--data', type=Path, required=True, help='SUN RGB-D-layout frames')
+    train = sub.add_parser(
+        'train', help='train detectors and room layouts (resumable); tune the scene-flow cascade'
+    )
+    train.add_argument('model_kind', choices=['cog', 'layout', 'sceneflow'])
+    train.add_argument(
+        '--data',
+        type=Path,
+        required=True,
+        help='SUN RGB-D-layout frames; sceneflow: KITTI-layout frames (e.g. synth road)',
+    )
     train.add_argument('--categories', help='cog: comma-separated, e.g. bed,chair')
     train.add_argument(
         '-o', '--out', type=Path, required=True, help='cog: folder for cog_<cat>.npz; layout: OUT'
@@ -178,6 +185,11 @@ def _parser() -> argparse.ArgumentParser:
         help='cog: descriptor entries learned from (geom: without COG, the Table 3.1 ablation)',
     )
     train.add_argument('--seed', type=int, default=0)
+    train.add_argument('--frames', help='sceneflow: comma-separated frame ids (default: all)')
+    train.add_argument(
+        '--objective', default='SF-all', help='sceneflow: devkit mean to minimise (SF-all)'
+    )
+    train.add_argument('--passes', type=int, default=3, help='sceneflow: coordinate passes')
     _add_executor(train, workers_default=2, strict=True)
 
     calibrate = sub.add_parser('calibrate', help='fit score -> confidence maps on held-out frames')
@@ -248,6 +260,11 @@ def _add_eval_inputs(parser: argparse.ArgumentParser) -> None:
         'moving segments itself, as the node without a segmentation input), gt (each obj_map '
         'instance: the upper bound), or a folder of <frame>_10.png instance maps (any '
         'segmenter; 8/16-bit, 0 = no object)',
+    )
+    parser.add_argument(
+        '--iterations',
+        type=int,
+        help='--method cascade: passes 1-3 instead of the packaged algorithm.iterations',
     )
 
 
@@ -460,6 +477,24 @@ def main(argv: Sequence[str] | None = None) -> int:
                 )
         elif args.command == 'train' and args.model_kind == 'layout':
             _train_layout(args)
+        elif args.command == 'train' and args.model_kind == 'sceneflow':
+            from cog_ros.tools.train_sceneflow import train_sceneflow_command
+
+            found = train_sceneflow_command(
+                args.data,
+                args.out,
+                frames=_frames(args.frames),
+                objective=args.objective,
+                max_passes=args.passes,
+                resume=args.resume,
+                executor=_executor(args),
+                strict=args.strict,
+            )
+            print(
+                f'{args.objective} {found["start_score"]:.3f} (packaged) -> '
+                f'{found["score"]:.3f}: {found["values"]}\nparameters: {args.out}\n'
+                f'log: {found["log"]}'
+            )
         elif args.command == 'train':
             if not args.categories:
                 raise InputError('train cog: --categories is required (e.g. bed,chair)')

@@ -67,7 +67,6 @@ class EvalFrame:
     left_image: np.ndarray | None = None
     scene_flow: SceneFlow | None = None  # the core's whole result, when computed in process
     stereo: StereoCamera | None = None  # the frame's cameras, with scene_flow
-    segmentation: np.ndarray | None = None  # instance ids the node published (results bag)
     stage_estimates: tuple[tuple[str, SceneFlowEstimate, float], ...] = ()
 
 

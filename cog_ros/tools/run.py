@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 from statistics import median
 
@@ -19,6 +20,7 @@ from cog_ros.core.metrics.kitti import (
     report_from_counts,
 )
 from cog_ros.core.render import result_panel, save_png, segmentation_panel
+from cog_ros.core.scene_flow.cascade import SceneFlowParams
 from cog_ros.core.scene_flow.object_motion import object_arrows_px, segmentation_image
 from cog_ros.nodes.replay import replay_bag
 from cog_ros.tools.evaluate import (
@@ -51,23 +53,34 @@ def replay_command(
     print(f'results: {out}')
 
 
+def _algorithm_params(args: argparse.Namespace) -> SceneFlowParams:
+    """The node's packaged algorithm parameters with ``--method`` (and ``--iterations``)."""
+    params = node_algorithm_params(args.method)
+    iterations = getattr(args, 'iterations', None)
+    if iterations is None:
+        return params
+    if args.method != 'cascade':
+        raise InputError(f'--iterations needs --method cascade, got {args.method}')
+    return replace(params, iterations=iterations)
+
+
 def collect_frames(args: argparse.Namespace) -> tuple[list[EvalFrame], float | None]:
     """Ground truth + estimates for the eval/render commands."""
     frames = [f.strip() for f in args.frames.split(',')] if args.frames else None
     if args.method is not None:
         if args.data is None:
             raise InputError(f'--method {args.method} needs --data KITTI_ROOT')
-        params = node_algorithm_params(args.method)
+        params = _algorithm_params(args)
         pairs = list(
             in_process_frames(
                 args.data, frames, params=params, calib=args.calib, segmentation=args.segmentation
             )
         )
         return [f for f, _ in pairs], median(s for _, s in pairs) if pairs else None
-    if args.segmentation != 'motion':
+    if args.segmentation != 'motion' or getattr(args, 'iterations', None) is not None:
         raise InputError(
-            '--segmentation applies to --method cascade; a results bag holds what the node '
-            'computed with its own inputs'
+            '--segmentation and --iterations apply to --method cascade; a results bag holds '
+            'what the node computed with its own inputs and parameters'
         )
     estimates, seconds = estimates_from_results_bag(args.results)
     if args.data is not None:
@@ -99,7 +112,7 @@ def _eval_in_process(args: argparse.Namespace) -> tuple[SceneFlowReport, float |
     if args.data is None:
         raise InputError(f'--method {args.method} needs --data KITTI_ROOT')
     frames = [f.strip() for f in args.frames.split(',')] if args.frames else None
-    params = node_algorithm_params(args.method)
+    params = _algorithm_params(args)
     jobs = in_process_jobs(
         args.data, frames, params=params, calib=args.calib, segmentation=args.segmentation
     )

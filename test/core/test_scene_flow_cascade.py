@@ -230,7 +230,7 @@ def test_object_motion_recovers_a_moving_block_and_its_second_frame_disparity() 
     moving = block & trusted
     objects = estimate_object_motions(
         moving, ~block, disparity, disparity, truth_flow, trusted, STEREO,
-        params=ObjectMotionParams(), rng=np.random.default_rng(0),
+        params=ObjectMotionParams(grow_px=8), rng=np.random.default_rng(0),
     )  # fmt: skip
     assert len(objects) == 1
     (found,) = objects

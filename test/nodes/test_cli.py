@@ -63,6 +63,9 @@ def test_eval_of_replayed_results_equals_in_process_cascade(tmp_path: Path) -> N
     assert b['stages'][0]['mean'] == baseline['stages'][0]['mean'] == baseline['mean']
     assert all(row['seconds_per_frame'] > 0 for row in b['stages'])
     assert b['stages'][1]['mean']['SF-all'] < b['stages'][0]['mean']['SF-all']
+    one_pass = evaluate('--method', 'cascade', '--iterations', '1')
+    assert [row['stage'] for row in one_pass['stages']] == stages[:3]
+    assert one_pass['mean'] == b['stages'][2]['mean']  # pass 1 is the same in both runs
     command = ['render', 'sceneflow', '--results', str(results), '-o', str(tmp_path / 'png')]
     assert main(command) == 0
     assert (tmp_path / 'png' / '000002.png').stat().st_size > 10_000
@@ -203,7 +206,13 @@ def test_errors_are_reported_not_raised(tmp_path: Path, capsys) -> None:
     assert 'expected a KITTI 2015 folder' in capsys.readouterr().err
     bag = tmp_path / 'results.mcap'
     assert main(['eval', 'sceneflow', '--results', str(bag), '--segmentation', 'gt']) == 2
-    assert '--segmentation applies to --method cascade' in capsys.readouterr().err
+    assert '--segmentation and --iterations apply to --method cascade' in capsys.readouterr().err
+    assert main(['eval', 'sceneflow', '--results', str(bag), '--iterations', '1']) == 2
+    in_process = ['eval', 'sceneflow', '--data', str(KITTI), '--frames', '000002']
+    assert main([*in_process, '--method', 'baseline', '--iterations', '2']) == 2
+    assert '--iterations needs --method cascade' in capsys.readouterr().err
+    assert main([*in_process, '--method', 'cascade', '--iterations', '4']) == 2
+    assert 'iterations must be 1..3, got 4' in capsys.readouterr().err
 
 
 def _assert_same_messages(shipped_bag: Path, made_bag: Path, *, ray_cast: bool = False) -> None:

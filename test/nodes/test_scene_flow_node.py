@@ -12,6 +12,7 @@ from sensor_msgs.msg import CameraInfo, Image
 from stereo_msgs.msg import DisparityImage
 from visualization_msgs.msg import MarkerArray
 
+from cog_ros.core.config import from_flat, to_flat
 from cog_ros.core.scene_flow.baseline import compute_disparity
 from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
 from cog_ros.core.scene_flow.object_motion import segmentation_image
@@ -42,8 +43,16 @@ OUTPUTS = {
     'segmentation': Image,
     'object_motions': MarkerArray,
 }
-# Small search range for the small procedural frames (the node reads it like any parameter).
-OVERRIDES = [Parameter('algorithm.stereo.num_disparities_px', value=64)]
+# The procedural frames are a tenth of KITTI's area, and the packaged pixel thresholds are sized
+# for KITTI: a small search range, smaller objects, a smaller motion residual and opening of the
+# moving mask (the node reads them like any parameter).
+SMALL_FRAMES = {
+    'stereo.num_disparities_px': 64,
+    'objects.min_object_px': 400,
+    'fusion.moving_residual_px': 2.0,
+    'fusion.moving_open_px': 5,
+}
+OVERRIDES = [Parameter(f'algorithm.{name}', value=value) for name, value in SMALL_FRAMES.items()]
 PARAMS = SceneFlowParams()
 
 
@@ -107,9 +116,7 @@ class Rig:
 
 
 def _core_params():
-    from dataclasses import replace
-
-    return replace(PARAMS, stereo=replace(PARAMS.stereo, num_disparities_px=64))
+    return from_flat(SceneFlowParams, {**to_flat(PARAMS), **SMALL_FRAMES})
 
 
 def test_outputs_match_core_and_conventions() -> None:

@@ -68,13 +68,13 @@ class FusionParams:
     """Which pixels keep their optical flow instead of the ego-motion's rigid flow."""
 
     moving_residual_px: float = param(
-        2.0, 'flow further than this from the rigid flow marks a moving pixel', (0.0, 1000.0)
+        3.0, 'flow further than this from the rigid flow marks a moving pixel', (0.0, 1000.0)
     )
     forward_backward_px: float = param(
         2.0, 'a flow is trusted when forward + backward flow returns within this', (0.0, 1000.0)
     )
     moving_open_px: int = param(
-        5, 'morphological opening of the moving mask (removes specks); 0 off', (0, 101)
+        9, 'morphological opening of the moving mask (removes specks); 0 off', (0, 101)
     )
 
 

@@ -34,7 +34,7 @@ class ObjectMotionParams:
     """Segments, fitting and growth of the per-object rigid motions."""
 
     min_object_px: int = param(
-        400, 'moving segments smaller than this keep their optical flow', (1, 10**7)
+        800, 'moving segments smaller than this keep their optical flow', (1, 10**7)
     )
     max_fit_points: int = param(3000, 'points per object in the motion fit', (10, 10**6))
     ransac_reprojection_px: float = param(2.0, 'PnP-RANSAC inlier threshold', (0.01, 100.0))
@@ -42,7 +42,7 @@ class ObjectMotionParams:
         1.0, 'weight of the Charbonnier penalty on the rotation angles (Eq. 4.5)', (0.0, 1e6)
     )
     grow_px: int = param(
-        8, 'grow each object this far into pixels the ego-motion does not explain', (0, 200)
+        4, 'grow each object this far into pixels the ego-motion does not explain', (0, 200)
     )
     grow_disparity_ratio: float = param(
         0.05, 'grown pixels must be within this fraction of the object disparity', (0.0, 10.0)
