@@ -398,6 +398,26 @@ def _train_layout(args: argparse.Namespace) -> None:
     )
 
 
+def _train_sceneflow(args: argparse.Namespace) -> None:
+    from cog_ros.tools.train_sceneflow import train_sceneflow_command
+
+    found = train_sceneflow_command(
+        args.data,
+        args.out,
+        frames=_frames(args.frames),
+        objective=args.objective,
+        max_passes=args.passes,
+        resume=args.resume,
+        executor=_executor(args),
+        strict=args.strict,
+    )
+    print(
+        f'{args.objective} {found["start_score"]:.3f} (packaged) -> '
+        f'{found["score"]:.3f}: {found["values"]}\nparameters: {args.out}\n'
+        f'log: {found["log"]}'
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -478,23 +498,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         elif args.command == 'train' and args.model_kind == 'layout':
             _train_layout(args)
         elif args.command == 'train' and args.model_kind == 'sceneflow':
-            from cog_ros.tools.train_sceneflow import train_sceneflow_command
-
-            found = train_sceneflow_command(
-                args.data,
-                args.out,
-                frames=_frames(args.frames),
-                objective=args.objective,
-                max_passes=args.passes,
-                resume=args.resume,
-                executor=_executor(args),
-                strict=args.strict,
-            )
-            print(
-                f'{args.objective} {found["start_score"]:.3f} (packaged) -> '
-                f'{found["score"]:.3f}: {found["values"]}\nparameters: {args.out}\n'
-                f'log: {found["log"]}'
-            )
+            _train_sceneflow(args)
         elif args.command == 'train':
             if not args.categories:
                 raise InputError('train cog: --categories is required (e.g. bed,chair)')

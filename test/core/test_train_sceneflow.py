@@ -76,3 +76,21 @@ def test_the_search_keeps_the_best_scored_values_and_resumes(tmp_path: Path) -> 
         train_sceneflow_command(
             data, tmp_path / 'x.yaml', search=(('fusion.nope', (1,)),), progress=False
         )
+
+
+def test_the_command_line_writes_the_parameters_and_refuses_to_overwrite(
+    tmp_path: Path, capsys
+) -> None:
+    from cog_ros.tools.cli import main
+
+    data, out = tmp_path / 'road', tmp_path / 'tuned.yaml'
+    write_road_dataset(data, n_frames=1, seed=6, params=StereoSceneParams(), progress=False)
+    command = ['train', 'sceneflow', '--data', str(data), '-o', str(out), '--workers', '1']
+    assert main([*command, '--passes', '1']) == 0
+    assert '(packaged) ->' in capsys.readouterr().out
+    assert set(read_ros_params_yaml(out, 'scene_flow_node')['algorithm']) == {
+        'fusion', 'objects', 'temporal'
+    }  # fmt: skip
+    assert main([*command, '--passes', '1']) == 2  # the log exists: --resume or remove it
+    assert '--resume' in capsys.readouterr().err
+    assert main([*command, '--passes', '1', '--resume']) == 0
