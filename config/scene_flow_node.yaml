@@ -39,20 +39,24 @@
         ransac_iterations: 300
         min_inliers: 50
       fusion:                 # moving = flow trusted (forward-backward) but not rigid
-        moving_residual_px: 3.0   # fusion + objects: cog-ros train sceneflow on synth road seed 77
-        forward_backward_px: 2.0
+        moving_residual_px: 2.0   # fusion, objects, temporal: cog-ros train sceneflow, road seed 77
+        forward_backward_px: 1.0
         moving_open_px: 9
       objects:                # rigid motion per moving segment (thesis Eq. 4.5)
         min_object_px: 800
         max_fit_points: 3000
         ransac_reprojection_px: 2.0
         charbonnier_nu: 1.0
-        grow_px: 4            # grow into unexplained pixels of the object's disparity (+-5 %)
+        grow_px: 0            # grow into unexplained pixels of the object's disparity (+-5 %)
         grow_disparity_ratio: 0.05
         instance_moving_fraction: 0.25  # use_segmentation: an instance moves if this much of it does
+        refine:               # GrabCut on colour per moving segment (not a segmenter's instances)
+          iterations: 1       # GrabCut iterations, in the last pass (3: same accuracy, +0.5 s); 0 = off
+          margin_px: 30       # the mask grows at most this far beyond the segment's box
+          disparity_ratio: 0.2  # refined pixels within +-20 % of the segment's disparity
       iterations: 2           # cascade passes (1-3); later ones fill stereo holes from the second pair
       temporal:
-        round_trip_px: 1.0    # ... when the point, moved back by its motion, lands this close
+        round_trip_px: 0.5    # ... when the point, moved back by its motion, lands this close
     max_frame_gap_s: 0.5      # no flow across gaps longer than this (dropouts, bag jumps)
     publish_color: true
     use_segmentation: false   # true: + left/segmentation instance ids, one motion per instance

@@ -42,6 +42,9 @@ SEARCH: tuple[tuple[str, tuple[Any, ...]], ...] = (
     ('fusion.moving_open_px', (0, 3, 5, 9)),
     ('objects.min_object_px', (200, 400, 800, 1600)),
     ('objects.grow_px', (0, 4, 8, 16)),
+    ('objects.refine.iterations', (0, 1, 3)),
+    ('objects.refine.margin_px', (5, 10, 30)),
+    ('objects.refine.disparity_ratio', (0.05, 0.1, 0.2)),
     ('temporal.round_trip_px', (0.5, 1.0, 2.0)),
 )
 LOG_VERSION = 1

@@ -15,6 +15,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from cog_ros.core.camera import StereoCamera
+from cog_ros.core.config import from_flat, to_flat
 from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.kitti import (
     SceneFlowEstimate,
@@ -35,7 +36,18 @@ from cog_ros.tools.evaluate import in_process_frames, node_algorithm_params
 
 DATA = Path(__file__).resolve().parents[3] / 'shared' / 'data'
 STEREO = StereoCamera.from_focal_baseline(720.0, 0.54, 310.0, 95.0, 620, 190)
-SMALL = replace(SceneFlowParams(), stereo=replace(SceneFlowParams().stereo, num_disparities_px=64))
+# The procedural frames are a tenth of KITTI's area; the packaged pixel thresholds are sized for
+# KITTI: a small search range, a smaller motion residual, opening and minimum object.
+SMALL = from_flat(
+    SceneFlowParams,
+    {
+        **to_flat(SceneFlowParams()),
+        'stereo.num_disparities_px': 64,
+        'fusion.moving_residual_px': 2.0,
+        'fusion.moving_open_px': 5,
+        'objects.min_object_px': 400,
+    },
+)
 
 
 def _road_disparity(rng: np.random.Generator) -> np.ndarray:

@@ -65,7 +65,9 @@ def test_eval_of_replayed_results_equals_in_process_cascade(tmp_path: Path) -> N
     assert b['stages'][1]['mean']['SF-all'] < b['stages'][0]['mean']['SF-all']
     one_pass = evaluate('--method', 'cascade', '--iterations', '1')
     assert [row['stage'] for row in one_pass['stages']] == stages[:3]
-    assert one_pass['mean'] == b['stages'][2]['mean']  # pass 1 is the same in both runs
+    # Up to the objects both runs are the same; a single pass is the last, so it refines its masks.
+    assert [r['mean'] for r in one_pass['stages'][:2]] == [r['mean'] for r in b['stages'][:2]]
+    assert one_pass['stages'][-1]['mean'] == one_pass['mean'] != b['stages'][2]['mean']
     command = ['render', 'sceneflow', '--results', str(results), '-o', str(tmp_path / 'png')]
     assert main(command) == 0
     assert (tmp_path / 'png' / '000002.png').stat().st_size > 10_000

@@ -13,16 +13,18 @@ per-object rigid motions.
    disparity of the second pair sampled along it; every other pixel takes the rigid flow and
    rigid second-frame disparity, which are far less noisy wherever the scene is static.
 4. Objects (:mod:`cog_ros.core.scene_flow.object_motion`): one rigid motion per large moving
-   segment, or, given an instance map (a segmenter's, or ground truth), per moving instance;
-   the object's pixels take its motion flow and second-frame disparity.
+   segment, its mask grown and refined on the image (GrabCut, thesis §4.2.1:
+   :mod:`cog_ros.core.scene_flow.segment_refinement`), or, given an instance map (a
+   segmenter's, or ground truth), per moving instance; the object's pixels take its motion
+   flow and second-frame disparity.
 5. Further passes (``iterations`` 2-3, thesis §4.3): the first-frame stereo holes are filled
-   from the second pair through the previous pass's flow and motions
+   from the second pair through the optical flow and the previous pass's motions
    (:mod:`cog_ros.core.scene_flow.temporal`), then stages 2-4 run again on that disparity (the
    initial flows are reused).
 
 The result carries the estimate after each stage (``SceneFlow.stages``) for per-stage
-evaluation. Still to come (issue 9): segmentation refinement, per-segment stereo, flow CRF,
-the temporal segmentation and stereo CRFs.
+evaluation. Still to come (issue 9): the refinement CRF of a segmenter's instances and its
+learned weights, per-segment stereo, flow CRF, the temporal segmentation and stereo CRFs.
 """
 
 from __future__ import annotations
@@ -68,10 +70,10 @@ class FusionParams:
     """Which pixels keep their optical flow instead of the ego-motion's rigid flow."""
 
     moving_residual_px: float = param(
-        3.0, 'flow further than this from the rigid flow marks a moving pixel', (0.0, 1000.0)
+        2.0, 'flow further than this from the rigid flow marks a moving pixel', (0.0, 1000.0)
     )
     forward_backward_px: float = param(
-        2.0, 'a flow is trusted when forward + backward flow returns within this', (0.0, 1000.0)
+        1.0, 'a flow is trusted when forward + backward flow returns within this', (0.0, 1000.0)
     )
     moving_open_px: int = param(
         9, 'morphological opening of the moving mask (removes specks); 0 off', (0, 101)
@@ -267,7 +269,7 @@ def estimate_scene_flow(
         started = time.perf_counter()
         if result is not None:
             disparity = fill_holes_from_second_pair(
-                disparity, initial.disparity_1, result.flow, _motions(result), stereo,
+                disparity, initial.disparity_1, initial.flow, _motions(result), stereo,
                 params=params.temporal,
             )  # fmt: skip
         motion = estimate_ego_motion(
@@ -289,7 +291,10 @@ def estimate_scene_flow(
             started = time.perf_counter()
         result = fused
         if params.method == 'cascade':
-            result = _with_objects(fused, evidence, initial, stereo, params, rng, instances)
+            # The masks are refined on the image in the last pass only: earlier passes' objects
+            # serve the hole filling, which needs their motions far more than exact masks.
+            image = left_0 if iteration == rounds else None
+            result = _with_objects(fused, evidence, initial, stereo, params, rng, instances, image)
             name = 'objects' if iteration == 1 else f'iteration_{iteration}'
             stages.append(
                 StageEstimate(
@@ -347,14 +352,16 @@ def _with_objects(
     params: SceneFlowParams,
     rng: np.random.Generator,
     instances: np.ndarray | None,
+    image: np.ndarray | None,
 ) -> SceneFlow:
-    """Stage 4: the fused estimate with every moving object's pixels moved by its own motion."""
+    """Stage 4: the fused estimate with every moving object's pixels moved by its own motion
+    (motion segments refined on ``image`` when given; a segmenter's instances as they are)."""
     filled, trusted, explained = evidence
     disparity_0, moving = fused.disparity_0, fused.moving
     if instances is None:
         objects = estimate_object_motions(
             moving, explained, disparity_0, filled, initial.flow, trusted, stereo,
-            params=params.objects, rng=rng,
+            params=params.objects, rng=rng, image=image,
         )  # fmt: skip
     else:
         objects = estimate_instance_motions(

@@ -27,6 +27,7 @@ from scipy.optimize import least_squares
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
 from cog_ros.core.scene_flow.ego_motion import EgoMotion, pnp_ransac, points_at, project_points
+from cog_ros.core.scene_flow.segment_refinement import SegmentRefinementParams, refine_segment
 
 
 @dataclass(frozen=True, slots=True)
@@ -42,7 +43,7 @@ class ObjectMotionParams:
         1.0, 'weight of the Charbonnier penalty on the rotation angles (Eq. 4.5)', (0.0, 1e6)
     )
     grow_px: int = param(
-        4, 'grow each object this far into pixels the ego-motion does not explain', (0, 200)
+        0, 'grow each object this far into pixels the ego-motion does not explain', (0, 200)
     )
     grow_disparity_ratio: float = param(
         0.05, 'grown pixels must be within this fraction of the object disparity', (0.0, 10.0)
@@ -53,6 +54,7 @@ class ObjectMotionParams:
         'its trusted pixels moves (else it keeps the ego-motion, e.g. a parked car)',
         (0.0, 1.0),
     )
+    refine: SegmentRefinementParams = SegmentRefinementParams()
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -172,12 +174,15 @@ def estimate_object_motions(
     *,
     params: ObjectMotionParams,
     rng: np.random.Generator,
+    image: np.ndarray | None = None,
 ) -> list[ObjectMotion]:
     """The rigid motion of every large moving segment.
 
     ``moving``: pixels judged moving; ``explained``: pixels whose flow the ego-motion explains
     (never grown into); ``disparity_0`` the estimate (NaN holes), ``filled_disparity_0`` with
-    holes filled; ``trusted``: pixels whose flow passed the forward-backward check.
+    holes filled; ``trusted``: pixels whose flow passed the forward-backward check; ``image``:
+    the reference image, when given each grown mask is refined on it (``params.refine``,
+    :mod:`cog_ros.core.scene_flow.segment_refinement`).
     """
     count, labels, stats, _ = cv2.connectedComponentsWithStats(
         moving.astype(np.uint8), connectivity=8
@@ -204,6 +209,8 @@ def estimate_object_motions(
                 close = np.abs(near) <= params.grow_disparity_ratio * median
             mask = segment.copy()
             mask[box] |= band & close & ~explained[box]
+        if image is not None:
+            mask = refine_segment(image, mask, filled_disparity_0, params=params.refine)
         objects.append(replace(found, mask=mask, instance_id=len(objects) + 1))
     return objects
 

@@ -1,11 +1,12 @@
 """Temporal geometric consistency (thesis §4.3, cascade iterations 2 and 3), first form.
 
-After an iteration every reference pixel has a flow and a rigid motion (the camera's for the
-static background, its object's otherwise). A pixel without a first-frame disparity (a stereo
-hole: occlusion, no texture, failed uniqueness) can still have one in the *second* pair: the
-point seen at p + f(p) in the second left image, moved back by the pixel's motion, is a
-first-frame point. When that point projects back onto p (within ``round_trip_px``: the flow,
-the motion and the second disparity agree), its disparity fills the hole. Measured disparities
+After an iteration every reference pixel has a rigid motion (the camera's for the static
+background, its object's otherwise). A pixel without a first-frame disparity (a stereo hole:
+occlusion, no texture, failed uniqueness) can still have one in the *second* pair: the point
+seen at p + f(p) in the second left image (f: the optical flow, a measurement independent of
+the disparity), moved back by the pixel's motion, is a first-frame point. When that point
+projects back onto p (within ``round_trip_px``: flow, motion and second disparity agree), its
+disparity fills the hole. Measured disparities
 are kept as they are; the thesis' CRF over both frames (Eq. 4.9) is not built yet.
 """
 
@@ -28,7 +29,7 @@ class TemporalParams:
     """How second-frame disparities fill first-frame holes in iterations 2 and 3."""
 
     round_trip_px: float = param(
-        1.0,
+        0.5,
         'a hole takes the second pair disparity only if its point moved back lands this close',
         (0.0, 100.0),
     )

@@ -1,0 +1,51 @@
+"""Segmentation refinement (GrabCut on colour, gated by disparity) of a moving segment."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cog_ros.core.scene_flow.segment_refinement import SegmentRefinementParams, refine_segment
+
+
+def _scene(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A textured grey-green background and a red car-like box 40 x 100 px at 20 px disparity
+    (background at 8 px)."""
+    image = rng.integers(60, 140, (120, 260, 3)).astype(np.uint8)
+    image[..., 0] //= 2  # greenish background
+    car = np.zeros((120, 260), bool)
+    car[40:80, 80:180] = True
+    image[car] = rng.normal((200, 30, 30), 10, (int(car.sum()), 3)).clip(0, 255).astype(np.uint8)
+    disparity = np.where(car, 20.0, 8.0).astype(np.float32)
+    return image, car, disparity
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum() / (a | b).sum())
+
+
+def test_a_partial_segment_grows_to_the_object_and_stays_off_the_background() -> None:
+    image, car, disparity = _scene(np.random.default_rng(0))
+    partial = np.zeros_like(car)
+    partial[45:75, 85:140] = True  # where optical flow happened to be trusted
+    wide = SegmentRefinementParams(margin_px=50)
+    refined = refine_segment(image, partial, disparity, params=wide)
+    assert _iou(partial, car) < 0.5 and _iou(refined, car) > 0.95
+    assert not (refined & ~car).any() or (refined & ~car).sum() < 0.01 * car.sum()
+    grey = refine_segment(image[..., 1].copy(), partial, disparity, params=wide)  # mono8 works
+    assert grey.shape == car.shape and grey.dtype == bool
+
+
+def test_the_disparity_gate_and_the_off_switch() -> None:
+    image, car, disparity = _scene(np.random.default_rng(1))
+    partial = np.zeros_like(car)
+    partial[45:75, 85:140] = True
+    far = disparity.copy()
+    far[40:80, 160:180] = 8.0  # the box's right end is another surface
+    refined = refine_segment(image, partial, far, params=SegmentRefinementParams(margin_px=50))
+    assert not refined[40:80, 160:180].any() and refined[40:80, 80:150].mean() > 0.95
+    off = refine_segment(image, partial, disparity, params=SegmentRefinementParams(iterations=0))
+    assert off is partial
+    assert not refine_segment(image, np.zeros_like(car), disparity).any()
+    # The mask grows at most margin_px beyond the segment's box.
+    tight = refine_segment(image, partial, disparity, params=SegmentRefinementParams(margin_px=3))
+    assert not tight[:, 143:].any() and tight.sum() > 0.8 * partial.sum()
