@@ -156,7 +156,11 @@ def _parser() -> argparse.ArgumentParser:
     )
     train.add_argument('--categories', help='cog: comma-separated, e.g. bed,chair')
     train.add_argument(
-        '-o', '--out', type=Path, required=True, help='cog: folder for cog_<cat>.npz; layout: OUT'
+        '-o',
+        '--out',
+        type=Path,
+        required=True,
+        help='cog: folder for cog_<cat>.npz; layout: OUT; sceneflow: the parameter YAML',
     )
     train.add_argument('--cubical', action='store_true', help='layout: cubical-voxel ablation')
     train.add_argument(
@@ -165,7 +169,9 @@ def _parser() -> argparse.ArgumentParser:
         help='layout: Manhattan voxels only, without the visibility features (the thesis)',
     )
     train.add_argument('--work', type=Path, help='feature cache + checkpoints (OUT/.work)')
-    train.add_argument('--resume', action='store_true', help='continue from --work')
+    train.add_argument(
+        '--resume', action='store_true', help='continue from --work (sceneflow: from OUT.log.json)'
+    )
     train.add_argument('--max-frames', type=int)
     train.add_argument('--rounds', type=int, help='mining passes (default 4)')
     train.add_argument('--epochs-per-round', type=int, help='BCFW epochs per round (default 8)')
