@@ -195,12 +195,18 @@ def _deep_merge(base: dict[str, Any], update: Mapping[str, Any]) -> dict[str, An
     return out
 
 
-def load_ros_yaml(path: Path, node_name: str, cls: type[P]) -> P:
-    """Load ``config/<node>.yaml`` into its params dataclass, rejecting unknown keys."""
+def load_ros_yaml(path: Path, node_name: str, cls: type[P], *overrides: Path) -> P:
+    """Load ``config/<node>.yaml`` into its params dataclass, rejecting unknown keys; each
+    ``overrides`` file (e.g. a ``--params-file``) is applied on top, later ones winning, as rcl
+    layers parameter files."""
+    merged: dict[str, Any] = {}
+    for layer in (path, *overrides):
+        merged = _deep_merge(merged, read_ros_params_yaml(layer, node_name))
     try:
-        return from_mapping(cls, read_ros_params_yaml(path, node_name))
+        return from_mapping(cls, merged)
     except ConfigError as err:
-        raise ConfigError(f'{path}: {err}') from None
+        where = ' + '.join(str(f) for f in (path, *overrides))
+        raise ConfigError(f'{where}: {err}') from None
 
 
 @dataclass(frozen=True, slots=True)

@@ -260,3 +260,9 @@ def _add_eval_inputs(parser: argparse.ArgumentParser) -> None:
         type=int,
         help='--method cascade: passes 1-3 instead of the packaged algorithm.iterations',
     )
+    parser.add_argument(
+        '--params',
+        type=Path,
+        help='--method: a scene_flow_node parameter file applied over the packaged one (e.g. '
+        "train sceneflow's output)",
+    )

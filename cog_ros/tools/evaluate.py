@@ -171,13 +171,14 @@ def left_images_from_bag(bag: Path, *, namespace: str = '/stereo') -> dict[str, 
     return _per_frame(bag, f'{namespace}/left/image_rect', image_to_rgb)
 
 
-def node_algorithm_params(method: str) -> SceneFlowParams:
-    """scene_flow_node's ``algorithm`` parameters from its packaged config, with ``method``."""
-    path = find_config_file('scene_flow_node.yaml')
+def node_algorithm_params(method: str, params_file: Path | None = None) -> SceneFlowParams:
+    """scene_flow_node's ``algorithm`` parameters from its packaged config (and a parameter
+    file on top, as the node's ``--params-file``, e.g. ``train sceneflow``'s), with ``method``."""
+    files = [f for f in (find_config_file('scene_flow_node.yaml'), params_file) if f is not None]
     params = (
-        SceneFlowNodeParams()
-        if path is None
-        else load_ros_yaml(path, 'scene_flow_node', SceneFlowNodeParams)
+        load_ros_yaml(files[0], 'scene_flow_node', SceneFlowNodeParams, *files[1:])
+        if files
+        else SceneFlowNodeParams()
     )
     return replace(params.algorithm, method=method)
 

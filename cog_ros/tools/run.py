@@ -55,7 +55,7 @@ def replay_command(
 
 def _algorithm_params(args: argparse.Namespace) -> SceneFlowParams:
     """The node's packaged algorithm parameters with ``--method`` (and ``--iterations``)."""
-    params = node_algorithm_params(args.method)
+    params = node_algorithm_params(args.method, getattr(args, 'params', None))
     iterations = getattr(args, 'iterations', None)
     if iterations is None:
         return params
@@ -77,9 +77,10 @@ def collect_frames(args: argparse.Namespace) -> tuple[list[EvalFrame], float | N
             )
         )
         return [f for f, _ in pairs], median(s for _, s in pairs) if pairs else None
-    if args.segmentation != 'motion' or getattr(args, 'iterations', None) is not None:
+    chosen = (getattr(args, 'iterations', None), getattr(args, 'params', None))
+    if args.segmentation != 'motion' or chosen != (None, None):
         raise InputError(
-            '--segmentation and --iterations apply to --method cascade; a results bag holds '
+            '--segmentation, --iterations and --params apply to --method; a results bag holds '
             'what the node computed with its own inputs and parameters'
         )
     estimates, seconds = estimates_from_results_bag(args.results)

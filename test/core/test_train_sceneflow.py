@@ -94,3 +94,12 @@ def test_the_command_line_writes_the_parameters_and_refuses_to_overwrite(
     assert main([*command, '--passes', '1']) == 2  # the log exists: --resume or remove it
     assert '--resume' in capsys.readouterr().err
     assert main([*command, '--passes', '1', '--resume']) == 0
+    # eval --params applies the trained file over the packaged one: it scores as logged.
+    best = min(r['score'] for r in json.loads(Path(f'{out}.log.json').read_text())['candidates'])
+    report = tmp_path / 'eval.json'
+    evaluate = ['eval', 'sceneflow', '--data', str(data), '--method', 'cascade']
+    assert main([*evaluate, '--params', str(out), '--json', str(report)]) == 0
+    assert json.loads(report.read_text())['mean']['SF-all'] == pytest.approx(best)
+    (tmp_path / 'bad.yaml').write_text('/**/scene_flow_node:\n  ros__parameters:\n    nope: 1\n')
+    assert main([*evaluate, '--params', str(tmp_path / 'bad.yaml')]) == 2
+    assert 'nope' in capsys.readouterr().err

@@ -208,7 +208,7 @@ def test_errors_are_reported_not_raised(tmp_path: Path, capsys) -> None:
     assert 'expected a KITTI 2015 folder' in capsys.readouterr().err
     bag = tmp_path / 'results.mcap'
     assert main(['eval', 'sceneflow', '--results', str(bag), '--segmentation', 'gt']) == 2
-    assert '--segmentation and --iterations apply to --method cascade' in capsys.readouterr().err
+    assert '--segmentation, --iterations and --params apply to --method' in capsys.readouterr().err
     assert main(['eval', 'sceneflow', '--results', str(bag), '--iterations', '1']) == 2
     in_process = ['eval', 'sceneflow', '--data', str(KITTI), '--frames', '000002']
     assert main([*in_process, '--method', 'baseline', '--iterations', '2']) == 2
