@@ -6,11 +6,13 @@ from __future__ import annotations
 
 import json
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import load_ros_yaml
@@ -37,6 +39,7 @@ from cog_ros.core.scene_flow.params import StereoParams
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.nodes.package_files import find_config_file
 from cog_ros.tools.convert import KITTI_GT_TOPICS, frame_stamp_ns, select_frames
+from cog_ros.tools.executor import Failures
 from cog_ros.tools.segmentation_source import check_segmentation_source, frame_instances
 from msg_adapters.disparity import disparity_msg_to_array
 from msg_adapters.flow import image_to_flow
@@ -67,7 +70,6 @@ class EvalFrame:
     left_image: np.ndarray | None = None
     scene_flow: SceneFlow | None = None  # the core's whole result, when computed in process
     stereo: StereoCamera | None = None  # the frame's cameras, with scene_flow
-    stage_estimates: tuple[tuple[str, SceneFlowEstimate, float], ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
@@ -218,7 +220,6 @@ def in_process_frame(job: Job) -> tuple[EvalFrame, float]:
             frame.left_0,
             scene_flow=result,
             stereo=frame.stereo,
-            stage_estimates=stage_estimates(params, result, from_core, seconds),
         ),
         seconds,
     )
@@ -231,18 +232,15 @@ def stage_estimates(
     did not reach (no ego-motion found; a stereo-only frame) repeats the final estimate at 0 s:
     that is what the frame's pipeline delivers after that stage."""
     ran = {} if result is None else {stage.name: stage for stage in result.stages}
-    if not ran:
-        ran_seconds = {'initializer': seconds}
-    else:
-        ran_seconds = {name: stage.seconds for name, stage in ran.items()}
     rows = []
     for name in method_stages(params.method, params.iterations):
         stage = ran.get(name)
-        if stage is None:
-            rows.append((name, final, ran_seconds.get(name, 0.0)))
-        else:
+        if stage is not None:
             estimate = SceneFlowEstimate(stage.disparity_0, stage.disparity_1_ref, stage.flow)
             rows.append((name, estimate, stage.seconds))
+        else:  # a stereo-only frame spends all its time in the initializer
+            spent = seconds if result is None and name == 'initializer' else 0.0
+            rows.append((name, final, spent))
     return tuple(rows)
 
 
@@ -250,12 +248,37 @@ def in_process_counts(job: Job) -> FrameCounts:
     """:func:`in_process_frame` reduced to outlier counts (small enough to travel back from a
     remote worker): the final estimate's, each stage's, and the compute seconds."""
     frame, seconds = in_process_frame(job)
-    truth = frame.ground_truth
+    truth, params = frame.ground_truth, job[3]
     stages = tuple(
         (name, count_scene_flow_frame(truth, estimate), stage_seconds)
-        for name, estimate, stage_seconds in frame.stage_estimates
+        for name, estimate, stage_seconds in stage_estimates(
+            params, frame.scene_flow, frame.estimate, seconds
+        )
     )
     return FrameCounts(count_scene_flow_frame(truth, frame.estimate), seconds, stages)
+
+
+def in_process_final_counts(job: Job) -> FrameCounts:
+    """:func:`in_process_counts` without the per-stage counts (for searches that score only
+    what the pipeline delivers)."""
+    frame, seconds = in_process_frame(job)
+    return FrameCounts(count_scene_flow_frame(frame.ground_truth, frame.estimate), seconds, ())
+
+
+def counted_frames(
+    pool: Any,
+    jobs: Sequence[Job],
+    failures: Failures,
+    *,
+    count: Callable[[Job], FrameCounts] = in_process_counts,
+    disable_progress: bool | None = True,
+) -> list[tuple[str, FrameCounts]]:
+    """``count`` of every job on the executor ``pool``, in job order, as (frame, counts); a
+    frame that cannot be read is left out (and recorded or raised by ``failures``).
+    ``disable_progress``: tqdm's ``disable`` (None: a bar only on a terminal)."""
+    results = pool.imap(count, jobs)
+    bar = tqdm(results, total=len(jobs), desc='scene flow', unit='frame', disable=disable_progress)
+    return [(job[1], r) for job, r in zip(jobs, bar, strict=True) if failures.ok(job[1], r)]
 
 
 def in_process_jobs(

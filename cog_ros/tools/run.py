@@ -25,10 +25,10 @@ from cog_ros.core.scene_flow.object_motion import object_arrows_px, segmentation
 from cog_ros.nodes.replay import replay_bag
 from cog_ros.tools.evaluate import (
     EvalFrame,
+    counted_frames,
     estimates_from_results_bag,
     ground_truth_from_bag,
     ground_truth_from_maps,
-    in_process_counts,
     in_process_frames,
     in_process_jobs,
     left_images_from_bag,
@@ -118,21 +118,18 @@ def _eval_in_process(args: argparse.Namespace) -> tuple[SceneFlowReport, float |
         args.data, frames, params=params, calib=args.calib, segmentation=args.segmentation
     )
     failures = Failures(getattr(args, 'strict', False), tqdm.write)
-    counted, seconds = [], []
+    with open_executor(getattr(args, 'executor', None) or ExecutorSpec(workers=1)) as pool:
+        results = counted_frames(pool, jobs, failures, disable_progress=None)
+    if not results:
+        raise InputError(f'{args.data}: no frame could be evaluated')
+    counted = [(name, result.counts) for name, result in results]
+    seconds = [result.seconds for _, result in results]
     stage_counts: dict[str, list] = {}
     stage_seconds: dict[str, list[float]] = {}
-    with open_executor(getattr(args, 'executor', None) or ExecutorSpec(workers=1)) as pool:
-        results = pool.imap(in_process_counts, jobs)
-        bar = tqdm(results, total=len(jobs), desc='scene flow', unit='frame', disable=None)
-        for job, result in zip(jobs, bar, strict=True):
-            if failures.ok(job[1], result):
-                counted.append((job[1], result.counts))
-                seconds.append(result.seconds)
-                for name, counts, stage_s in result.stages:
-                    stage_counts.setdefault(name, []).append((job[1], counts))
-                    stage_seconds.setdefault(name, []).append(stage_s)
-    if not counted:
-        raise InputError(f'{args.data}: no frame could be evaluated')
+    for frame_name, result in results:
+        for name, counts, stage_s in result.stages:
+            stage_counts.setdefault(name, []).append((frame_name, counts))
+            stage_seconds.setdefault(name, []).append(stage_s)
     stages = [
         (name, report_from_counts(rows).mean, median(stage_seconds[name]))
         for name, rows in stage_counts.items()

@@ -31,7 +31,12 @@ from cog_ros.core.config import from_flat, to_flat
 from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.kitti import report_from_counts
 from cog_ros.core.scene_flow.cascade import SceneFlowParams
-from cog_ros.tools.evaluate import in_process_counts, in_process_jobs, node_algorithm_params
+from cog_ros.tools.evaluate import (
+    counted_frames,
+    in_process_final_counts,
+    in_process_jobs,
+    node_algorithm_params,
+)
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
 from cog_ros.tools.reports import write_json_report
 
@@ -88,14 +93,10 @@ def _scorer(
     def score(params: SceneFlowParams) -> tuple[float, dict[str, float]]:
         jobs = in_process_jobs(data, frames, params=params, calib=None)
         failures = Failures(strict, tqdm.write)
-        counted = [
-            (job[1], result.counts)
-            for job, result in zip(jobs, pool.imap(in_process_counts, jobs), strict=True)
-            if failures.ok(job[1], result)
-        ]
+        counted = counted_frames(pool, jobs, failures, count=in_process_final_counts)
         if not counted:
             raise InputError(f'{data}: no frame could be evaluated')
-        mean = report_from_counts(counted).mean
+        mean = report_from_counts([(name, result.counts) for name, result in counted]).mean
         if objective not in mean:
             raise InputError(f'objective {objective!r} not computed; have {sorted(mean)[:8]}...')
         return float(mean[objective]), mean

@@ -95,7 +95,7 @@ class SceneFlowParams:
         2,
         'cascade passes; from the second on, stereo holes are filled from the second pair '
         'through the previous pass (temporal consistency, thesis 4.3); 1 = single pass',
-        (1, 3),
+        (1, MAX_ITERATIONS),
     )
     temporal: TemporalParams = TemporalParams()
 
