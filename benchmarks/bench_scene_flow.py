@@ -22,7 +22,6 @@ from pathlib import Path
 import numpy as np
 
 from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
-from cog_ros.core.metrics.interpolate import interpolate_background_disparity
 from cog_ros.core.metrics.kitti import SceneFlowEstimate, SceneFlowGroundTruth, evaluate_scene_flow
 from cog_ros.core.scene_flow.baseline import compute_disparity, compute_optical_flow
 from cog_ros.core.scene_flow.cascade import (
@@ -32,6 +31,7 @@ from cog_ros.core.scene_flow.cascade import (
     moving_mask,
 )
 from cog_ros.core.scene_flow.ego_motion import estimate_ego_motion, rigid_flow
+from cog_ros.core.scene_flow.ground import fill_above_ground, fit_ground_plane
 from cog_ros.core.scene_flow.params import FlowParams, StereoParams
 from cog_ros.core.synthetic.stereo_scenes import StereoSceneParams, render_stereo_scene
 from cog_ros.nodes.dds_env import apply_safe_dds_environment
@@ -189,8 +189,15 @@ def cascade_stages(frame, repeats: int) -> None:
     motion = estimate_ego_motion(d0, forward, f.stereo, params=params.ego_motion, rng=rng)
     backward = compute_optical_flow(f.left_1, f.left_0, params=params.flow)
 
-    def fuse() -> None:
-        rigid = rigid_flow(interpolate_background_disparity(d0), f.stereo, motion)
+    stages['ground plane fit (cascade)'] = median_seconds(
+        lambda: fit_ground_plane(d0, params=params.ground, rng=rng), repeats
+    )
+    plane = fit_ground_plane(d0, params=params.ground, rng=rng)
+
+    def fuse() -> None:  # the hole fill above the ground, the rigid flow, the moving test
+        floor = None if plane is None else plane.disparity(d0.shape)
+        filled = fill_above_ground(d0, floor, params=params.ground)
+        rigid = rigid_flow(filled, f.stereo, motion)
         moving_mask(forward, rigid.flow, forward_backward_error(forward, backward), params.fusion)
 
     stages['rigid flow + fusion (cascade)'] = median_seconds(fuse, repeats)

@@ -32,6 +32,13 @@
         dis_preset: medium    # ultrafast | fast | medium
         dis_variational_iterations: 5
         dis_finest_scale: 0   # full resolution (the medium preset stops at 1); -1 = preset
+      ground:                 # disparity floor: no surface is seen below the ground plane
+        enabled: true
+        lower_rows_fraction: 0.5  # RANSAC plane fit on the lower half of the rows
+        ransac_iterations: 500
+        inlier_px: 1.0
+        min_inlier_fraction: 0.2  # else no ground (indoors, a wall ahead): nothing changes
+        floor_margin_px: 1.0  # holes and estimates raised to the plane minus this
       ego_motion:             # camera motion: PnP-RANSAC on first-frame points + flow matches
         sample_step_px: 4
         min_disparity_px: 1.0

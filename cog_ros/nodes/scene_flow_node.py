@@ -17,9 +17,10 @@ stamped with frame t (the reference frame, as KITTI):
   (KITTI's ``disp_1``);
 - ``ego_motion`` (geometry_msgs/TransformStamped, methods ego_motion and cascade, when the fit
   succeeds): the pose of the left camera at t+1 (``<frame>_next``) in the left camera frame at t;
-- ``disparity_refined`` (DisparityImage, cascade): the disparity of frame t after the cascade
-  (with ``algorithm.iterations`` >= 2 its stereo holes are filled from pair t+1; else equal to
-  ``disparity``, which is published at once, before frame t+1 exists);
+- ``disparity_refined`` (DisparityImage, cascade): the dense disparity of frame t after the
+  cascade (with ``algorithm.iterations`` >= 2 its stereo holes are filled from pair t+1 first;
+  the rest by background interpolation; nothing lies below the fitted ground plane);
+  ``disparity``, the stereo matcher's alone, is published at once, before frame t+1 exists;
 - ``segmentation`` (16UC1, cascade): 0 static background, k the k-th moving object (with
   ``use_segmentation``: the input's id of each instance with a motion);
 - ``object_motions`` (MarkerArray, cascade): per object an arrow from its centre at t to its

@@ -180,11 +180,16 @@ def test_each_method_reports_its_stages_and_the_last_is_the_result() -> None:
     first, ego = cascade.stages[0], cascade.stages[1]
     np.testing.assert_array_equal(first.flow, baseline.flow)  # same initializer
     np.testing.assert_array_equal(ego.flow, results['ego_motion'].flow)
-    # The second pass only fills stereo holes (from the second pair, through the first pass).
+    # Measured disparities are never lowered: the ground floor only raises what lies below the
+    # road, the holes are filled (from the second pair through the first pass, then above the
+    # ground). Without the ground the measurements are kept as they are.
     measured = np.isfinite(first.disparity_0)
     second = cascade.stages[-1].disparity_0
-    np.testing.assert_array_equal(second[measured], first.disparity_0[measured])
-    assert np.isfinite(second[~measured]).any()
+    assert (second[measured] >= first.disparity_0[measured]).all()
+    assert np.isfinite(second).all()
+    flat = replace(SMALL, ground=replace(SMALL.ground, enabled=False))
+    plain = estimate_scene_flow(*pairs, params=flat, rng=np.random.default_rng(0))
+    np.testing.assert_array_equal(plain.disparity_0[measured], first.disparity_0[measured])
     moved = cascade.objects[0].mask
     assert not np.allclose(ego.flow[moved], cascade.flow[moved])  # objects changed their flow
     with pytest.raises(InputError, match='method must be one of'):
@@ -197,7 +202,8 @@ def test_cascade_beats_the_initializer_on_procedural_road_scenes() -> None:
     ]
     baseline, cascade = _evaluate('baseline', scenes), _evaluate('cascade', scenes)
     single = _evaluate('cascade', scenes, iterations=1)
-    assert single['D1-all'] == baseline['D1-all']  # same initializer, one pass
+    # One pass: the same stereo, with the ground floor under it (no second-pair filling yet).
+    assert single['D1-all'] < baseline['D1-all']
     for key in ('D2-bg', 'Fl-bg', 'SF-bg', 'SF-all'):
         assert cascade[key] < 0.5 * baseline[key], (key, baseline[key], cascade[key])
 
@@ -214,8 +220,8 @@ def test_cascade_beats_the_initializer_on_real_kitti_frames() -> None:
         for method, found in frames.items()
     }
     for base_row, row in zip(scores['baseline'].frames, scores['cascade'].frames, strict=True):
-        assert row['D1-all'] <= base_row['D1-all']  # the same stereo, holes filled in pass 2
-        for key in ('D2-all', 'Fl-all', 'SF-all'):
+        # The same stereo, raised to the ground and its holes filled in pass 2.
+        for key in ('D1-all', 'D2-all', 'Fl-all', 'SF-all'):
             assert row[key] < base_row[key], (row['frame'], key, base_row[key], row[key])
     assert scores['cascade'].mean['SF-all'] < 0.8 * scores['baseline'].mean['SF-all']
     assert scores['cascade'].mean['D1-all'] < scores['baseline'].mean['D1-all']

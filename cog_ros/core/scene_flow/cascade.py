@@ -3,10 +3,12 @@ per-object rigid motions.
 
 1. Initializer: SGBM disparity of both pairs and DIS flow forward and backward
    (:mod:`cog_ros.core.scene_flow.baseline`).
-2. Ego-motion (:mod:`cog_ros.core.scene_flow.ego_motion`): the camera motion from first-frame
-   points and the forward flow; applied to the first-frame disparity (holes filled by background
-   interpolation, as the KITTI devkit would) it gives a dense rigid flow and second-frame
-   disparity for a static scene.
+2. Ground and ego-motion: the ground plane in disparity space
+   (:mod:`cog_ros.core.scene_flow.ground`) is a floor for the first-frame disparity (holes
+   filled by background interpolation, as the KITTI devkit would, then nothing below the
+   road); the camera motion (:mod:`cog_ros.core.scene_flow.ego_motion`) from first-frame
+   points and the forward flow, applied to that dense disparity, gives a rigid flow and
+   second-frame disparity for a static scene.
 3. Motion segmentation and fusion: a pixel is *moving* where DIS flow is forward-backward
    consistent (so it can be trusted) yet disagrees with the rigid flow by more than KITTI's
    outlier threshold; small specks are opened away. Moving pixels keep DIS flow and the
@@ -38,7 +40,6 @@ import numpy as np
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError
-from cog_ros.core.metrics.interpolate import interpolate_background_disparity
 from cog_ros.core.scene_flow.baseline import (
     BaselineSceneFlow,
     compute_optical_flow,
@@ -50,6 +51,12 @@ from cog_ros.core.scene_flow.ego_motion import (
     EgoMotionParams,
     estimate_ego_motion,
     rigid_flow,
+)
+from cog_ros.core.scene_flow.ground import (
+    GroundParams,
+    GroundPlane,
+    fill_above_ground,
+    fit_ground_plane,
 )
 from cog_ros.core.scene_flow.object_motion import (
     ObjectMotion,
@@ -88,6 +95,7 @@ class SceneFlowParams:
     method: str = param('cascade', 'baseline, ego_motion or cascade')
     stereo: StereoParams = StereoParams()
     flow: FlowParams = FlowParams()
+    ground: GroundParams = GroundParams()
     ego_motion: EgoMotionParams = EgoMotionParams()
     fusion: FusionParams = FusionParams()
     objects: ObjectMotionParams = ObjectMotionParams()
@@ -263,10 +271,19 @@ def estimate_scene_flow(
         return _from_baseline(initial, first)
     stages = [first]
     fb_error, result = None, None
+    started = time.perf_counter()
+    ground = (
+        fit_ground_plane(initial.disparity_0, params=params.ground, rng=rng)
+        if params.ground.enabled
+        else None
+    )
+    ground_seconds = time.perf_counter() - started
     disparity = initial.disparity_0
     rounds = params.iterations if params.method == 'cascade' else 1
     for iteration in range(1, rounds + 1):
         started = time.perf_counter()
+        if iteration == 1:
+            started -= ground_seconds  # the ground fit is timed with the ego-motion stage
         if result is not None:
             disparity = fill_holes_from_second_pair(
                 disparity, initial.disparity_1, initial.flow, _motions(result), stereo,
@@ -280,11 +297,11 @@ def estimate_scene_flow(
         if fb_error is None:
             backward = compute_optical_flow(left_1, left_0, params=params.flow)
             fb_error = forward_backward_error(initial.flow, backward)
-        fused, evidence = _fuse(initial, disparity, motion, fb_error, stereo, params.fusion)
+        fused, evidence = _fuse(initial, disparity, ground, motion, fb_error, stereo, params)
         if iteration == 1:
             stages.append(
                 StageEstimate(
-                    'ego_motion', disparity, fused.disparity_1_ref, fused.flow,
+                    'ego_motion', fused.disparity_0, fused.disparity_1_ref, fused.flow,
                     time.perf_counter() - started,
                 )
             )  # fmt: skip
@@ -298,7 +315,7 @@ def estimate_scene_flow(
             name = 'objects' if iteration == 1 else f'iteration_{iteration}'
             stages.append(
                 StageEstimate(
-                    name, disparity, result.disparity_1_ref, result.flow,
+                    name, result.disparity_0, result.disparity_1_ref, result.flow,
                     time.perf_counter() - started,
                 )
             )  # fmt: skip
@@ -318,35 +335,38 @@ def _motions(result: SceneFlow) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
 def _fuse(
     initial: BaselineSceneFlow,
     disparity_0: np.ndarray,
+    ground: GroundPlane | None,
     motion: EgoMotion,
     fb_error: np.ndarray,
     stereo: StereoCamera,
-    params: FusionParams,
-) -> tuple[SceneFlow, tuple[np.ndarray, np.ndarray, np.ndarray]]:
-    """Stages 2-3 with ``disparity_0``: the ego-motion's rigid flow wherever the scene is not
-    judged moving, the initial flow elsewhere. Also returns what stage 4 needs: the filled
-    disparity and the trusted and explained pixels."""
-    filled = interpolate_background_disparity(disparity_0)
+    params: SceneFlowParams,
+) -> tuple[SceneFlow, tuple[np.ndarray, ...]]:
+    """Stages 2-3 with ``disparity_0``: its holes filled above the ``ground`` (if any), the
+    ego-motion's rigid flow wherever the scene is not judged moving, the initial flow
+    elsewhere (the result's ``disparity_0`` is the filled one). Also returns what stage 4 needs:
+    the measured and the filled disparity, the trusted and the explained pixels."""
+    floor = None if ground is None else ground.disparity(disparity_0.shape)
+    filled = fill_above_ground(disparity_0, floor, params=params.ground)
     rigid = rigid_flow(filled, stereo, motion)
-    trusted, explained, moving = motion_evidence(initial.flow, rigid.flow, fb_error, params)
+    trusted, explained, moving = motion_evidence(initial.flow, rigid.flow, fb_error, params.fusion)
     use_rigid = ~moving & np.isfinite(rigid.flow).all(axis=-1)
     flow = np.where(use_rigid[..., None], rigid.flow, initial.flow).astype(np.float32)
     rigid_d1 = use_rigid & np.isfinite(rigid.disparity_1_ref) & (rigid.disparity_1_ref > 0)
     disparity_1_ref = np.where(rigid_d1, rigid.disparity_1_ref, initial.disparity_1_ref)
     fused = SceneFlow(
-        disparity_0=disparity_0,
+        disparity_0=filled,
         disparity_1=initial.disparity_1,
         disparity_1_ref=disparity_1_ref.astype(np.float32),
         flow=flow,
         moving=moving,
         ego_motion=motion,
     )
-    return fused, (filled, trusted, explained)
+    return fused, (disparity_0, filled, trusted, explained)
 
 
 def _with_objects(
     fused: SceneFlow,
-    evidence: tuple[np.ndarray, np.ndarray, np.ndarray],
+    evidence: tuple[np.ndarray, ...],
     initial: BaselineSceneFlow,
     stereo: StereoCamera,
     params: SceneFlowParams,
@@ -356,8 +376,8 @@ def _with_objects(
 ) -> SceneFlow:
     """Stage 4: the fused estimate with every moving object's pixels moved by its own motion
     (motion segments refined on ``image`` when given; a segmenter's instances as they are)."""
-    filled, trusted, explained = evidence
-    disparity_0, moving = fused.disparity_0, fused.moving
+    disparity_0, filled, trusted, explained = evidence
+    moving = fused.moving
     if instances is None:
         objects = estimate_object_motions(
             moving, explained, disparity_0, filled, initial.flow, trusted, stereo,
