@@ -61,6 +61,18 @@
           iterations: 1       # GrabCut iterations, in the last pass (3: same accuracy, +0.5 s); 0 = off
           margin_px: 30       # the mask grows at most this far beyond the segment's box
           disparity_ratio: 0.2  # refined pixels within +-20 % of the segment's disparity
+      recovery:               # last pass: objects the optical flow lost, from SIFT matches
+        enabled: true
+        min_region_px: 1500   # untrusted regions (or instances) at least this large
+        open_px: 9
+        untrusted_fraction: 0.5  # instance maps: an instance without a motion, mostly untrusted
+        search_columns_px: 250  # second-image window around the region box
+        search_rows_px: 60
+        ratio_test: 0.8
+        min_inliers: 20
+        min_cost_gain: 0.3    # kept only if 30 % below the current flow's photometric cost
+        disparity_ratio: 0.2  # the recovered mask: within +-20 % of the region disparity
+        mask_margin_px: 20
       iterations: 2           # cascade passes (1-3); later ones fill stereo holes from the second pair
       temporal:
         round_trip_px: 0.5    # ... when the point, moved back by its motion, lands this close

@@ -18,7 +18,8 @@ per-object rigid motions.
    segment, its mask grown and refined on the image (GrabCut, thesis §4.2.1:
    :mod:`cog_ros.core.scene_flow.segment_refinement`), or, given an instance map (a
    segmenter's, or ground truth), per moving instance; the object's pixels take its motion
-   flow and second-frame disparity.
+   flow and second-frame disparity. In the last pass, objects the optical flow lost get their
+   motions from keypoint matches (:mod:`cog_ros.core.scene_flow.recovery`, thesis §4.3).
 5. Further passes (``iterations`` 2-3, thesis §4.3): the first-frame stereo holes are filled
    from the second pair through the optical flow and the previous pass's motions
    (:mod:`cog_ros.core.scene_flow.temporal`), then stages 2-4 run again on that disparity (the
@@ -66,6 +67,7 @@ from cog_ros.core.scene_flow.object_motion import (
     estimate_object_motions,
 )
 from cog_ros.core.scene_flow.params import BaselineSceneFlowParams, FlowParams, StereoParams
+from cog_ros.core.scene_flow.recovery import RecoveryParams, recover_lost_objects
 from cog_ros.core.scene_flow.temporal import TemporalParams, fill_holes_from_second_pair
 
 METHODS = ('baseline', 'ego_motion', 'cascade')
@@ -99,6 +101,7 @@ class SceneFlowParams:
     ego_motion: EgoMotionParams = EgoMotionParams()
     fusion: FusionParams = FusionParams()
     objects: ObjectMotionParams = ObjectMotionParams()
+    recovery: RecoveryParams = RecoveryParams()
     iterations: int = param(
         2,
         'cascade passes; from the second on, stereo holes are filled from the second pair '
@@ -310,8 +313,8 @@ def estimate_scene_flow(
         if params.method == 'cascade':
             # The masks are refined on the image in the last pass only: earlier passes' objects
             # serve the hole filling, which needs their motions far more than exact masks.
-            image = left_0 if iteration == rounds else None
-            result = _with_objects(fused, evidence, initial, stereo, params, rng, instances, image)
+            last = (left_0, left_1) if iteration == rounds else None
+            result = _with_objects(fused, evidence, initial, stereo, params, rng, instances, last)
             name = 'objects' if iteration == 1 else f'iteration_{iteration}'
             stages.append(
                 StageEstimate(
@@ -372,21 +375,28 @@ def _with_objects(
     params: SceneFlowParams,
     rng: np.random.Generator,
     instances: np.ndarray | None,
-    image: np.ndarray | None,
+    images: tuple[np.ndarray, np.ndarray] | None,
 ) -> SceneFlow:
-    """Stage 4: the fused estimate with every moving object's pixels moved by its own motion
-    (motion segments refined on ``image`` when given; a segmenter's instances as they are)."""
+    """Stage 4: the fused estimate with every moving object's pixels moved by its own motion.
+    Given the two left ``images`` (the last pass), motion segments are refined on the first (a
+    segmenter's instances are taken as they are) and objects the optical flow lost are
+    recovered from keypoint matches."""
     disparity_0, filled, trusted, explained = evidence
     moving = fused.moving
     if instances is None:
         objects = estimate_object_motions(
             moving, explained, disparity_0, filled, initial.flow, trusted, stereo,
-            params=params.objects, rng=rng, image=image,
+            params=params.objects, rng=rng, image=None if images is None else images[0],
         )  # fmt: skip
     else:
         objects = estimate_instance_motions(
             instances, moving, disparity_0, initial.flow, trusted, stereo,
             params=params.objects, rng=rng,
+        )  # fmt: skip
+    if images is not None:
+        objects += recover_lost_objects(
+            *images, filled, fused.flow, trusted, objects, stereo, instances=instances,
+            params=params.recovery, object_params=params.objects, rng=rng,
         )  # fmt: skip
     flow, disparity_1_ref = apply_object_motions(
         objects, filled, stereo, fused.flow, fused.disparity_1_ref
