@@ -24,13 +24,9 @@ import numpy as np
 from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
 from cog_ros.core.metrics.kitti import SceneFlowEstimate, SceneFlowGroundTruth, evaluate_scene_flow
 from cog_ros.core.scene_flow.baseline import compute_disparity, compute_optical_flow
-from cog_ros.core.scene_flow.cascade import (
-    SceneFlowParams,
-    estimate_scene_flow,
-    forward_backward_error,
-    moving_mask,
-)
+from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
 from cog_ros.core.scene_flow.ego_motion import estimate_ego_motion, rigid_flow
+from cog_ros.core.scene_flow.fusion import forward_backward_error, moving_mask
 from cog_ros.core.scene_flow.ground import fill_above_ground, fit_ground_plane
 from cog_ros.core.scene_flow.params import FlowParams, StereoParams
 from cog_ros.core.synthetic.stereo_scenes import StereoSceneParams, render_stereo_scene

@@ -73,6 +73,14 @@
         min_cost_gain: 0.3    # kept only if 30 % below the current flow's photometric cost
         disparity_ratio: 0.2  # the recovered mask: within +-20 % of the region disparity
         mask_margin_px: 20
+      segment_stereo:         # last pass: each object's (or instance's) own stereo CRF, thesis 4.2.2
+        enabled: true
+        smoothness_per_m: 256.0  # tau, Eq. 4.4: cost per metre of neighbour depth difference
+        grey_weight: 0.1      # data term: 7x7 census Hamming + this x truncated grey difference
+        grey_truncation: 30.0
+        range_ratio: 0.3      # labels: the segment's 5-95 % disparities widened by 30 %
+        step_px: 0.5          # finest label step (at most 64 labels)
+        min_segment_px: 800
       iterations: 2           # cascade passes (1-3); later ones fill stereo holes from the second pair
       temporal:
         round_trip_px: 0.5    # ... when the point, moved back by its motion, lands this close

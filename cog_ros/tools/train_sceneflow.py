@@ -51,6 +51,9 @@ SEARCH: tuple[tuple[str, tuple[Any, ...]], ...] = (
     ('objects.refine.margin_px', (5, 10, 30)),
     ('objects.refine.disparity_ratio', (0.05, 0.1, 0.2)),
     ('temporal.round_trip_px', (0.5, 1.0, 2.0)),
+    ('ground.floor_margin_px', (0.0, 0.5, 1.0, 2.0)),
+    ('recovery.min_cost_gain', (0.1, 0.3, 0.5)),
+    ('segment_stereo.smoothness_per_m', (16.0, 64.0, 256.0, 1024.0)),
 )
 LOG_VERSION = 1
 

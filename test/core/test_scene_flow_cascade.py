@@ -22,15 +22,9 @@ from cog_ros.core.metrics.kitti import (
     SceneFlowGroundTruth,
     evaluate_scene_flow,
 )
-from cog_ros.core.scene_flow.cascade import (
-    FusionParams,
-    SceneFlowParams,
-    estimate_scene_flow,
-    forward_backward_error,
-    method_stages,
-    moving_mask,
-)
+from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow, method_stages
 from cog_ros.core.scene_flow.ego_motion import EgoMotion, estimate_ego_motion, rigid_flow
+from cog_ros.core.scene_flow.fusion import FusionParams, forward_backward_error, moving_mask
 from cog_ros.core.synthetic.stereo_scenes import StereoSceneParams, render_stereo_scene
 from cog_ros.tools.evaluate import in_process_frames, node_algorithm_params
 
@@ -180,14 +174,24 @@ def test_each_method_reports_its_stages_and_the_last_is_the_result() -> None:
     first, ego = cascade.stages[0], cascade.stages[1]
     np.testing.assert_array_equal(first.flow, baseline.flow)  # same initializer
     np.testing.assert_array_equal(ego.flow, results['ego_motion'].flow)
-    # Measured disparities are never lowered: the ground floor only raises what lies below the
-    # road, the holes are filled (from the second pair through the first pass, then above the
-    # ground). Without the ground the measurements are kept as they are.
+    # Outside the objects (whose disparities their own stereo re-estimates) measured
+    # disparities are never lowered: the ground floor only raises what lies below the road, the
+    # holes are filled (from the second pair through the first pass, then above the ground).
+    # Without the ground and the per-segment stereo the measurements are kept as they are.
     measured = np.isfinite(first.disparity_0)
     second = cascade.stages[-1].disparity_0
-    assert (second[measured] >= first.disparity_0[measured]).all()
+    in_objects = np.zeros(measured.shape, bool)
+    for obj in cascade.objects:
+        in_objects |= obj.mask
+    kept = measured & ~in_objects
+    assert (second[kept] >= first.disparity_0[kept]).all()
     assert np.isfinite(second).all()
-    flat = replace(SMALL, ground=replace(SMALL.ground, enabled=False))
+    assert not np.array_equal(second[in_objects], first.disparity_0[in_objects])
+    flat = replace(
+        SMALL,
+        ground=replace(SMALL.ground, enabled=False),
+        segment_stereo=replace(SMALL.segment_stereo, enabled=False),
+    )
     plain = estimate_scene_flow(*pairs, params=flat, rng=np.random.default_rng(0))
     np.testing.assert_array_equal(plain.disparity_0[measured], first.disparity_0[measured])
     moved = cascade.objects[0].mask

@@ -89,7 +89,7 @@ def test_the_command_line_writes_the_parameters_and_refuses_to_overwrite(
     assert main([*command, '--passes', '1']) == 0
     assert '(packaged) ->' in capsys.readouterr().out
     assert set(read_ros_params_yaml(out, 'scene_flow_node')['algorithm']) == {
-        'fusion', 'objects', 'temporal'
+        'fusion', 'objects', 'temporal', 'ground', 'recovery', 'segment_stereo'
     }  # fmt: skip
     assert main([*command, '--passes', '1']) == 2  # the log exists: --resume or remove it
     assert '--resume' in capsys.readouterr().err

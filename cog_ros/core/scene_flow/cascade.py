@@ -19,15 +19,17 @@ per-object rigid motions.
    :mod:`cog_ros.core.scene_flow.segment_refinement`), or, given an instance map (a
    segmenter's, or ground truth), per moving instance; the object's pixels take its motion
    flow and second-frame disparity. In the last pass, objects the optical flow lost get their
-   motions from keypoint matches (:mod:`cog_ros.core.scene_flow.recovery`, thesis §4.3).
+   motions from keypoint matches (:mod:`cog_ros.core.scene_flow.recovery`, thesis §4.3) and
+   every object (or instance) has its disparity re-estimated by its own stereo CRF
+   (:mod:`cog_ros.core.scene_flow.segment_stereo`, thesis §4.2.2).
 5. Further passes (``iterations`` 2-3, thesis §4.3): the first-frame stereo holes are filled
    from the second pair through the optical flow and the previous pass's motions
    (:mod:`cog_ros.core.scene_flow.temporal`), then stages 2-4 run again on that disparity (the
    initial flows are reused).
 
 The result carries the estimate after each stage (``SceneFlow.stages``) for per-stage
-evaluation. Still to come (issue 9): the refinement CRF of a segmenter's instances and its
-learned weights, per-segment stereo, flow CRF, the temporal segmentation and stereo CRFs.
+evaluation. Still to come (issue 9): the refinement CRF of a segmenter's instances, the flow
+CRF, the temporal segmentation and stereo CRFs, S-SVM-learned CRF weights.
 """
 
 from __future__ import annotations
@@ -35,7 +37,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 
-import cv2
 import numpy as np
 
 from cog_ros.core.camera import StereoCamera
@@ -45,13 +46,18 @@ from cog_ros.core.scene_flow.baseline import (
     BaselineSceneFlow,
     compute_optical_flow,
     estimate_baseline_scene_flow,
-    warp_to_reference,
 )
 from cog_ros.core.scene_flow.ego_motion import (
     EgoMotion,
     EgoMotionParams,
     estimate_ego_motion,
+    project_points,
     rigid_flow,
+)
+from cog_ros.core.scene_flow.fusion import (
+    FusionParams,
+    forward_backward_error,
+    motion_evidence,
 )
 from cog_ros.core.scene_flow.ground import (
     GroundParams,
@@ -68,25 +74,14 @@ from cog_ros.core.scene_flow.object_motion import (
 )
 from cog_ros.core.scene_flow.params import BaselineSceneFlowParams, FlowParams, StereoParams
 from cog_ros.core.scene_flow.recovery import RecoveryParams, recover_lost_objects
+from cog_ros.core.scene_flow.segment_stereo import (
+    SegmentStereoParams,
+    refine_segment_disparities,
+)
 from cog_ros.core.scene_flow.temporal import TemporalParams, fill_holes_from_second_pair
 
 METHODS = ('baseline', 'ego_motion', 'cascade')
 MAX_ITERATIONS = 3
-
-
-@dataclass(frozen=True, slots=True)
-class FusionParams:
-    """Which pixels keep their optical flow instead of the ego-motion's rigid flow."""
-
-    moving_residual_px: float = param(
-        2.0, 'flow further than this from the rigid flow marks a moving pixel', (0.0, 1000.0)
-    )
-    forward_backward_px: float = param(
-        1.0, 'a flow is trusted when forward + backward flow returns within this', (0.0, 1000.0)
-    )
-    moving_open_px: int = param(
-        9, 'morphological opening of the moving mask (removes specks); 0 off', (0, 101)
-    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -102,6 +97,7 @@ class SceneFlowParams:
     fusion: FusionParams = FusionParams()
     objects: ObjectMotionParams = ObjectMotionParams()
     recovery: RecoveryParams = RecoveryParams()
+    segment_stereo: SegmentStereoParams = SegmentStereoParams()
     iterations: int = param(
         2,
         'cascade passes; from the second on, stereo holes are filled from the second pair '
@@ -198,37 +194,6 @@ def check_instance_map(instances: np.ndarray, shape: tuple[int, int]) -> None:
         )
 
 
-def forward_backward_error(forward: np.ndarray, backward: np.ndarray) -> np.ndarray:
-    """(H, W) |f(p) + b(p + f(p))| in pixels (NaN where p + f(p) leaves the image)."""
-    back_u = warp_to_reference(backward[..., 0], forward)
-    back_v = warp_to_reference(backward[..., 1], forward)
-    return np.hypot(forward[..., 0] + back_u, forward[..., 1] + back_v)
-
-
-def motion_evidence(
-    flow: np.ndarray, rigid: np.ndarray, fb_error: np.ndarray, params: FusionParams
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(trusted, explained, moving) pixels: flow that passes the forward-backward check; trusted
-    flow within ``moving_residual_px`` of the rigid flow; trusted flow further from it, with
-    specks opened away (see the module doc)."""
-    with np.errstate(invalid='ignore'):
-        residual = np.hypot(flow[..., 0] - rigid[..., 0], flow[..., 1] - rigid[..., 1])
-        trusted = fb_error < params.forward_backward_px
-        explained = trusted & (residual <= params.moving_residual_px)
-        moving = trusted & (residual > params.moving_residual_px)
-    if params.moving_open_px > 1:
-        kernel = np.ones((params.moving_open_px, params.moving_open_px), np.uint8)
-        moving = cv2.morphologyEx(moving.astype(np.uint8), cv2.MORPH_OPEN, kernel).astype(bool)
-    return trusted, explained, moving
-
-
-def moving_mask(
-    flow: np.ndarray, rigid: np.ndarray, fb_error: np.ndarray, params: FusionParams
-) -> np.ndarray:
-    """Trusted flow that the ego-motion does not explain (see the module doc)."""
-    return motion_evidence(flow, rigid, fb_error, params)[2]
-
-
 def estimate_scene_flow(
     left_0: np.ndarray,
     right_0: np.ndarray,
@@ -313,7 +278,7 @@ def estimate_scene_flow(
         if params.method == 'cascade':
             # The masks are refined on the image in the last pass only: earlier passes' objects
             # serve the hole filling, which needs their motions far more than exact masks.
-            last = (left_0, left_1) if iteration == rounds else None
+            last = (left_0, right_0, left_1) if iteration == rounds else None
             result = _with_objects(fused, evidence, initial, stereo, params, rng, instances, last)
             name = 'objects' if iteration == 1 else f'iteration_{iteration}'
             stages.append(
@@ -375,12 +340,13 @@ def _with_objects(
     params: SceneFlowParams,
     rng: np.random.Generator,
     instances: np.ndarray | None,
-    images: tuple[np.ndarray, np.ndarray] | None,
+    images: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
 ) -> SceneFlow:
     """Stage 4: the fused estimate with every moving object's pixels moved by its own motion.
-    Given the two left ``images`` (the last pass), motion segments are refined on the first (a
-    segmenter's instances are taken as they are) and objects the optical flow lost are
-    recovered from keypoint matches."""
+    Given the ``images`` (left_0, right_0, left_1: the last pass), motion segments are refined
+    on the first (a segmenter's instances are taken as they are), objects the optical flow lost
+    are recovered from keypoint matches and every segment's disparity is re-estimated by its
+    own stereo CRF (the objects', or every instance's)."""
     disparity_0, filled, trusted, explained = evidence
     moving = fused.moving
     if instances is None:
@@ -393,17 +359,54 @@ def _with_objects(
             instances, moving, disparity_0, initial.flow, trusted, stereo,
             params=params.objects, rng=rng,
         )  # fmt: skip
+    flow, disparity_1_ref = fused.flow, fused.disparity_1_ref
     if images is not None:
+        left_0, right_0, left_1 = images
         objects += recover_lost_objects(
-            *images, filled, fused.flow, trusted, objects, stereo, instances=instances,
+            left_0, left_1, filled, fused.flow, trusted, objects, stereo, instances=instances,
             params=params.recovery, object_params=params.objects, rng=rng,
         )  # fmt: skip
-    flow, disparity_1_ref = apply_object_motions(
-        objects, filled, stereo, fused.flow, fused.disparity_1_ref
-    )
+        segments = [o.mask for o in objects]
+        if instances is not None:
+            segments = [instances == i for i in np.unique(instances[instances > 0])]
+        filled = refine_segment_disparities(
+            left_0, right_0, filled, segments, stereo, params=params.segment_stereo
+        )
+        flow, disparity_1_ref = _rigid_where_static(
+            fused, filled, segments, objects, stereo
+        )  # fmt: skip
+    flow, disparity_1_ref = apply_object_motions(objects, filled, stereo, flow, disparity_1_ref)
     return replace(
         fused,
+        disparity_0=filled,
         flow=flow,
         disparity_1_ref=disparity_1_ref.astype(np.float32),
         objects=tuple(objects),
     )
+
+
+def _rigid_where_static(
+    fused: SceneFlow,
+    filled: np.ndarray,
+    segments: list[np.ndarray],
+    objects: list[ObjectMotion],
+    stereo: StereoCamera,
+) -> tuple[np.ndarray, np.ndarray]:
+    """The fused flow and second-frame disparity, with the static segments' pixels (a parked
+    car's) moved by the camera's motion from their refined disparity."""
+    flow, disparity_1_ref = fused.flow.copy(), fused.disparity_1_ref.copy()
+    static = np.zeros(filled.shape, dtype=bool)
+    for segment in segments:
+        static |= segment
+    for obj in objects:
+        static &= ~obj.mask
+    static &= ~fused.moving
+    if fused.ego_motion is None or not static.any():
+        return flow, disparity_1_ref
+    moved, moved_d1 = project_points(filled, stereo, fused.ego_motion, static)
+    ok = np.isfinite(moved).all(axis=-1) & np.isfinite(moved_d1) & (moved_d1 > 0)
+    target = np.zeros(static.shape, dtype=bool)
+    target[static] = ok
+    flow[target] = moved[ok]
+    disparity_1_ref[target] = moved_d1[ok]
+    return flow, disparity_1_ref

@@ -1,0 +1,80 @@
+"""Per-segment stereo with depth-domain smoothness (thesis §4.2.2)."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from cog_ros.core.camera import StereoCamera
+from cog_ros.core.errors import ShapeError
+from cog_ros.core.scene_flow.segment_stereo import (
+    SegmentStereoParams,
+    _census,
+    _census_of,
+    refine_segment_disparities,
+)
+
+STEREO = StereoCamera.from_focal_baseline(720.0, 0.54, 310.0, 95.0, 620, 190)
+SHAPE = (190, 620)
+BOX = (slice(60, 150), slice(250, 400))
+
+
+def _texture(rng: np.random.Generator) -> np.ndarray:
+    noise = cv2.GaussianBlur(rng.uniform(0, 255, SHAPE).astype(np.float32), (0, 0), 1.2)
+    return cv2.normalize(noise, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+
+
+def _pair(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A slanted textured surface (disparity 20 -> 28 px left to right) seen by a rectified
+    pair: right(x - d(x)) = left(x). Returns (left, right, true disparity)."""
+    left = _texture(rng)
+    ys, xs = np.mgrid[0 : SHAPE[0], 0 : SHAPE[1]].astype(np.float32)
+    truth = (20.0 + 8.0 * xs / SHAPE[1]).astype(np.float32)
+    # right(u) = left(u + d) where u = x - d; d varies slowly, so d(u) ~ d(x).
+    right = cv2.remap(left, xs + truth, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    rgb = [cv2.cvtColor(image, cv2.COLOR_GRAY2RGB) for image in (left, right)]
+    return rgb[0], rgb[1], truth
+
+
+def test_a_segment_with_wrong_disparities_gets_its_surface_back() -> None:
+    rng = np.random.default_rng(21)
+    left, right, truth = _pair(rng)
+    segment = np.zeros(SHAPE, bool)
+    segment[BOX] = True
+    guess = truth.copy()
+    wrong = segment & (rng.random(SHAPE) < 0.3)
+    guess[wrong] = rng.uniform(10.0, 40.0, wrong.sum())  # glass, reflections: wrong matches
+    refined = refine_segment_disparities(left, right, guess, [segment], STEREO)
+    error = np.abs(refined - truth)[segment]
+    # Labels span the guesses' 10-40 px widened by 30 %: 0.7 px apart, so sub-pixel overall.
+    assert np.median(error) < 0.5 and (error > 1.0).mean() < 0.02
+    assert (np.abs(guess - truth)[segment] > 1.0).mean() > 0.2  # the input was far off
+    np.testing.assert_array_equal(refined[~segment], guess[~segment])  # outside: untouched
+    assert refined.dtype == np.float32
+
+
+def test_small_segments_disabled_stage_and_bad_shapes() -> None:
+    rng = np.random.default_rng(22)
+    left, right, truth = _pair(rng)
+    guess = truth + 3.0
+    tiny = np.zeros(SHAPE, bool)
+    tiny[10:20, 10:20] = True  # 100 px < min_segment_px
+    np.testing.assert_array_equal(
+        refine_segment_disparities(left, right, guess, [tiny], STEREO), guess
+    )
+    segment = np.zeros(SHAPE, bool)
+    segment[BOX] = True
+    off = SegmentStereoParams(enabled=False)
+    np.testing.assert_array_equal(
+        refine_segment_disparities(left, right, guess, [segment], STEREO, params=off), guess
+    )
+    with pytest.raises(ShapeError, match='segment'):
+        refine_segment_disparities(left, right, guess, [segment[1:]], STEREO)
+
+
+def test_census_of_a_box_equals_the_whole_image_census_there() -> None:
+    grey = _texture(np.random.default_rng(23)).astype(np.float32)
+    whole = _census(grey, 3)
+    for box in ((slice(0, 40), slice(0, 50)), (slice(100, 190), slice(500, 620)), BOX):
+        np.testing.assert_array_equal(_census_of(grey, box), whole[box])
