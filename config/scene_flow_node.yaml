@@ -39,6 +39,7 @@
         inlier_px: 1.0
         min_inlier_fraction: 0.2  # else no ground (indoors, a wall ahead): nothing changes
         floor_margin_px: 1.0  # holes and estimates raised to the plane minus this
+        shadow_px: 1.0        # moving pixels this close to the plane are road (a moving shadow)
       ego_motion:             # camera motion: PnP-RANSAC on first-frame points + flow matches
         sample_step_px: 4
         min_disparity_px: 1.0

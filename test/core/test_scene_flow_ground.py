@@ -17,6 +17,7 @@ from cog_ros.core.scene_flow.ground import (
     GroundPlane,
     fill_above_ground,
     fit_ground_plane,
+    on_ground,
 )
 
 DATA = Path(__file__).resolve().parents[3] / 'shared' / 'data'
@@ -100,6 +101,19 @@ def test_without_a_ground_the_fill_is_the_devkit_interpolation() -> None:
     )
     with pytest.raises(ShapeError, match='ground'):
         fill_above_ground(measured, np.zeros((3, 3), np.float32))
+
+
+def test_pixels_on_the_plane_are_road_those_above_it_are_not() -> None:
+    ground = _road().disparity(SHAPE)
+    disparity = ground.copy()
+    disparity[150:170, 100:140] += 0.5  # a shadow on the road: still the road's depth
+    disparity[120:170, 300:360] = 30.0  # a car standing on it
+    road = on_ground(disparity, ground)
+    assert road[150:170, 100:140].all() and not road[120:160, 300:360].any()
+    assert not road[ground <= 0].any()  # nothing above the horizon is road
+    assert not on_ground(disparity, ground, params=GroundParams(shadow_px=0.0)).any()
+    with pytest.raises(ShapeError, match='ground'):
+        on_ground(disparity, ground[1:])
 
 
 @pytest.mark.skipif(not (DATA / 'kitti_scene_flow_2015').is_dir(), reason='no KITTI samples')

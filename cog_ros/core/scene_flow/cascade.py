@@ -64,6 +64,7 @@ from cog_ros.core.scene_flow.ground import (
     GroundPlane,
     fill_above_ground,
     fit_ground_plane,
+    on_ground,
 )
 from cog_ros.core.scene_flow.object_motion import (
     ObjectMotion,
@@ -317,6 +318,8 @@ def _fuse(
     filled = fill_above_ground(disparity_0, floor, params=params.ground)
     rigid = rigid_flow(filled, stereo, motion)
     trusted, explained, moving = motion_evidence(initial.flow, rigid.flow, fb_error, params.fusion)
+    if floor is not None:
+        moving &= ~on_ground(filled, floor, params=params.ground)
     use_rigid = ~moving & np.isfinite(rigid.flow).all(axis=-1)
     flow = np.where(use_rigid[..., None], rigid.flow, initial.flow).astype(np.float32)
     rigid_d1 = use_rigid & np.isfinite(rigid.disparity_1_ref) & (rigid.disparity_1_ref > 0)

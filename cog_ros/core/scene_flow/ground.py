@@ -52,6 +52,12 @@ class GroundParams:
     floor_margin_px: float = param(
         1.0, 'filled holes and estimates are raised to the plane minus this', (0.0, 1000.0)
     )
+    shadow_px: float = param(
+        1.0,
+        'a moving pixel this close to the plane is road under a moving shadow and keeps the '
+        "camera's rigid flow; 0 off",
+        (0.0, 100.0),
+    )
 
 
 @dataclass(frozen=True, slots=True)
@@ -141,3 +147,16 @@ def fill_above_ground(
         raise_to_floor = (floor > 0) & ~(filled >= floor)  # NaN (unfillable) included
     filled[raise_to_floor] = floor[raise_to_floor]
     return filled
+
+
+def on_ground(
+    disparity: np.ndarray, ground: np.ndarray, *, params: GroundParams = GroundParams()
+) -> np.ndarray:
+    """(H, W) bool: pixels whose disparity lies within ``shadow_px`` of the ground plane's
+    (``ground``, (H, W)); none when ``shadow_px`` is 0. Whatever moves there is flat on the
+    road — a shadow or a reflection of something moving — not a moving object."""
+    check_shape('ground', ground, disparity.shape)
+    if params.shadow_px <= 0:
+        return np.zeros(disparity.shape, dtype=bool)
+    with np.errstate(invalid='ignore'):
+        return (ground > 0) & (np.abs(disparity - ground) <= params.shadow_px)
