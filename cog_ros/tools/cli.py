@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -52,11 +53,13 @@ def _synth(args: argparse.Namespace) -> None:
             args.out, args.scenes, args.seed, args.split, True, executor=_executor(args)
         )
     elif args.kind == 'road':
-        from cog_ros.tools.synth_road import write_road_dataset
+        from cog_ros.tools.synth_road import KITTI_ROAD, write_road_dataset
 
+        params = replace(KITTI_ROAD, shadow_gain=args.shadow_gain)
         ids = write_road_dataset(
-            args.out, n_frames=args.frames, seed=args.seed, executor=_executor(args)
-        )
+            args.out, n_frames=args.frames, seed=args.seed, params=params,
+            executor=_executor(args),
+        )  # fmt: skip
         print(f'wrote {len(ids)} road scene(s) in the KITTI layout to {args.out}')
     elif args.kind == 'stats':
         from cog_ros.tools.synth_report import synth_stats_command
@@ -69,7 +72,6 @@ def _synth(args: argparse.Namespace) -> None:
 
 
 def _eval_detection(args: argparse.Namespace) -> None:
-    from dataclasses import replace
 
     from cog_ros.tools.eval_detection import (
         eval_cog_command,
@@ -129,7 +131,6 @@ def _render_layout(args: argparse.Namespace) -> None:
 
 def _training_params(defaults: Any, args: argparse.Namespace) -> Any:
     """``defaults`` with the solver flags given (--rounds, --epochs-per-round, --lam)."""
-    from dataclasses import replace
 
     given = {'rounds': args.rounds, 'epochs_per_round': args.epochs_per_round, 'lam': args.lam}
     return replace(defaults, **{k: v for k, v in given.items() if v is not None})

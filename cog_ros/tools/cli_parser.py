@@ -127,6 +127,13 @@ def build_parser() -> argparse.ArgumentParser:
     road.add_argument('-o', '--out', type=Path, required=True, help='new output folder')
     road.add_argument('--frames', type=int, required=True)
     road.add_argument('--seed', type=int, default=0)
+    road.add_argument(
+        '--shadow-gain',
+        type=float,
+        default=1.0,
+        help="brightness of the road in the boxes' cast shadows, which move with them (e.g. "
+        '0.5); 1 = no shadows (the default: earlier seeds render unchanged)',
+    )
     _add_executor(road, workers_default=1, strict=False)
     stats = kinds.add_parser('stats', help='statistics of SUN RGB-D-layout frames vs real ones')
     stats.add_argument('root', type=Path)

@@ -255,6 +255,27 @@ def test_sgbm_recovers_most_non_occluded_disparities(scene: SyntheticStereoScene
     assert good[valid].mean() > 0.7
 
 
+def test_cast_shadows_darken_only_the_road_and_move_with_the_boxes() -> None:
+    plain = render_stereo_scene(StereoSceneParams(), rng=np.random.default_rng(7))
+    shaded = render_stereo_scene(StereoSceneParams(shadow_gain=0.5), rng=np.random.default_rng(7))
+    for key in GT_KEYS:  # appearance only: the geometry and its ground truth are the same
+        np.testing.assert_array_equal(shaded.ground_truth[key], plain.ground_truth[key])
+    for before, after in ((plain.left_0, shaded.left_0), (plain.left_1, shaded.left_1)):
+        darker = (_grey(after) < _grey(before) - 10).astype(np.uint8)
+        assert 200 < darker.sum() < 0.3 * darker.size  # a shadow, not the whole road
+        brighter = _grey(after) > _grey(before) + 1
+        assert not brighter.any()
+    # The shadow moved between the frames (the boxes move, the road does not).
+    moved_0 = _grey(shaded.left_0) < _grey(plain.left_0) - 10
+    moved_1 = _grey(shaded.left_1) < _grey(plain.left_1) - 10
+    assert not np.array_equal(moved_0, moved_1)
+    # Only the road darkens: no box pixel (obj_map, off its edges, where supersamples of the
+    # road mix in) changes at t0.
+    boxes = (plain.ground_truth['obj_map'] > 0).astype(np.uint8)
+    on_boxes = cv2.erode(boxes, np.ones((3, 3), np.uint8)).astype(bool)
+    np.testing.assert_array_equal(shaded.left_0[on_boxes], plain.left_0[on_boxes])
+
+
 @pytest.mark.parametrize(
     ('field', 'value', 'message'),
     [
@@ -267,6 +288,8 @@ def test_sgbm_recovers_most_non_occluded_disparities(scene: SyntheticStereoScene
         ('static_plane_depth_range_m', (10.0, 30.0), r'wall_depth_m=60.0, got \(10.0, 30.0\)'),
         ('supersampling', 0, r'supersampling in \[1, 4\], got 0'),
         ('texture_max_cycles_per_px', 0.9, r'texture_max_cycles_per_px in \[0.05, 0.5\], got 0.9'),
+        ('shadow_gain', 1.5, r'shadow_gain in \[0, 1\], got 1.5'),
+        ('sun_elevation_deg', 2.0, r'sun_elevation_deg in \[5, 90\], got 2.0'),
         (
             'ego_yaw_rate_rad_s',
             5.0,

@@ -97,15 +97,18 @@ def fit_ground_plane(
     # Least squares on the inliers among all points until they stop changing: the plane then
     # hardly depends on the RANSAC draw (over 20 seeds on KITTI 000002, mid-image: 1.3 px of
     # spread with 200 draws and 2 rounds, 0.13 px with 500 draws refined to convergence).
-    inliers = None
+    # Stopping when under 0.1 % of the points change sides saves the last few rounds, in which
+    # float noise flips a handful of borderline points back and forth.
+    inliers = np.zeros(len(values), dtype=bool)
     for _ in range(_MAX_REFINEMENTS):
         support = np.abs(points @ coefficients - values) < params.inlier_px
         if support.sum() < 3:
             return None
-        if inliers is not None and np.array_equal(support, inliers):
+        if np.count_nonzero(support != inliers) <= 1e-3 * len(values):
             break
         inliers = support
-        coefficients = np.linalg.lstsq(points[inliers], values[inliers], rcond=None)[0]
+        chosen = points[inliers]
+        coefficients = np.linalg.solve(chosen.T @ chosen, chosen.T @ values[inliers])
     a, b, c = (float(v) for v in coefficients)
     fraction = float((np.abs(points @ coefficients - values) < params.inlier_px).mean())
     if b <= 0 or abs(a) > b or fraction < params.min_inlier_fraction:

@@ -83,6 +83,8 @@ class SceneSurfaces:
         wave_vectors: (K, 3) texture wave vectors in rad/m.
         wave_phases: (K,) texture phases in rad.
         wave_rgb: (K, 3) per-component colour weights.
+        shadow_gain: brightness of the ground where a box blocks the sun (1: no shadows).
+        sun_direction: (3,) unit vector towards the sun, world frame (y down), or None.
     """
 
     ground_y_m: float
@@ -95,6 +97,8 @@ class SceneSurfaces:
     wave_vectors: np.ndarray
     wave_phases: np.ndarray
     wave_rgb: np.ndarray
+    shadow_gain: float = 1.0
+    sun_direction: np.ndarray | None = None
 
     @property
     def first_box_surface(self) -> int:
@@ -228,7 +232,34 @@ def _describe_hits(
         local_normal[np.arange(local.shape[0]), box_face // 2] = np.where(box_face % 2, 1.0, -1.0)
         normal[on_box] = local_normal @ r0.T
         gain[on_box] = scene.face_gain[k, box_face]
+    if scene.shadow_gain < 1.0 and scene.sun_direction is not None:
+        ground = np.flatnonzero(surface == 0)
+        shadowed = np.zeros(ground.size, dtype=bool)
+        for box in scene.boxes:  # the shadows move with the boxes; the ground stays put
+            rotation, center = box.pose_at(time_s)
+            shadowed |= _blocks(
+                points[ground], scene.sun_direction, rotation, center, box.size_m / 2
+            )
+        gain[ground[shadowed]] *= scene.shadow_gain
     return RayHits(depth, surface, point_t0, normal, material, gain)
+
+
+def _blocks(
+    points: np.ndarray,
+    direction: np.ndarray,
+    rotation: np.ndarray,
+    center: np.ndarray,
+    half: np.ndarray,
+) -> np.ndarray:
+    """(N,) bool: whether the box lies on the ray from each of the (N, 3) points towards
+    ``direction`` (slab test in box coordinates with one origin per point)."""
+    origins = (points - center) @ rotation
+    inv = _safe_inverse(direction @ rotation)
+    t_a = (-half - origins) * inv
+    t_b = (half - origins) * inv
+    t_enter = np.minimum(t_a, t_b).max(axis=1)
+    t_exit = np.maximum(t_a, t_b).min(axis=1)
+    return (t_enter <= t_exit) & (t_exit > 0)
 
 
 def shade(

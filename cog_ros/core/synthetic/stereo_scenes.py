@@ -62,6 +62,9 @@ class StereoSceneParams:
     supersampling: int = 2
     texture_max_cycles_per_px: float = 0.25
     image_noise_std: float = 0.0
+    shadow_gain: float = 1.0
+    sun_elevation_deg: float = 40.0
+    sun_azimuth_deg: float = 30.0
 
     def __post_init__(self) -> None:
         def require(ok: bool, what: str, value: object) -> None:
@@ -116,6 +119,15 @@ class StereoSceneParams:
             'static_plane_depth_range_m (lo, hi) with object far + 5 <= lo <= hi < '
             f'wall_depth_m={self.wall_depth_m}',
             self.static_plane_depth_range_m,
+        )
+        require(0.0 <= self.shadow_gain <= 1.0, 'shadow_gain in [0, 1]', self.shadow_gain)
+        require(
+            5.0 <= self.sun_elevation_deg <= 90.0,
+            'sun_elevation_deg in [5, 90]',
+            self.sun_elevation_deg,
+        )
+        require(
+            math.isfinite(self.sun_azimuth_deg), 'a finite sun_azimuth_deg', self.sun_azimuth_deg
         )
         require(
             0.05 <= self.texture_max_cycles_per_px <= 0.5,
@@ -351,6 +363,20 @@ def _sample_scene(params: StereoSceneParams, rng: np.random.Generator) -> SceneS
         wave_vectors=directions * (2 * np.pi / wavelength)[:, None],
         wave_phases=rng.uniform(0.0, 2 * np.pi, k),
         wave_rgb=1.0 + 0.35 * rng.normal(size=(k, 3)),
+        shadow_gain=params.shadow_gain,
+        sun_direction=_sun_direction(params),
+    )
+
+
+def _sun_direction(params: StereoSceneParams) -> np.ndarray:
+    """Unit vector towards the sun (world frame, y down): azimuth from +z (ahead) towards +x."""
+    elevation, azimuth = np.radians(params.sun_elevation_deg), np.radians(params.sun_azimuth_deg)
+    return np.array(
+        [
+            np.cos(elevation) * np.sin(azimuth),
+            -np.sin(elevation),
+            np.cos(elevation) * np.cos(azimuth),
+        ]
     )
 
 
