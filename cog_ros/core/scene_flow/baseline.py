@@ -60,7 +60,8 @@ def flow_size_problem(shape: tuple[int, ...], params: FlowParams) -> str | None:
     return None
 
 
-def _grey(image: np.ndarray) -> np.ndarray:
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """The luma of an RGB image (a grey image as it is)."""
     return image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_RGB2GRAY)
 
 
@@ -69,7 +70,7 @@ def compute_disparity(left: np.ndarray, right: np.ndarray, *, params: StereoPara
     disparity of exactly 0 too: KITTI's PNGs cannot hold it, and it means infinite depth)."""
     _check_pair('left', left, 'right', right)
     if params.match_on == 'grey':
-        left, right = _grey(left), _grey(right)
+        left, right = to_grey(left), to_grey(right)
     block = params.block_size_px
     matcher = cv2.StereoSGBM_create(
         minDisparity=params.min_disparity_px,
@@ -108,7 +109,7 @@ def compute_optical_flow(
     problem = flow_size_problem(first.shape, params)
     if problem is not None:
         raise InputError(problem)
-    a, b = _grey(first), _grey(second)
+    a, b = to_grey(first), to_grey(second)
     if params.method == 'dis':
         dis = cv2.DISOpticalFlow_create(_DIS_PRESET[params.dis_preset])
         dis.setVariationalRefinementIterations(params.dis_variational_iterations)

@@ -61,7 +61,6 @@ from cog_ros.core.scene_flow.fusion import (
 )
 from cog_ros.core.scene_flow.ground import (
     GroundParams,
-    GroundPlane,
     fill_above_ground,
     fit_ground_plane,
     on_ground,
@@ -241,11 +240,7 @@ def estimate_scene_flow(
     stages = [first]
     fb_error, result = None, None
     started = time.perf_counter()
-    ground = (
-        fit_ground_plane(initial.disparity_0, params=params.ground, rng=rng)
-        if params.ground.enabled
-        else None
-    )
+    floor = _ground_disparity(initial.disparity_0, params.ground, rng)
     ground_seconds = time.perf_counter() - started
     disparity = initial.disparity_0
     rounds = params.iterations if params.method == 'cascade' else 1
@@ -266,7 +261,7 @@ def estimate_scene_flow(
         if fb_error is None:
             backward = compute_optical_flow(left_1, left_0, params=params.flow)
             fb_error = forward_backward_error(initial.flow, backward)
-        fused, evidence = _fuse(initial, disparity, ground, motion, fb_error, stereo, params)
+        fused, evidence = _fuse(initial, disparity, floor, motion, fb_error, stereo, params)
         if iteration == 1:
             stages.append(
                 StageEstimate(
@@ -293,6 +288,15 @@ def estimate_scene_flow(
     return replace(result, stages=tuple(stages))
 
 
+def _ground_disparity(
+    disparity: np.ndarray, params: GroundParams, rng: np.random.Generator
+) -> np.ndarray | None:
+    """The (H, W) disparity of the ground plane fitted to ``disparity``, or None (disabled,
+    or no plane that can be the ground)."""
+    plane = fit_ground_plane(disparity, params=params, rng=rng) if params.enabled else None
+    return None if plane is None else plane.disparity(disparity.shape)
+
+
 def _motions(result: SceneFlow) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
     """(r, t, mask) of every pixel's current motion: its object's, else the camera's."""
     assert result.ego_motion is not None
@@ -304,17 +308,17 @@ def _motions(result: SceneFlow) -> list[tuple[np.ndarray, np.ndarray, np.ndarray
 def _fuse(
     initial: BaselineSceneFlow,
     disparity_0: np.ndarray,
-    ground: GroundPlane | None,
+    floor: np.ndarray | None,
     motion: EgoMotion,
     fb_error: np.ndarray,
     stereo: StereoCamera,
     params: SceneFlowParams,
 ) -> tuple[SceneFlow, tuple[np.ndarray, ...]]:
-    """Stages 2-3 with ``disparity_0``: its holes filled above the ``ground`` (if any), the
-    ego-motion's rigid flow wherever the scene is not judged moving, the initial flow
-    elsewhere (the result's ``disparity_0`` is the filled one). Also returns what stage 4 needs:
-    the measured and the filled disparity, the trusted and the explained pixels."""
-    floor = None if ground is None else ground.disparity(disparity_0.shape)
+    """Stages 2-3 with ``disparity_0``: its holes filled above the ground (``floor``: the
+    plane's (H, W) disparity, if one was found), the ego-motion's rigid flow wherever the scene
+    is not judged moving, the initial flow elsewhere (the result's ``disparity_0`` is the
+    filled one). Also returns what stage 4 needs: the measured and the filled disparity, the
+    trusted and the explained pixels."""
     filled = fill_above_ground(disparity_0, floor, params=params.ground)
     rigid = rigid_flow(filled, stereo, motion)
     trusted, explained, moving = motion_evidence(initial.flow, rigid.flow, fb_error, params.fusion)

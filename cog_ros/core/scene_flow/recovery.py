@@ -29,6 +29,7 @@ import numpy as np
 
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
+from cog_ros.core.scene_flow.baseline import to_grey
 from cog_ros.core.scene_flow.ego_motion import EgoMotion, points_at, project_points
 from cog_ros.core.scene_flow.object_motion import (
     ObjectMotion,
@@ -105,7 +106,7 @@ def recover_lost_objects(
     if not params.enabled:
         return []
     frames = _Frames(
-        _grey(left_0), _grey(left_1), filled_disparity_0, flow, stereo, cv2.SIFT_create()
+        to_grey(left_0), to_grey(left_1), filled_disparity_0, flow, stereo, cv2.SIFT_create()
     )
     taken = np.zeros(trusted.shape, dtype=bool)
     for obj in objects:
@@ -116,8 +117,14 @@ def recover_lost_objects(
         motion = _match_motion(region, frames, params, object_params, rng)
         if motion is None:
             continue
-        mask = region if given else _explained_mask(region, motion, taken, frames, params)
-        if mask is None or not _clearly_better(mask, motion, frames, params):
+        if given:
+            mask, costs = region, _cost_maps(region, motion, frames)
+        else:
+            explained = _explained_mask(region, motion, taken, frames, params)
+            if explained is None:
+                continue
+            mask, costs = explained
+        if not _clearly_better(mask, *costs, params):
             continue
         ident = instance_id if given else len(objects) + len(found) + 1
         points = points_at(*np.nonzero(mask)[::-1], filled_disparity_0[mask], stereo)
@@ -129,10 +136,6 @@ def recover_lost_objects(
         )  # fmt: skip
         taken |= mask
     return found
-
-
-def _grey(image: np.ndarray) -> np.ndarray:
-    return cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
 
 
 def _candidates(
@@ -268,9 +271,10 @@ def _explained_mask(
     taken: np.ndarray,
     frames: _Frames,
     params: RecoveryParams,
-) -> np.ndarray | None:
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]] | None:
     """The connected pixels around ``region`` (within ``mask_margin_px`` of its box and the
-    disparity band) that ``motion`` explains better than the current flow."""
+    disparity band) that ``motion`` explains better than the current flow, with the cost maps
+    (:func:`_cost_maps`) of every pixel it may contain; None if there is no such mask."""
     ys, xs = np.nonzero(region)
     h, w = region.shape
     m = params.mask_margin_px
@@ -296,14 +300,14 @@ def _explained_mask(
     best = int(np.argmax(overlap))
     if overlap[best] == 0 or stats[best, cv2.CC_STAT_AREA] < params.min_region_px:
         return None
-    return labels == best
+    return labels == best, (recovered, current)
 
 
 def _clearly_better(
-    mask: np.ndarray, motion: EgoMotion, frames: _Frames, params: RecoveryParams
+    mask: np.ndarray, recovered: np.ndarray, current: np.ndarray, params: RecoveryParams
 ) -> bool:
-    """Whether ``motion`` explains ``mask``'s appearance clearly better than the current flow."""
-    recovered, current = _cost_maps(mask, motion, frames)
+    """Whether the recovered motion explains ``mask``'s appearance clearly better than the
+    current flow (``recovered``, ``current``: :func:`_cost_maps` over a superset of ``mask``)."""
     return float(recovered[mask].mean()) < (1.0 - params.min_cost_gain) * float(
         current[mask].mean()
     )

@@ -21,13 +21,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import cv2
 import numba as nb
 import numpy as np
 
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
 from cog_ros.core.errors import check_shape
+from cog_ros.core.scene_flow.baseline import to_grey
 
 _MAX_LABELS = 64
 _CENSUS_RADIUS = 3  # 7x7 windows, 48 bits
@@ -73,7 +73,7 @@ def refine_segment_disparities(
     todo = [s for s in segments if np.count_nonzero(s) >= params.min_segment_px]
     if not params.enabled or not todo:
         return out
-    grey_l, grey_r = _grey(left), _grey(right)
+    grey_l, grey_r = (np.ascontiguousarray(to_grey(i), dtype=np.float32) for i in (left, right))
     focal_baseline = stereo.focal_px * stereo.baseline_m
     for segment in todo:
         check_shape('segment', segment, disparity.shape)
@@ -96,11 +96,6 @@ def refine_segment_disparities(
         refined = _winner(total, labels)
         out[box][inside] = refined[inside]
     return out
-
-
-def _grey(image: np.ndarray) -> np.ndarray:
-    grey = cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) if image.ndim == 3 else image
-    return np.ascontiguousarray(grey, dtype=np.float32)
 
 
 def _census_of(grey: np.ndarray, box: tuple[slice, slice]) -> np.ndarray:
