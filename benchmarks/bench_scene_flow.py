@@ -108,6 +108,11 @@ def flow_table(frames, repeats: int) -> None:
         print(f'{name:32s} {seconds:7.3f} {seconds / base:6.2f} {fl:9.2f}')
 
 
+def _without_mask_crf(params: SceneFlowParams) -> SceneFlowParams:
+    refine = replace(params.objects.refine, crf=False)
+    return replace(params, objects=replace(params.objects, refine=refine))
+
+
 def method_table(frames, repeats: int) -> None:
     print(f'\n{"method (one frame pair)":32s} {"s":>7s} {"ratio":>6s}  D1 / D2 / Fl / SF-all %')
     base = None
@@ -116,6 +121,7 @@ def method_table(frames, repeats: int) -> None:
         'ego_motion': SceneFlowParams(method='ego_motion'),
         'cascade, 1 pass': SceneFlowParams(iterations=1),
         'cascade, 2 passes (default)': SceneFlowParams(iterations=2),
+        'cascade, 2 passes, no mask CRF': _without_mask_crf(SceneFlowParams(iterations=2)),
         'cascade, 3 passes': SceneFlowParams(iterations=3),
     }
     for method, params in variants.items():

@@ -62,6 +62,12 @@
           iterations: 1       # GrabCut iterations, in the last pass (3: same accuracy, +0.5 s); 0 = off
           margin_px: 30       # the mask grows at most this far beyond the segment's box
           disparity_ratio: 0.2  # refined pixels within +-20 % of the segment's disparity
+          crf: true           # then the thesis' CRF (Eqs. 4.1-4.2) on the GrabCut mask
+          crf_weights: [1.0567, 0.6201, 0.6051, 0.3288, 0.5869, 2.3507, -0.1869]  # cog-ros train segmentation
+          crf_distance_scale_px: 5.0  # sigmoid(signed distance to the border / this)
+          crf_sigma_img: 30.0         # exp(-|RGB difference| / this)
+          crf_sigma_disp_px: 2.0      # exp(-|disparity difference| / this)
+          crf_band_px: 15.0           # pixels farther from the border keep the mask
       recovery:               # last pass: objects the optical flow lost, from SIFT matches
         enabled: true
         min_region_px: 1500   # untrusted regions (or instances) at least this large

@@ -175,6 +175,27 @@ def _train_sceneflow(args: argparse.Namespace) -> None:
     )
 
 
+def _train_segmentation(args: argparse.Namespace) -> None:
+    from cog_ros.tools.train_segmentation import train_segmentation_command
+
+    log = train_segmentation_command(
+        [Path(part) for part in str(args.data).split(',')],
+        args.out,
+        work=args.work,
+        resume=args.resume,
+        lam=1e-3 if args.lam is None else args.lam,
+        max_epochs=args.epochs_per_round or 15,
+        seed=args.seed,
+        executor=_executor(args),
+        strict=args.strict,
+    )
+    print(
+        f'{log["segments"]} segments from {log["frames"]} frames; mask IoU '
+        f'{log["mask_iou_before"]:.4f} -> {log["mask_iou_after"]:.4f} (training segments); '
+        f'weights {[round(w, 3) for w in log["weights"]]}\nparameters: {args.out}'
+    )
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -256,6 +277,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             _train_layout(args)
         elif args.command == 'train' and args.model_kind == 'sceneflow':
             _train_sceneflow(args)
+        elif args.command == 'train' and args.model_kind == 'segmentation':
+            _train_segmentation(args)
         elif args.command == 'train':
             if not args.categories:
                 raise InputError('train cog: --categories is required (e.g. bed,chair)')

@@ -148,12 +148,13 @@ def build_parser() -> argparse.ArgumentParser:
     train = sub.add_parser(
         'train', help='train detectors and room layouts (resumable); tune the scene-flow cascade'
     )
-    train.add_argument('model_kind', choices=['cog', 'layout', 'sceneflow'])
+    train.add_argument('model_kind', choices=['cog', 'layout', 'sceneflow', 'segmentation'])
     train.add_argument(
         '--data',
         type=Path,
         required=True,
-        help='SUN RGB-D-layout frames; sceneflow: KITTI-layout frames (e.g. synth road)',
+        help='SUN RGB-D-layout frames; sceneflow: KITTI-layout frames (e.g. synth road); '
+        'segmentation: KITTI-layout folders with obj_map, comma-separated',
     )
     train.add_argument('--categories', help='cog: comma-separated, e.g. bed,chair')
     train.add_argument(
@@ -161,7 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
         '--out',
         type=Path,
         required=True,
-        help='cog: folder for cog_<cat>.npz; layout: OUT; sceneflow: the parameter YAML',
+        help='cog: folder for cog_<cat>.npz; layout: OUT; sceneflow, segmentation: the '
+        'parameter YAML',
     )
     train.add_argument('--cubical', action='store_true', help='layout: cubical-voxel ablation')
     train.add_argument(
@@ -175,8 +177,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument('--max-frames', type=int)
     train.add_argument('--rounds', type=int, help='mining passes (default 4)')
-    train.add_argument('--epochs-per-round', type=int, help='BCFW epochs per round (default 8)')
-    train.add_argument('--lam', type=float, help='regulariser 1/C (cog 0.01, layout 0.001)')
+    train.add_argument(
+        '--epochs-per-round',
+        type=int,
+        help='BCFW epochs per round (default 8; segmentation: epochs, 15)',
+    )
+    train.add_argument(
+        '--lam', type=float, help='regulariser 1/C (cog 0.01, layout and segmentation 0.001)'
+    )
     train.add_argument('--negatives-per-positive', type=float, default=1.0)
     train.add_argument('--templates', type=int, default=4, help='window sizes per category')
     train.add_argument(

@@ -166,11 +166,15 @@ def train_sceneflow_command(
             if not changed:
                 break
     bar.close()
-    _write_params(out, values)
+    write_scene_flow_params(
+        out, values, 'cog-ros train sceneflow: the searched cascade parameters'
+    )
     return {'values': values, 'score': best, 'start_score': start_score, 'log': str(log_path)}
 
 
-def _write_params(out: Path, values: dict[str, Any]) -> None:
+def write_scene_flow_params(out: Path, values: dict[str, Any], comment: str) -> None:
+    """``values`` (dotted names under ``algorithm``) as a scene_flow_node parameter YAML,
+    written whole then renamed; ``comment`` heads the file."""
     nested: dict[str, Any] = {}
     for dotted, value in values.items():
         node = nested
@@ -181,8 +185,5 @@ def _write_params(out: Path, values: dict[str, Any]) -> None:
     doc = {'/**/scene_flow_node': {'ros__parameters': {'algorithm': nested}}}
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(f'.{out.name}.partial')
-    tmp.write_text(
-        '# cog-ros train sceneflow: the searched cascade parameters (use with --params-file)\n'
-        + yaml.safe_dump(doc, sort_keys=True)
-    )
+    tmp.write_text(f'# {comment} (use with --params-file)\n' + yaml.safe_dump(doc, sort_keys=True))
     os.replace(tmp, out)

@@ -1,9 +1,12 @@
-"""Segmentation refinement (GrabCut on colour, gated by disparity) of a moving segment."""
+"""Segmentation refinement of a moving segment: GrabCut on colour, gated by disparity, then the
+thesis' CRF."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from cog_ros.core.errors import InputError
 from cog_ros.core.scene_flow.segment_refinement import SegmentRefinementParams, refine_segment
 
 
@@ -41,11 +44,30 @@ def test_the_disparity_gate_and_the_off_switch() -> None:
     partial[45:75, 85:140] = True
     far = disparity.copy()
     far[40:80, 160:180] = 8.0  # the box's right end is another surface
-    refined = refine_segment(image, partial, far, params=SegmentRefinementParams(margin_px=50))
+    gated = SegmentRefinementParams(margin_px=50, crf=False)  # GrabCut and its gate alone
+    refined = refine_segment(image, partial, far, params=gated)
     assert not refined[40:80, 160:180].any() and refined[40:80, 80:150].mean() > 0.95
-    off = refine_segment(image, partial, disparity, params=SegmentRefinementParams(iterations=0))
-    assert off is partial
+    off = SegmentRefinementParams(iterations=0, crf=False)
+    assert refine_segment(image, partial, disparity, params=off) is partial
     assert not refine_segment(image, np.zeros_like(car), disparity).any()
     # The mask grows at most margin_px beyond the segment's box.
     tight = refine_segment(image, partial, disparity, params=SegmentRefinementParams(margin_px=3))
     assert not tight[:, 143:].any() and tight.sum() > 0.8 * partial.sum()
+
+
+def test_the_crf_after_grabcut_and_alone() -> None:
+    image, car, disparity = _scene(np.random.default_rng(2))
+    partial = np.zeros_like(car)
+    partial[45:75, 85:140] = True
+    both = refine_segment(image, partial, disparity, params=SegmentRefinementParams(margin_px=50))
+    grabcut = SegmentRefinementParams(margin_px=50, crf=False)
+    assert (
+        _iou(both, car) > 0.95
+        and _iou(refine_segment(image, partial, disparity, params=grabcut), car) > 0.95
+    )
+    # The CRF alone moves borders near the mask but cannot fill the object far beyond it.
+    crf_only = SegmentRefinementParams(margin_px=50, iterations=0)
+    alone = refine_segment(image, partial, disparity, params=crf_only)
+    assert abs(_iou(alone, car) - _iou(partial, car)) < 0.02
+    with pytest.raises(InputError, match='crf_weights: expected 7 values, got 3'):
+        SegmentRefinementParams(crf_weights=(1.0, 2.0, 3.0))

@@ -1,4 +1,4 @@
-"""Segmentation refinement of a moving segment (thesis §4.2.1, first form).
+"""Segmentation refinement of a moving segment (thesis §4.2.1): GrabCut, then the thesis' CRF.
 
 The motion test finds an object where its optical flow is trusted and disagrees with the
 ego-motion, which misses its textureless paint, its windows and the edges where flow fails. The
@@ -10,6 +10,14 @@ core certain, the rest probable, the margin probably background, the border cert
 Disparity enters as a gate afterwards: a refined pixel must lie within ``disparity_ratio`` of
 the segment's median disparity (the thesis' disparity pairwise term keeps the mask on one
 surface in the same way).
+
+Then the thesis' own CRF (:mod:`segment_crf`: Eqs. 4.1-4.2, signed-distance unaries, colour and
+disparity pairwise terms, weights learned by S-SVM with ``cog-ros train segmentation``) moves the
+GrabCut mask's border onto the image and disparity edges near it. GrabCut first because the
+CRF alone cannot grow a segment far beyond its border (its unaries come from the initial mask
+only), while the colour models can; measured on held-out synthetic road scenes (seed 2018, 17
+segments, mask IoU with the true instance): motion segment 0.833, GrabCut 0.918, the CRF alone
+0.877, GrabCut then the CRF 0.929.
 """
 
 from __future__ import annotations
@@ -20,7 +28,11 @@ import cv2
 import numpy as np
 
 from cog_ros.core.config import param
+from cog_ros.core.errors import InputError
+from cog_ros.core.scene_flow.segment_crf import CRF_WEIGHTS, crf_box, refine_with_crf
 
+# Learned on 142 segments of 80 synthetic road scenes (seeds 5, 31, 77, 404; README: the command).
+CRF_DEFAULT_WEIGHTS = (1.0567, 0.6201, 0.6051, 0.3288, 0.5869, 2.3507, -0.1869)
 _CORE_ERODE_PX = 5  # the segment's pixels this far inside are certain object
 
 
@@ -35,6 +47,29 @@ class SegmentRefinementParams:
     disparity_ratio: float = param(
         0.2, 'refined pixels must be within this fraction of the segment disparity', (0.0, 10.0)
     )
+    crf: bool = param(True, "after GrabCut, the thesis' CRF with ``crf_weights``")
+    crf_weights: tuple[float, ...] = param(
+        CRF_DEFAULT_WEIGHTS,
+        'the CRF weights lambda_1..7 of Eqs. 4.1-4.2, learned by cog-ros train segmentation',
+    )
+    crf_distance_scale_px: float = param(
+        5.0, 'signed distance to the mask border mapped to 0..1 by sigmoid(d / this)', (0.01, 1e3)
+    )
+    crf_sigma_img: float = param(
+        30.0, 'colour similarity exp(-|I_i - I_j| / this), RGB levels', (0.01, 1e4)
+    )
+    crf_sigma_disp_px: float = param(
+        2.0, 'disparity similarity exp(-|d_i - d_j| / this)', (0.01, 1e4)
+    )
+    crf_band_px: float = param(
+        15.0, 'the CRF labels pixels this close to the mask border; the rest keep it', (1.0, 1e4)
+    )
+
+    def __post_init__(self) -> None:
+        if len(self.crf_weights) != CRF_WEIGHTS:
+            raise InputError(
+                f'crf_weights: expected {CRF_WEIGHTS} values, got {len(self.crf_weights)}'
+            )
 
 
 def refine_segment(
@@ -47,13 +82,29 @@ def refine_segment(
     """The refined (H, W) bool mask of one segment (see the module doc); the input mask itself
     when refinement is off or has nothing to work with (an empty mask; a crop so thin that its
     certain-background border covers the segment)."""
+    refined = _grabcut(image_rgb, mask, filled_disparity, params)
+    if not params.crf or not refined.any():
+        return refined
+    crf = refine_with_crf(
+        image_rgb, refined, filled_disparity, params.crf_weights, margin_px=params.margin_px,
+        distance_scale_px=params.crf_distance_scale_px, sigma_img=params.crf_sigma_img,
+        sigma_disp_px=params.crf_sigma_disp_px, band_px=params.crf_band_px,
+    )  # fmt: skip
+    rows, cols = crf_box(mask, params.margin_px)  # the CRF's box is around the GrabCut mask
+    within = np.zeros_like(crf)
+    within[rows, cols] = crf[rows, cols]
+    return within
+
+
+def _grabcut(
+    image_rgb: np.ndarray,
+    mask: np.ndarray,
+    filled_disparity: np.ndarray,
+    params: SegmentRefinementParams,
+) -> np.ndarray:
     if params.iterations == 0 or not mask.any():
         return mask
-    h, w = mask.shape
-    ys, xs = np.nonzero(mask)
-    m = params.margin_px
-    rows = slice(max(int(ys.min()) - m, 0), min(int(ys.max()) + m + 1, h))
-    cols = slice(max(int(xs.min()) - m, 0), min(int(xs.max()) + m + 1, w))
+    rows, cols = crf_box(mask, params.margin_px)
     crop = mask[rows, cols]
     labels = np.full(crop.shape, cv2.GC_PR_BGD, np.uint8)
     labels[crop] = cv2.GC_PR_FGD

@@ -1,0 +1,102 @@
+"""Exact minimisation of a binary, submodular pixel-grid energy by one s-t minimum cut.
+
+E(s) = Σ_i U_i(s_i) + Σ_(i,j) w_ij [s_i ≠ s_j] with w_ij >= 0 (Kolmogorov and Zabih 2004: such
+an energy is graph-representable and a minimum cut is a global minimum). Label 1 is the
+source side. The max-flow is SciPy's Dinic on integer capacities, so the energies are scaled
+by ``resolution`` and rounded: two labelings closer in energy than about ``n / resolution``
+may swap, which for the CRFs here (unaries of order 1) is far below what matters.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import sparse
+from scipy.sparse.csgraph import breadth_first_order, maximum_flow
+
+from cog_ros.core.errors import check_shape
+
+# (row offset, column offset) of the 8-neighbourhood's four forward edges.
+EIGHT_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
+
+
+def edge_pairs(shape: tuple[int, int], offset: tuple[int, int]) -> tuple[slice, ...]:
+    """(rows_i, cols_i, rows_j, cols_j) slices pairing each pixel i with j = i + ``offset``."""
+    h, w = shape
+    dy, dx = offset
+    rows_i, rows_j = slice(0, h - dy), slice(dy, h)
+    if dx >= 0:
+        cols_i, cols_j = slice(0, w - dx), slice(dx, w)
+    else:
+        cols_i, cols_j = slice(-dx, w), slice(0, w + dx)
+    return rows_i, cols_i, rows_j, cols_j
+
+
+def minimum_cut_labels(
+    unary_0: np.ndarray,
+    unary_1: np.ndarray,
+    edge_weights: dict[tuple[int, int], np.ndarray],
+    *,
+    fixed: np.ndarray | None = None,
+    fixed_labels: np.ndarray | None = None,
+    resolution: float = 1000.0,
+) -> np.ndarray:
+    """The (H, W) bool labeling (True = 1) of least energy.
+
+    ``unary_0`` / ``unary_1``: (H, W) costs of labels 0 and 1; ``edge_weights[offset]``: the
+    weights of the edges (i, i + offset) for each offset of :data:`EIGHT_NEIGHBOURS` used, shaped
+    like the pixels that have such a neighbour; negative weights are not submodular and are
+    clipped to 0 here. ``fixed`` (H, W) bool, with ``fixed_labels``: pixels whose label is given
+    (the minimum over the others is exact; the graph only holds the free pixels, which is
+    what makes a narrow band around a border cheap).
+    """
+    check_shape('unary_1', unary_1, unary_0.shape)
+    h, w = unary_0.shape
+    unary_0, unary_1 = unary_0.astype(np.float64), unary_1.astype(np.float64)
+    if fixed is None:
+        fixed, fixed_labels = np.zeros((h, w), bool), np.zeros((h, w), bool)
+    assert fixed_labels is not None, 'fixed pixels need their labels'
+    check_shape('fixed', fixed, (h, w))
+    check_shape('fixed_labels', fixed_labels, (h, w))
+    free = ~fixed
+    n = int(np.count_nonzero(free))
+    index = np.full((h, w), -1, np.int64)
+    index[free] = np.arange(n)
+    source, sink = n, n + 1
+    pairs = []
+    for offset, weights in edge_weights.items():
+        rows_i, cols_i, rows_j, cols_j = edge_pairs((h, w), offset)
+        check_shape(f'edge_weights[{offset}]', weights, index[rows_i, cols_i].shape)
+        weight = np.maximum(weights, 0.0)
+        for a, b in (((rows_i, cols_i), (rows_j, cols_j)), ((rows_j, cols_j), (rows_i, cols_i))):
+            # A free pixel beside a fixed one pays the edge for the other label.
+            lone = free[a] & fixed[b]
+            other = fixed_labels[b]
+            unary_0[a] += np.where(lone & other, weight, 0.0)
+            unary_1[a] += np.where(lone & ~other, weight, 0.0)
+        both = free[rows_i, cols_i] & free[rows_j, cols_j]
+        pairs.append((index[rows_i, cols_i][both], index[rows_j, cols_j][both], weight[both]))
+    labels = fixed_labels.copy() if fixed.any() else np.zeros((h, w), bool)
+    if n == 0:
+        return labels
+    gain = (unary_0 - unary_1)[free]  # > 0: label 1 is cheaper, paid when cut off the source
+    to_sink = gain < 0
+    nodes = np.arange(n)
+    heads = [np.full(np.count_nonzero(~to_sink), source), nodes[to_sink]]
+    tails = [nodes[~to_sink], np.full(np.count_nonzero(to_sink), sink)]
+    caps = [gain[~to_sink], -gain[to_sink]]
+    for i, j, weight in pairs:
+        heads += [i, j]
+        tails += [j, i]
+        caps += [weight, weight]
+    cap = np.rint(np.concatenate(caps) * resolution).astype(np.int32)
+    head, tail = np.concatenate(heads), np.concatenate(tails)
+    graph = sparse.csr_array((cap, (head, tail)), shape=(n + 2, n + 2))
+    graph.sum_duplicates()
+    flow = maximum_flow(graph, source, sink).flow
+    residual = (graph - flow).tocsr()  # >= 0 everywhere: c - f forward, c + f backward
+    residual.eliminate_zeros()
+    reached = breadth_first_order(residual, source, directed=True, return_predecessors=False)
+    side = np.zeros(n + 2, dtype=bool)
+    side[reached] = True
+    labels[free] = side[:n]
+    return labels

@@ -1,0 +1,220 @@
+"""The thesis' segmentation refinement CRF (§4.2.1, Eqs. 4.1-4.2), solved exactly by graph cut
+and learned by structural SVM.
+
+For one instance with initial mask ŝ, the CRF labels every pixel of the instance's box (plus a
+margin) object (1) or not (0):
+
+    E(s) = Σ_i [λ1 + λ2 φ_i] δ(s_i = 0, ŝ_i = 1) + [λ3 + λ4 φ_i] δ(s_i = 1, ŝ_i = 0)
+         + Σ_(i,j) [λ5 + λ6 ρ_img(I_i, I_j) + λ7 ρ_disp(d_i, d_j)] δ(s_i ≠ s_j)
+
+over 8-neighbour edges, with φ_i the sigmoid of pixel i's signed distance to ŝ's border
+(positive inside, in units of ``distance_scale_px``), ρ_img = exp(−‖I_i − I_j‖ / σ_img) on RGB
+and ρ_disp = exp(−|d_i − d_j| / σ_disp) on the current disparity. Near ŝ's border φ is about ½ and
+the learned λ make flipping cheap, so the colour and disparity edges place the boundary; far
+from it ŝ holds.
+
+The thesis infers with tree-reweighted BP; with non-negative edge weights the energy is
+submodular and one minimum cut gives the exact minimum (:mod:`graph_cut`), so that is used
+here (a negative learned edge weight is clipped to 0). λ is learned as in the thesis with a
+margin-rescaled S-SVM whose loss is the fraction of the box's pixels labelled wrongly; the
+loss is a sum over pixels, so loss-augmented inference is the same cut with shifted unaries.
+The features are normalised by the box's pixel count so that large and small objects weigh the
+same.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from cog_ros.core.cog.ssvm import SsvmExample, SsvmResult, train_ssvm
+from cog_ros.core.errors import InputError, check_shape
+from cog_ros.core.scene_flow.graph_cut import EIGHT_NEIGHBOURS, edge_pairs, minimum_cut_labels
+
+CRF_WEIGHTS = 7  # λ1..λ7
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class CrfProblem:
+    """The inputs of one instance's CRF, cropped to its box (``rows``, ``cols`` of the image).
+
+    Attributes:
+        initial: (h, w) bool ŝ.
+        distance_feature: (h, w) φ, the sigmoid of the signed distance to ŝ's border.
+        rho_img, rho_disp: per 8-neighbour offset, the colour and disparity similarities of
+            the edges (i, i + offset).
+        fixed: (h, w) bool, pixels farther than the band from ŝ's border: they keep ŝ.
+    """
+
+    rows: slice
+    cols: slice
+    initial: np.ndarray
+    distance_feature: np.ndarray
+    rho_img: dict[tuple[int, int], np.ndarray]
+    rho_disp: dict[tuple[int, int], np.ndarray]
+    fixed: np.ndarray
+
+    @property
+    def pixels(self) -> int:
+        return self.initial.size
+
+
+def crf_box(mask: np.ndarray, margin_px: int) -> tuple[slice, slice]:
+    """Rows and columns of ``mask``'s bounding box grown by ``margin_px``, clipped."""
+    ys, xs = np.nonzero(mask)
+    h, w = mask.shape
+    rows = slice(max(int(ys.min()) - margin_px, 0), min(int(ys.max()) + margin_px + 1, h))
+    cols = slice(max(int(xs.min()) - margin_px, 0), min(int(xs.max()) + margin_px + 1, w))
+    return rows, cols
+
+
+def signed_distance_px(mask: np.ndarray) -> np.ndarray:
+    """Distance of each pixel to the border of ``mask``: positive inside, negative outside."""
+    m = mask.astype(np.uint8)
+    inside = cv2.distanceTransform(m, cv2.DIST_L2, 5)
+    outside = cv2.distanceTransform(1 - m, cv2.DIST_L2, 5)
+    return np.where(mask, inside, -outside).astype(np.float32)
+
+
+def crf_problem(
+    image_rgb: np.ndarray,
+    mask: np.ndarray,
+    disparity: np.ndarray,
+    *,
+    margin_px: int,
+    distance_scale_px: float,
+    sigma_img: float,
+    sigma_disp_px: float,
+    band_px: float,
+) -> CrfProblem:
+    """The CRF of ``mask`` (a non-empty (H, W) bool ŝ) on ``image_rgb`` (H, W, 3) or grey and the
+    (H, W) ``disparity`` (NaN = unknown: such edges count as similar). Only pixels within
+    ``band_px`` of ŝ's border are labelled, the rest keep ŝ: the CRF is defined on that band
+    (the thesis: on the whole box). Far from the border the unaries are nearly constant and a
+    flipped region would pay more for its area than it saves on its border; with the packaged
+    weights the band of 15 px gives exactly the whole box's labels on all 142 training
+    segments, at a third of the time. (Loss-augmented labelings do differ: the loss rewards
+    flipping whole regions, which the band does not allow; training and inference use the
+    same band, so the S-SVM learns the model that runs.)
+    """
+    check_shape('disparity', disparity, mask.shape)
+    if not mask.any():
+        raise InputError('mask: expected at least one object pixel, got none')
+    rows, cols = crf_box(mask, margin_px)
+    crop = mask[rows, cols]
+    distance = signed_distance_px(crop)
+    feature = 1.0 / (1.0 + np.exp(-distance / distance_scale_px))
+    colour = image_rgb[rows, cols].astype(np.float32)
+    if colour.ndim == 2:
+        colour = colour[..., None]
+    disp = disparity[rows, cols].astype(np.float32)
+    rho_img, rho_disp = {}, {}
+    for offset in EIGHT_NEIGHBOURS:
+        ri, ci, rj, cj = edge_pairs(crop.shape, offset)
+        difference = np.linalg.norm(colour[ri, ci] - colour[rj, cj], axis=-1)
+        rho_img[offset] = np.exp(-difference / sigma_img)
+        gap = np.abs(disp[ri, ci] - disp[rj, cj])
+        rho_disp[offset] = np.where(
+            np.isfinite(gap), np.exp(-np.nan_to_num(gap) / sigma_disp_px), 1.0
+        )
+    fixed = np.abs(distance) > band_px
+    return CrfProblem(rows, cols, crop, feature.astype(np.float32), rho_img, rho_disp, fixed)
+
+
+def energy_features(problem: CrfProblem, labels: np.ndarray) -> np.ndarray:
+    """(7,) Ψ(s) with E(s) = λ · Ψ(s) (module doc), not normalised."""
+    initial, phi = problem.initial, problem.distance_feature
+    dropped = initial & ~labels
+    added = ~initial & labels
+    features = np.zeros(CRF_WEIGHTS)
+    features[0], features[1] = np.count_nonzero(dropped), float(phi[dropped].sum())
+    features[2], features[3] = np.count_nonzero(added), float(phi[added].sum())
+    for offset in problem.rho_img:
+        ri, ci, rj, cj = edge_pairs(labels.shape, offset)
+        cut = labels[ri, ci] != labels[rj, cj]
+        features[4] += np.count_nonzero(cut)
+        features[5] += float(problem.rho_img[offset][cut].sum())
+        features[6] += float(problem.rho_disp[offset][cut].sum())
+    return features
+
+
+def solve_crf(
+    problem: CrfProblem, weights: np.ndarray, *, loss_target: np.ndarray | None = None
+) -> np.ndarray:
+    """The (h, w) bool labeling of least energy under ``weights`` (λ1..λ7); with
+    ``loss_target`` (the true labels) the loss-augmented one, argmin E(s) − Σ_i [s_i ≠ y_i]."""
+    lam = np.asarray(weights, np.float64)
+    if lam.shape != (CRF_WEIGHTS,):
+        raise InputError(f'weights: expected {CRF_WEIGHTS} values, got shape {lam.shape}')
+    initial, phi = problem.initial, problem.distance_feature.astype(np.float64)
+    unary_0 = np.where(initial, lam[0] + lam[1] * phi, 0.0)
+    unary_1 = np.where(initial, 0.0, lam[2] + lam[3] * phi)
+    if loss_target is not None:
+        unary_0 = unary_0 - loss_target
+        unary_1 = unary_1 - ~loss_target
+    edges = {
+        offset: lam[4] + lam[5] * problem.rho_img[offset] + lam[6] * problem.rho_disp[offset]
+        for offset in problem.rho_img
+    }
+    return minimum_cut_labels(
+        unary_0, unary_1, edges, fixed=problem.fixed, fixed_labels=problem.initial
+    )
+
+
+def _oracle(problem: CrfProblem, truth: np.ndarray):
+    def oracle(w: np.ndarray) -> tuple[np.ndarray, float]:
+        labels = solve_crf(
+            problem, w, loss_target=truth
+        )  # score w·φ = −E / |B|: φ = −Ψ / |B|, λ = w
+        loss = np.count_nonzero(labels != truth) / problem.pixels
+        return -energy_features(problem, labels) / problem.pixels, loss
+
+    return oracle
+
+
+def train_crf_weights(
+    examples: Sequence[tuple[CrfProblem, np.ndarray]],
+    *,
+    lam: float,
+    max_epochs: int,
+    rng: np.random.Generator,
+    on_epoch: Callable[[int, float], None] | None = None,
+) -> tuple[np.ndarray, SsvmResult]:
+    """λ1..λ7 learned from (problem, true (h, w) bool labels) pairs by the S-SVM (module doc);
+    ``on_epoch(epoch, duality gap)`` after each epoch."""
+    ssvm = []
+    for k, (problem, truth) in enumerate(examples):
+        check_shape(f'examples[{k}] truth', truth, problem.initial.shape)
+        phi_true = -energy_features(problem, truth) / problem.pixels
+        ssvm.append(SsvmExample(phi_true, _oracle(problem, truth.astype(bool))))
+    result = train_ssvm(
+        ssvm, lam=lam, max_epochs=max_epochs, rng=rng, exact_gap=False, on_epoch=on_epoch
+    )
+    return result.w, result
+
+
+def refine_with_crf(
+    image_rgb: np.ndarray,
+    mask: np.ndarray,
+    disparity: np.ndarray,
+    weights: Sequence[float],
+    *,
+    margin_px: int,
+    distance_scale_px: float,
+    sigma_img: float,
+    sigma_disp_px: float,
+    band_px: float,
+) -> np.ndarray:
+    """The refined (H, W) bool mask (``mask`` itself when empty)."""
+    if not mask.any():
+        return mask
+    problem = crf_problem(
+        image_rgb, mask, disparity, margin_px=margin_px, distance_scale_px=distance_scale_px,
+        sigma_img=sigma_img, sigma_disp_px=sigma_disp_px, band_px=band_px,
+    )  # fmt: skip
+    refined = np.zeros_like(mask)
+    refined[problem.rows, problem.cols] = solve_crf(problem, np.asarray(weights))
+    return refined

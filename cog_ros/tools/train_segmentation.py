@@ -1,0 +1,170 @@
+"""``cog-ros train segmentation``: the segmentation refinement CRF's weights learned by S-SVM.
+
+Thesis §4.2.1 learns λ1..λ7 of its refinement CRF with a structural SVM, the loss being the
+fraction of the box's pixels labelled wrongly. The examples here are what the CRF sees in the
+node: every moving segment the packaged cascade hands to the refinement (after GrabCut), with
+the disparity it has then, on KITTI-layout frames that carry an ``obj_map`` (``cog-ros synth
+road``). A segment's truth is the annotated instance it overlaps most (none: all background).
+
+Step 1 runs the cascade on every frame (the CRF itself, the recovery and the per-segment stereo
+off: they come after the refinement and do not change what it sees) and stores each segment's
+crop in ``WORK/examples/<frame>.npz`` (written whole, then renamed), so ``--resume`` skips the
+frames done. Step 2 trains (minutes) and writes ``OUT``, a parameter YAML for
+``--params-file`` / ``replay --params`` holding ``objects.refine.crf_*``, and ``OUT.log.json``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from cog_ros.core.config import from_flat, to_flat
+from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
+from cog_ros.core.errors import DatasetError, InputError
+from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
+from cog_ros.core.scene_flow.segment_crf import crf_box, crf_problem, solve_crf, train_crf_weights
+from cog_ros.tools.convert import frame_stamp_ns
+from cog_ros.tools.evaluate import node_algorithm_params
+from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
+from cog_ros.tools.reports import write_json_report
+from cog_ros.tools.train_sceneflow import write_scene_flow_params
+
+Job = tuple[Path, str, int, SceneFlowParams, Path]
+
+
+def collection_params(params: SceneFlowParams) -> SceneFlowParams:
+    """``params`` with the CRF, the recovery and the per-segment stereo off (module doc)."""
+    flat = to_flat(params)
+    flat.update({'objects.refine.crf': False, 'recovery.enabled': False})
+    flat['segment_stereo.enabled'] = False
+    return from_flat(SceneFlowParams, flat)
+
+
+def collect_frame(job: Job) -> int:
+    """Step 1 for one frame (module doc); returns its number of segments."""
+    root, frame_id, index, params, out = job
+    frame = read_kitti_frame(root, frame_id)
+    truth_map = (frame.ground_truth or {}).get('obj_map')
+    if truth_map is None or frame.left_1 is None:
+        raise DatasetError(f'{root}/{frame_id}: needs both pairs and an obj_map')
+    result = estimate_scene_flow(
+        frame.left_0, frame.right_0, frame.left_1, frame.right_1, frame.stereo,
+        params=params, rng=np.random.default_rng(frame_stamp_ns(index)),
+    )  # fmt: skip
+    margin = params.objects.refine.margin_px
+    arrays: dict[str, np.ndarray] = {}
+    for k, obj in enumerate(result.objects):
+        ids, counts = np.unique(truth_map[obj.mask], return_counts=True)
+        counts[ids == 0] = 0
+        truth = truth_map == ids[np.argmax(counts)] if counts.max() > 0 else obj.mask & False
+        rows, cols = crf_box(obj.mask, margin)
+        arrays[f'image_{k}'] = frame.left_0[rows, cols]
+        arrays[f'mask_{k}'] = obj.mask[rows, cols]
+        arrays[f'disparity_{k}'] = result.disparity_0[rows, cols]
+        arrays[f'truth_{k}'] = truth[rows, cols]
+    out.parent.mkdir(parents=True, exist_ok=True)
+    partial = out.with_name(f'.{out.name}.partial.npz')
+    np.savez_compressed(partial, **arrays)
+    os.replace(partial, out)
+    return len(result.objects)
+
+
+def load_examples(path: Path) -> list[dict[str, np.ndarray]]:
+    """The segments stored by :func:`collect_frame` in ``path``."""
+    with np.load(path) as stored:
+        count = sum(1 for key in stored.files if key.startswith('mask_'))
+        keys = ('image', 'mask', 'disparity', 'truth')
+        return [{key: stored[f'{key}_{k}'] for key in keys} for k in range(count)]
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    union = np.count_nonzero(a | b)
+    return 1.0 if union == 0 else np.count_nonzero(a & b) / union
+
+
+def train_segmentation_command(
+    data: Sequence[Path],
+    out: Path,
+    *,
+    work: Path | None = None,
+    resume: bool = False,
+    lam: float = 1e-3,
+    max_epochs: int = 15,
+    seed: int = 0,
+    executor: ExecutorSpec | None = None,
+    strict: bool = False,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Collect, train, write (module doc); returns the log's contents."""
+    work = Path(work) if work is not None else out.with_name(out.name + '.work')
+    if work.exists() and any(work.iterdir()) and not resume:
+        raise InputError(f'{work} exists: pass --resume to continue, or remove it')
+    packaged = node_algorithm_params('cascade')
+    params = collection_params(packaged)
+    refine = packaged.objects.refine
+    jobs: list[Job] = []
+    for root in data:
+        frames = find_kitti_frames(root)
+        if not frames:
+            raise InputError(f'{root}: no KITTI-layout frames found')
+        tag = hashlib.sha1(str(Path(root).resolve()).encode()).hexdigest()[:8]
+        for index, frame_id in enumerate(frames):
+            target = work / 'examples' / f'{Path(root).name}_{tag}_{frame_id}.npz'
+            jobs.append((Path(root), frame_id, index, params, target))
+    todo = [job for job in jobs if not job[4].exists()]
+    failures = Failures(strict, tqdm.write)
+    with open_executor(executor or ExecutorSpec(workers=1)) as pool:
+        results = pool.imap(collect_frame, todo)
+        bar = tqdm(results, total=len(todo), desc='segments', unit='frame', disable=not progress)
+        for job, result in zip(todo, bar, strict=True):
+            failures.ok(job[1], result)
+    examples = [e for job in jobs if job[4].exists() for e in load_examples(job[4])]
+    if not examples:
+        raise InputError(f'{", ".join(map(str, data))}: no moving segment to learn from')
+    settings = {
+        'margin_px': refine.margin_px,
+        'distance_scale_px': refine.crf_distance_scale_px,
+        'sigma_img': refine.crf_sigma_img,
+        'sigma_disp_px': refine.crf_sigma_disp_px,
+        'band_px': refine.crf_band_px,
+    }
+    problems = [crf_problem(e['image'], e['mask'], e['disparity'], **settings) for e in examples]
+    truths = [e['truth'][p.rows, p.cols] for e, p in zip(examples, problems, strict=True)]
+    bar = tqdm(total=max_epochs, desc='S-SVM', unit='epoch', disable=not progress)
+
+    def on_epoch(epoch: int, gap: float) -> None:
+        bar.update(1)
+        bar.set_postfix({'gap': f'{gap:.4f}'})
+
+    weights, result = train_crf_weights(
+        list(zip(problems, truths, strict=True)), lam=lam, max_epochs=max_epochs,
+        rng=np.random.default_rng(seed), on_epoch=on_epoch,
+    )  # fmt: skip
+    bar.close()
+    before = [_iou(p.initial, t) for p, t in zip(problems, truths, strict=True)]
+    after = [_iou(solve_crf(p, weights), t) for p, t in zip(problems, truths, strict=True)]
+    values = {
+        'objects.refine.crf': True,
+        'objects.refine.crf_weights': [float(w) for w in weights],
+    }
+    write_scene_flow_params(out, values, 'cog-ros train segmentation: the refinement CRF')
+    log = {
+        'data': [str(Path(root).resolve()) for root in data],
+        'frames': len(jobs),
+        'segments': len(examples),
+        'lam': lam,
+        'epochs': result.epochs,
+        'duality_gaps': result.duality_gaps.tolist(),
+        'weights': values['objects.refine.crf_weights'],
+        'settings': settings,
+        'mask_iou_before': float(np.mean(before)),
+        'mask_iou_after': float(np.mean(after)),
+    }
+    write_json_report(out.with_name(out.name + '.log.json'), log)
+    return log
