@@ -63,7 +63,7 @@
           margin_px: 30       # the mask grows at most this far beyond the segment's box
           disparity_ratio: 0.2  # refined pixels within +-20 % of the segment's disparity
           crf: true           # then the thesis' CRF (Eqs. 4.1-4.2) on the GrabCut mask
-          crf_weights: [1.0567, 0.6201, 0.6051, 0.3288, 0.5869, 2.3507, -0.1869]  # cog-ros train segmentation
+          crf_weights: [0.9248, 0.5914, 0.4194, 0.548, 0.8006, 2.5344, -0.1321, 1.0623, -0.5221, -0.5402, 0.0359]  # cog-ros train segmentation
           crf_distance_scale_px: 5.0  # sigmoid(signed distance to the border / this)
           crf_sigma_img: 30.0         # exp(-|RGB difference| / this)
           crf_sigma_disp_px: 2.0      # exp(-|disparity difference| / this)

@@ -4,7 +4,9 @@ Thesis §4.2.1 learns λ1..λ7 of its refinement CRF with a structural SVM, the 
 fraction of the box's pixels labelled wrongly. The examples here are what the CRF sees in the
 node: every moving segment the packaged cascade hands to the refinement (after GrabCut), with
 the disparity it has then, on KITTI-layout frames that carry an ``obj_map`` (``cog-ros synth
-road``). A segment's truth is the annotated instance it overlaps most (none: all background).
+road``). A segment's truth is the annotated instance it overlaps most (none: all background);
+its temporal link is the cascade's second-frame segmentation at each pixel's flow match
+(:mod:`cog_ros.core.scene_flow.second_frame`).
 
 Step 1 runs the cascade on every frame (the CRF itself, the recovery and the per-segment stereo
 off: they come after the refinement and do not change what it sees) and stores each segment's
@@ -28,7 +30,15 @@ from cog_ros.core.config import from_flat, to_flat
 from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
-from cog_ros.core.scene_flow.segment_crf import crf_box, crf_problem, solve_crf, train_crf_weights
+from cog_ros.core.scene_flow.second_frame import second_frame_cue
+from cog_ros.core.scene_flow.segment_crf import (
+    CrfProblem,
+    SecondFrameCue,
+    crf_box,
+    crf_problem,
+    solve_crf,
+    train_crf_weights,
+)
 from cog_ros.tools.convert import frame_stamp_ns
 from cog_ros.tools.evaluate import node_algorithm_params
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
@@ -59,6 +69,12 @@ def collect_frame(job: Job) -> int:
     )  # fmt: skip
     margin = params.objects.refine.margin_px
     arrays: dict[str, np.ndarray] = {}
+    cue = None
+    if result.moving_next is not None:
+        cue = second_frame_cue(
+            result.moving_next, result.stages[0].flow, frame.left_0, frame.left_1,
+            sigma_img=params.objects.refine.crf_sigma_img,
+        )  # fmt: skip
     for k, obj in enumerate(result.objects):
         ids, counts = np.unique(truth_map[obj.mask], return_counts=True)
         counts[ids == 0] = 0
@@ -68,6 +84,9 @@ def collect_frame(job: Job) -> int:
         arrays[f'mask_{k}'] = obj.mask[rows, cols]
         arrays[f'disparity_{k}'] = result.disparity_0[rows, cols]
         arrays[f'truth_{k}'] = truth[rows, cols]
+        if cue is not None:
+            arrays[f'second_{k}'] = cue.segmentation[rows, cols]
+            arrays[f'cost_{k}'] = cue.match_cost[rows, cols]
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(f'.{out.name}.partial.npz')
     np.savez_compressed(partial, **arrays)
@@ -79,8 +98,20 @@ def load_examples(path: Path) -> list[dict[str, np.ndarray]]:
     """The segments stored by :func:`collect_frame` in ``path``."""
     with np.load(path) as stored:
         count = sum(1 for key in stored.files if key.startswith('mask_'))
-        keys = ('image', 'mask', 'disparity', 'truth')
-        return [{key: stored[f'{key}_{k}'] for key in keys} for k in range(count)]
+        keys = ('image', 'mask', 'disparity', 'truth', 'second', 'cost')
+        return [
+            {key: stored[f'{key}_{k}'] for key in keys if f'{key}_{k}' in stored.files}
+            for k in range(count)
+        ]
+
+
+def _problem(example: dict[str, np.ndarray], settings: dict[str, float]) -> CrfProblem:
+    cue = None
+    if 'second' in example:
+        cue = SecondFrameCue(example['second'], example['cost'])
+    return crf_problem(
+        example['image'], example['mask'], example['disparity'], second_frame=cue, **settings
+    )
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -134,7 +165,7 @@ def train_segmentation_command(
         'sigma_disp_px': refine.crf_sigma_disp_px,
         'band_px': refine.crf_band_px,
     }
-    problems = [crf_problem(e['image'], e['mask'], e['disparity'], **settings) for e in examples]
+    problems = [_problem(e, settings) for e in examples]
     truths = [e['truth'][p.rows, p.cols] for e, p in zip(examples, problems, strict=True)]
     bar = tqdm(total=max_epochs, desc='S-SVM', unit='epoch', disable=not progress)
 

@@ -1,4 +1,5 @@
-"""The segmentation refinement CRF (thesis Eqs. 4.1-4.2): energy, exact inference, S-SVM."""
+"""The segmentation refinement CRF (thesis Eqs. 4.1-4.2 and §4.3's temporal terms): energy, exact
+inference, S-SVM."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import pytest
 from cog_ros.core.errors import InputError
 from cog_ros.core.scene_flow.graph_cut import edge_pairs
 from cog_ros.core.scene_flow.segment_crf import (
+    SecondFrameCue,
     crf_problem,
     energy_features,
     refine_with_crf,
@@ -54,14 +56,27 @@ def _energy(problem, labels, lam) -> float:
         ri, ci, rj, cj = edge_pairs(labels.shape, offset)
         weight = lam[4] + lam[5] * rho_img + lam[6] * problem.rho_disp[offset]
         total += float((weight * (labels[ri, ci] != labels[rj, cj])).sum())
+    linked, cost = problem.second_frame, problem.match_cost
+    total += lam[7] * np.count_nonzero(~labels & (linked == 1))
+    total += lam[8] * np.count_nonzero(labels & (linked == 0))
+    same = (linked >= 0) & (labels == (linked == 1))
+    total += float(((lam[9] + lam[10] * cost) * same).sum())
     return total
+
+
+def _cue(rng, box):
+    """A second-frame segmentation at the flow matches: the true box with some pixels wrong
+    and a band without matches (left the image)."""
+    linked = np.where(box ^ (rng.random(box.shape) < 0.05), 1, 0).astype(np.int8)
+    linked[:, :10] = -1
+    return SecondFrameCue(linked, rng.random(box.shape).astype(np.float32))
 
 
 def test_the_features_give_the_energy_and_the_cut_minimises_it() -> None:
     rng = np.random.default_rng(0)
     image, disparity, initial, box = _scene(rng)
-    problem = crf_problem(image, initial, disparity, **SETTINGS)
-    lam = np.array([1.0, 0.5, 1.0, -0.8, 0.1, 1.5, 0.3])
+    problem = crf_problem(image, initial, disparity, second_frame=_cue(rng, box), **SETTINGS)
+    lam = np.array([1.0, 0.5, 1.0, -0.8, 0.1, 1.5, 0.3, 0.4, 0.6, -0.2, 0.3])
     for labels in (
         problem.initial,
         box[problem.rows, problem.cols],
@@ -108,7 +123,7 @@ def test_learned_weights_move_a_shifted_mask_onto_the_object() -> None:
     assert np.mean(before) < 0.85 and np.mean(after) > 0.97
     # Without the pairwise terms nothing pulls the border off the initial mask.
     image, disparity, initial, _ = scenes[6]
-    unary_only = np.array([1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    unary_only = np.array([1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     assert (refine_with_crf(image, initial, disparity, unary_only, **SETTINGS) == initial).all()
 
 
@@ -119,8 +134,52 @@ def test_bad_inputs_are_named() -> None:
     with pytest.raises(InputError, match='disparity'):
         crf_problem(image, initial, disparity[:, :10], **SETTINGS)
     problem = crf_problem(image, initial, disparity, **SETTINGS)
-    with pytest.raises(InputError, match='7 values'):
-        solve_crf(problem, np.zeros(5))
+    with pytest.raises(InputError, match='11 values'):
+        solve_crf(problem, np.zeros(7))
     assert not refine_with_crf(
         image, np.zeros_like(initial), disparity, np.ones(7), **SETTINGS
     ).any()
+
+
+def test_the_temporal_terms_fix_a_mask_that_no_image_edge_can() -> None:
+    """A box with the background's texture (no colour or disparity edge at its border): only the
+    second-frame segmentation at the flow matches says where it ends, and the S-SVM learns to
+    trust it."""
+
+    def scene(seed: int):
+        rng = np.random.default_rng(seed)
+        image, disparity, initial, box = _scene(rng)
+        image = rng.integers(60, 140, image.shape).astype(np.uint8)
+        disparity = np.full(box.shape, 8.0, np.float32)
+        return image, disparity, initial, box, _cue(rng, box)
+
+    scenes = [scene(seed) for seed in range(30, 40)]
+
+    def train(with_cue: bool):
+        examples = []
+        for image, disparity, initial, box, cue in scenes[:6]:
+            problem = crf_problem(
+                image, initial, disparity, second_frame=cue if with_cue else None, **SETTINGS
+            )
+            examples.append((problem, box[problem.rows, problem.cols]))
+        return train_crf_weights(examples, lam=1e-3, max_epochs=20, rng=np.random.default_rng(0))[
+            0
+        ]
+
+    scores = {}
+    for with_cue in (False, True):
+        weights = train(with_cue)
+        scores[with_cue] = np.mean(
+            [
+                _iou(
+                    refine_with_crf(
+                        image, initial, disparity, weights, **SETTINGS,
+                        second_frame=cue if with_cue else None,
+                    ),
+                    box,
+                )
+                for image, disparity, initial, box, cue in scenes[6:]
+            ]
+        )  # fmt: skip
+    before = np.mean([_iou(initial, box) for _, _, initial, box, _ in scenes[6:]])
+    assert scores[False] < before + 0.03 and scores[True] > 0.95 > before

@@ -69,5 +69,5 @@ def test_the_crf_after_grabcut_and_alone() -> None:
     crf_only = SegmentRefinementParams(margin_px=50, iterations=0)
     alone = refine_segment(image, partial, disparity, params=crf_only)
     assert abs(_iou(alone, car) - _iou(partial, car)) < 0.02
-    with pytest.raises(InputError, match='crf_weights: expected 7 values, got 3'):
+    with pytest.raises(InputError, match='crf_weights: expected 11 values, got 3'):
         SegmentRefinementParams(crf_weights=(1.0, 2.0, 3.0))

@@ -38,7 +38,7 @@ def test_training_writes_weights_that_the_node_reads_and_resumes(tmp_path: Path)
     for example in segments:  # the crop of each segment, its truth from the obj_map
         assert example['image'].shape[:2] == example['mask'].shape == example['truth'].shape
         assert example['mask'].any() and np.isfinite(example['disparity']).mean() > 0.9
-    assert len(log['weights']) == 7 and len(log['duality_gaps']) == log['epochs'] <= 4
+    assert len(log['weights']) == 11 and len(log['duality_gaps']) == log['epochs'] <= 4
     assert json.loads(out.with_name('crf.yaml.log.json').read_text())['weights'] == log['weights']
     refine = read_ros_params_yaml(out, 'scene_flow_node')['algorithm']['objects']['refine']
     assert refine == {'crf': True, 'crf_weights': log['weights']}

@@ -74,6 +74,7 @@ from cog_ros.core.scene_flow.object_motion import (
 )
 from cog_ros.core.scene_flow.params import BaselineSceneFlowParams, FlowParams, StereoParams
 from cog_ros.core.scene_flow.recovery import RecoveryParams, recover_lost_objects
+from cog_ros.core.scene_flow.second_frame import second_frame_cue, second_frame_moving
 from cog_ros.core.scene_flow.segment_stereo import (
     SegmentStereoParams,
     refine_segment_disparities,
@@ -159,6 +160,9 @@ class SceneFlow:
         ego_motion: the camera motion (cascade, when one was found), else None.
         objects: the rigid motions of the large moving segments (cascade).
         stages: the estimate after each stage that ran, in order (the last one is this result).
+        moving_next: (H, W) bool pixels of the *second* left image judged moving (the cascade's
+            last pass without an instance map: the segmentation s⁽²⁾ the mask refinement
+            links to), else None.
     """
 
     disparity_0: np.ndarray
@@ -169,6 +173,7 @@ class SceneFlow:
     ego_motion: EgoMotion | None
     objects: tuple[ObjectMotion, ...] = ()
     stages: tuple[StageEstimate, ...] = ()
+    moving_next: np.ndarray | None = None
 
 
 def _from_baseline(result: BaselineSceneFlow, stage: StageEstimate) -> SceneFlow:
@@ -238,7 +243,7 @@ def estimate_scene_flow(
     if params.method == 'baseline':
         return _from_baseline(initial, first)
     stages = [first]
-    fb_error, result = None, None
+    fb_error, backward, result = None, None, None
     started = time.perf_counter()
     floor = _ground_disparity(initial.disparity_0, params.ground, rng)
     ground_seconds = time.perf_counter() - started
@@ -274,7 +279,9 @@ def estimate_scene_flow(
         if params.method == 'cascade':
             # The masks are refined on the image in the last pass only: earlier passes' objects
             # serve the hole filling, which needs their motions far more than exact masks.
-            last = (left_0, right_0, left_1) if iteration == rounds else None
+            last = None
+            if iteration == rounds:
+                last = _LastPass(left_0, right_0, left_1, backward, floor)
             result = _with_objects(fused, evidence, initial, stereo, params, rng, instances, last)
             name = 'objects' if iteration == 1 else f'iteration_{iteration}'
             stages.append(
@@ -339,6 +346,18 @@ def _fuse(
     return fused, (disparity_0, filled, trusted, explained)
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class _LastPass:
+    """What only the cascade's last pass uses: the images, the backward optical flow (second →
+    first left image) and the ground plane's (H, W) disparity (None: no plane)."""
+
+    left_0: np.ndarray
+    right_0: np.ndarray
+    left_1: np.ndarray
+    backward_flow: np.ndarray
+    floor: np.ndarray | None
+
+
 def _with_objects(
     fused: SceneFlow,
     evidence: tuple[np.ndarray, ...],
@@ -347,19 +366,31 @@ def _with_objects(
     params: SceneFlowParams,
     rng: np.random.Generator,
     instances: np.ndarray | None,
-    images: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    last: _LastPass | None,
 ) -> SceneFlow:
     """Stage 4: the fused estimate with every moving object's pixels moved by its own motion.
-    Given the ``images`` (left_0, right_0, left_1: the last pass), motion segments are refined
-    on the first (a segmenter's instances are taken as they are), objects the optical flow lost
-    are recovered from keypoint matches and every segment's disparity is re-estimated by its
-    own stereo CRF (the objects', or every instance's)."""
+    In the ``last`` pass, motion segments are refined on the reference image, linked to the
+    second frame's own segmentation (a segmenter's instances are taken as they are), objects
+    the optical flow lost are recovered from keypoint matches and every segment's disparity is
+    re-estimated by its own stereo CRF (the objects', or every instance's)."""
     disparity_0, filled, trusted, explained = evidence
-    moving = fused.moving
+    moving, moving_next = fused.moving, None
     if instances is None:
+        cue = None
+        if last is not None:
+            assert fused.ego_motion is not None
+            moving_next = second_frame_moving(
+                initial.disparity_1, last.backward_flow, initial.flow, fused.ego_motion,
+                last.floor, stereo, fusion=params.fusion, ground=params.ground,
+            )  # fmt: skip
+            cue = second_frame_cue(
+                moving_next, initial.flow, last.left_0, last.left_1,
+                sigma_img=params.objects.refine.crf_sigma_img,
+            )  # fmt: skip
         objects = estimate_object_motions(
             moving, explained, disparity_0, filled, initial.flow, trusted, stereo,
-            params=params.objects, rng=rng, image=None if images is None else images[0],
+            params=params.objects, rng=rng, image=None if last is None else last.left_0,
+            second_frame=cue,
         )  # fmt: skip
     else:
         objects = estimate_instance_motions(
@@ -367,17 +398,16 @@ def _with_objects(
             params=params.objects, rng=rng,
         )  # fmt: skip
     flow, disparity_1_ref = fused.flow, fused.disparity_1_ref
-    if images is not None:
-        left_0, right_0, left_1 = images
+    if last is not None:
         objects += recover_lost_objects(
-            left_0, left_1, filled, fused.flow, trusted, objects, stereo, instances=instances,
-            params=params.recovery, object_params=params.objects, rng=rng,
+            last.left_0, last.left_1, filled, fused.flow, trusted, objects, stereo,
+            instances=instances, params=params.recovery, object_params=params.objects, rng=rng,
         )  # fmt: skip
         segments = [o.mask for o in objects]
         if instances is not None:
             segments = [instances == i for i in np.unique(instances[instances > 0])]
         filled = refine_segment_disparities(
-            left_0, right_0, filled, segments, stereo, params=params.segment_stereo
+            last.left_0, last.right_0, filled, segments, stereo, params=params.segment_stereo
         )
         flow, disparity_1_ref = _rigid_where_static(
             fused, filled, segments, objects, stereo
@@ -389,6 +419,7 @@ def _with_objects(
         flow=flow,
         disparity_1_ref=disparity_1_ref.astype(np.float32),
         objects=tuple(objects),
+        moving_next=moving_next,
     )
 
 

@@ -27,6 +27,7 @@ from scipy.optimize import least_squares
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
 from cog_ros.core.scene_flow.ego_motion import EgoMotion, pnp_ransac, points_at, project_points
+from cog_ros.core.scene_flow.segment_crf import SecondFrameCue
 from cog_ros.core.scene_flow.segment_refinement import SegmentRefinementParams, refine_segment
 
 
@@ -175,6 +176,7 @@ def estimate_object_motions(
     params: ObjectMotionParams,
     rng: np.random.Generator,
     image: np.ndarray | None = None,
+    second_frame: SecondFrameCue | None = None,
 ) -> list[ObjectMotion]:
     """The rigid motion of every large moving segment.
 
@@ -182,7 +184,8 @@ def estimate_object_motions(
     (never grown into); ``disparity_0`` the estimate (NaN holes), ``filled_disparity_0`` with
     holes filled; ``trusted``: pixels whose flow passed the forward-backward check; ``image``:
     the reference image, when given each grown mask is refined on it (``params.refine``,
-    :mod:`cog_ros.core.scene_flow.segment_refinement`).
+    :mod:`cog_ros.core.scene_flow.segment_refinement`), with ``second_frame`` as its temporal
+    link when given.
     """
     count, labels, stats, _ = cv2.connectedComponentsWithStats(
         moving.astype(np.uint8), connectivity=8
@@ -210,7 +213,9 @@ def estimate_object_motions(
             mask = segment.copy()
             mask[box] |= band & close & ~explained[box]
         if image is not None:
-            mask = refine_segment(image, mask, filled_disparity_0, params=params.refine)
+            mask = refine_segment(
+                image, mask, filled_disparity_0, params=params.refine, second_frame=second_frame
+            )
         objects.append(replace(found, mask=mask, instance_id=len(objects) + 1))
     return objects
 

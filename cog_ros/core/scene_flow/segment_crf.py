@@ -1,17 +1,24 @@
-"""The thesis' segmentation refinement CRF (§4.2.1, Eqs. 4.1-4.2), solved exactly by graph cut
-and learned by structural SVM.
+"""The thesis' segmentation refinement CRF (§4.2.1, Eqs. 4.1-4.2, with §4.3's temporal terms),
+solved exactly by graph cut and learned by structural SVM.
 
 For one instance with initial mask ŝ, the CRF labels every pixel of the instance's box (plus a
 margin) object (1) or not (0):
 
     E(s) = Σ_i [λ1 + λ2 φ_i] δ(s_i = 0, ŝ_i = 1) + [λ3 + λ4 φ_i] δ(s_i = 1, ŝ_i = 0)
          + Σ_(i,j) [λ5 + λ6 ρ_img(I_i, I_j) + λ7 ρ_disp(d_i, d_j)] δ(s_i ≠ s_j)
+         + Σ_i λ8 δ(s_i = 0, s⁽²⁾_q = 1) + λ9 δ(s_i = 1, s⁽²⁾_q = 0)
+               + [λ10 + λ11 c_i] δ(s_i = s⁽²⁾_q)
 
 over 8-neighbour edges, with φ_i the sigmoid of pixel i's signed distance to ŝ's border
 (positive inside, in units of ``distance_scale_px``), ρ_img = exp(−‖I_i − I_j‖ / σ_img) on RGB
 and ρ_disp = exp(−|d_i − d_j| / σ_disp) on the current disparity. Near ŝ's border φ is about ½ and
 the learned λ make flipping cheap, so the colour and disparity edges place the boundary; far
-from it ŝ holds.
+from it ŝ holds. The last line is the thesis' temporal segmentation consistency (§4.3,
+E_seg^time): q = P_f(i) is pixel i's optical-flow match in the second frame, s⁽²⁾ the second
+frame's own segmentation (:class:`SecondFrameCue`; pixels without a match have no such term)
+and c_i the cost of the match. The thesis infers s⁽¹⁾ and s⁽²⁾ jointly; here s⁽²⁾ is the
+current estimate and only s⁽¹⁾ is relabelled (each cascade stage improves one variable given
+the others), which makes the terms unaries.
 
 The thesis infers with tree-reweighted BP; with non-negative edge weights the energy is
 submodular and one minimum cut gives the exact minimum (:mod:`graph_cut`), so that is used
@@ -34,7 +41,7 @@ from cog_ros.core.cog.ssvm import SsvmExample, SsvmResult, train_ssvm
 from cog_ros.core.errors import InputError, check_shape
 from cog_ros.core.scene_flow.graph_cut import EIGHT_NEIGHBOURS, edge_pairs, minimum_cut_labels
 
-CRF_WEIGHTS = 7  # λ1..λ7
+CRF_WEIGHTS = 11  # λ1..λ11
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -47,6 +54,9 @@ class CrfProblem:
         rho_img, rho_disp: per 8-neighbour offset, the colour and disparity similarities of
             the edges (i, i + offset).
         fixed: (h, w) bool, pixels farther than the band from ŝ's border: they keep ŝ.
+        second_frame: (h, w) int8, the second-frame segmentation s⁽²⁾ at each pixel's flow
+            match P_f(i): 1 object, 0 not, −1 no match (outside the image, no estimate).
+        match_cost: (h, w) the matching cost of i and P_f(i), in [0, 1).
     """
 
     rows: slice
@@ -56,10 +66,23 @@ class CrfProblem:
     rho_img: dict[tuple[int, int], np.ndarray]
     rho_disp: dict[tuple[int, int], np.ndarray]
     fixed: np.ndarray
+    second_frame: np.ndarray
+    match_cost: np.ndarray
 
     @property
     def pixels(self) -> int:
         return self.initial.size
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class SecondFrameCue:
+    """The temporal link of thesis §4.3 for every reference pixel i: the second frame's
+    segmentation s⁽²⁾ at i's flow match P_f(i) (``segmentation``, (H, W) int8: 1 moving object,
+    0 not, −1 no match) and the match's cost (``match_cost``, (H, W) in [0, 1): 1 − exp(−RGB
+    difference / σ))."""
+
+    segmentation: np.ndarray
+    match_cost: np.ndarray
 
 
 def crf_box(mask: np.ndarray, margin_px: int) -> tuple[slice, slice]:
@@ -89,6 +112,7 @@ def crf_problem(
     sigma_img: float,
     sigma_disp_px: float,
     band_px: float,
+    second_frame: SecondFrameCue | None = None,
 ) -> CrfProblem:
     """The CRF of ``mask`` (a non-empty (H, W) bool ŝ) on ``image_rgb`` (H, W, 3) or grey and the
     (H, W) ``disparity`` (NaN = unknown: such edges count as similar). Only pixels within
@@ -98,7 +122,8 @@ def crf_problem(
     weights the band of 15 px gives exactly the whole box's labels on all 142 training
     segments, at a third of the time. (Loss-augmented labelings do differ: the loss rewards
     flipping whole regions, which the band does not allow; training and inference use the
-    same band, so the S-SVM learns the model that runs.)
+    same band, so the S-SVM learns the model that runs.) Without ``second_frame`` the temporal
+    terms are absent (as for pixels without a match).
     """
     check_shape('disparity', disparity, mask.shape)
     if not mask.any():
@@ -121,17 +146,32 @@ def crf_problem(
             np.isfinite(gap), np.exp(-np.nan_to_num(gap) / sigma_disp_px), 1.0
         )
     fixed = np.abs(distance) > band_px
-    return CrfProblem(rows, cols, crop, feature.astype(np.float32), rho_img, rho_disp, fixed)
+    if second_frame is None:
+        linked = np.full(crop.shape, -1, np.int8)
+        cost = np.zeros(crop.shape, np.float32)
+    else:
+        check_shape('second_frame.segmentation', second_frame.segmentation, mask.shape)
+        check_shape('second_frame.match_cost', second_frame.match_cost, mask.shape)
+        linked = second_frame.segmentation[rows, cols].astype(np.int8)
+        cost = second_frame.match_cost[rows, cols].astype(np.float32)
+    return CrfProblem(
+        rows, cols, crop, feature.astype(np.float32), rho_img, rho_disp, fixed, linked, cost
+    )
 
 
 def energy_features(problem: CrfProblem, labels: np.ndarray) -> np.ndarray:
-    """(7,) Ψ(s) with E(s) = λ · Ψ(s) (module doc), not normalised."""
+    """(11,) Ψ(s) with E(s) = λ · Ψ(s) (module doc), not normalised."""
     initial, phi = problem.initial, problem.distance_feature
     dropped = initial & ~labels
     added = ~initial & labels
     features = np.zeros(CRF_WEIGHTS)
     features[0], features[1] = np.count_nonzero(dropped), float(phi[dropped].sum())
     features[2], features[3] = np.count_nonzero(added), float(phi[added].sum())
+    linked, cost = problem.second_frame, problem.match_cost
+    features[7] = np.count_nonzero(~labels & (linked == 1))
+    features[8] = np.count_nonzero(labels & (linked == 0))
+    agree = (linked >= 0) & (labels == (linked == 1))
+    features[9], features[10] = np.count_nonzero(agree), float(cost[agree].sum())
     for offset in problem.rho_img:
         ri, ci, rj, cj = edge_pairs(labels.shape, offset)
         cut = labels[ri, ci] != labels[rj, cj]
@@ -144,7 +184,7 @@ def energy_features(problem: CrfProblem, labels: np.ndarray) -> np.ndarray:
 def solve_crf(
     problem: CrfProblem, weights: np.ndarray, *, loss_target: np.ndarray | None = None
 ) -> np.ndarray:
-    """The (h, w) bool labeling of least energy under ``weights`` (λ1..λ7); with
+    """The (h, w) bool labeling of least energy under ``weights`` (λ1..λ11); with
     ``loss_target`` (the true labels) the loss-augmented one, argmin E(s) − Σ_i [s_i ≠ y_i]."""
     lam = np.asarray(weights, np.float64)
     if lam.shape != (CRF_WEIGHTS,):
@@ -152,6 +192,9 @@ def solve_crf(
     initial, phi = problem.initial, problem.distance_feature.astype(np.float64)
     unary_0 = np.where(initial, lam[0] + lam[1] * phi, 0.0)
     unary_1 = np.where(initial, 0.0, lam[2] + lam[3] * phi)
+    linked, agree = problem.second_frame, lam[9] + lam[10] * problem.match_cost
+    unary_0 = unary_0 + np.where(linked == 1, lam[7], np.where(linked == 0, agree, 0.0))
+    unary_1 = unary_1 + np.where(linked == 0, lam[8], np.where(linked == 1, agree, 0.0))
     if loss_target is not None:
         unary_0 = unary_0 - loss_target
         unary_1 = unary_1 - ~loss_target
@@ -183,7 +226,7 @@ def train_crf_weights(
     rng: np.random.Generator,
     on_epoch: Callable[[int, float], None] | None = None,
 ) -> tuple[np.ndarray, SsvmResult]:
-    """λ1..λ7 learned from (problem, true (h, w) bool labels) pairs by the S-SVM (module doc);
+    """λ1..λ11 learned from (problem, true (h, w) bool labels) pairs by the S-SVM (module doc);
     ``on_epoch(epoch, duality gap)`` after each epoch."""
     ssvm = []
     for k, (problem, truth) in enumerate(examples):
@@ -207,6 +250,7 @@ def refine_with_crf(
     sigma_img: float,
     sigma_disp_px: float,
     band_px: float,
+    second_frame: SecondFrameCue | None = None,
 ) -> np.ndarray:
     """The refined (H, W) bool mask (``mask`` itself when empty)."""
     if not mask.any():
@@ -214,6 +258,7 @@ def refine_with_crf(
     problem = crf_problem(
         image_rgb, mask, disparity, margin_px=margin_px, distance_scale_px=distance_scale_px,
         sigma_img=sigma_img, sigma_disp_px=sigma_disp_px, band_px=band_px,
+        second_frame=second_frame,
     )  # fmt: skip
     refined = np.zeros_like(mask)
     refined[problem.rows, problem.cols] = solve_crf(problem, np.asarray(weights))

@@ -17,7 +17,8 @@ GrabCut mask's border onto the image and disparity edges near it. GrabCut first 
 CRF alone cannot grow a segment far beyond its border (its unaries come from the initial mask
 only), while the colour models can; measured on held-out synthetic road scenes (seed 2018, 17
 segments, mask IoU with the true instance): motion segment 0.833, GrabCut 0.918, the CRF alone
-0.877, GrabCut then the CRF 0.929.
+0.877, GrabCut then the CRF 0.929 (in another run: GrabCut 0.923, + the CRF 0.933, + its temporal
+terms linked to the second frame's segmentation 0.942).
 """
 
 from __future__ import annotations
@@ -29,10 +30,27 @@ import numpy as np
 
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError
-from cog_ros.core.scene_flow.segment_crf import CRF_WEIGHTS, crf_box, refine_with_crf
+from cog_ros.core.scene_flow.segment_crf import (
+    CRF_WEIGHTS,
+    SecondFrameCue,
+    crf_box,
+    refine_with_crf,
+)
 
 # Learned on 142 segments of 80 synthetic road scenes (seeds 5, 31, 77, 404; README: the command).
-CRF_DEFAULT_WEIGHTS = (1.0567, 0.6201, 0.6051, 0.3288, 0.5869, 2.3507, -0.1869)
+CRF_DEFAULT_WEIGHTS = (
+    0.9248,
+    0.5914,
+    0.4194,
+    0.548,
+    0.8006,
+    2.5344,
+    -0.1321,
+    1.0623,
+    -0.5221,
+    -0.5402,
+    0.0359,
+)
 _CORE_ERODE_PX = 5  # the segment's pixels this far inside are certain object
 
 
@@ -50,7 +68,8 @@ class SegmentRefinementParams:
     crf: bool = param(True, "after GrabCut, the thesis' CRF with ``crf_weights``")
     crf_weights: tuple[float, ...] = param(
         CRF_DEFAULT_WEIGHTS,
-        'the CRF weights lambda_1..7 of Eqs. 4.1-4.2, learned by cog-ros train segmentation',
+        'the CRF weights lambda_1..11 (Eqs. 4.1-4.2 and the temporal terms of 4.3), learned by '
+        'cog-ros train segmentation',
     )
     crf_distance_scale_px: float = param(
         5.0, 'signed distance to the mask border mapped to 0..1 by sigmoid(d / this)', (0.01, 1e3)
@@ -78,10 +97,12 @@ def refine_segment(
     filled_disparity: np.ndarray,
     *,
     params: SegmentRefinementParams = SegmentRefinementParams(),
+    second_frame: SecondFrameCue | None = None,
 ) -> np.ndarray:
     """The refined (H, W) bool mask of one segment (see the module doc); the input mask itself
     when refinement is off or has nothing to work with (an empty mask; a crop so thin that its
-    certain-background border covers the segment)."""
+    certain-background border covers the segment). ``second_frame``: the CRF's temporal link
+    (:mod:`second_frame`), None without one."""
     refined = _grabcut(image_rgb, mask, filled_disparity, params)
     if not params.crf or not refined.any():
         return refined
@@ -89,6 +110,7 @@ def refine_segment(
         image_rgb, refined, filled_disparity, params.crf_weights, margin_px=params.margin_px,
         distance_scale_px=params.crf_distance_scale_px, sigma_img=params.crf_sigma_img,
         sigma_disp_px=params.crf_sigma_disp_px, band_px=params.crf_band_px,
+        second_frame=second_frame,
     )  # fmt: skip
     rows, cols = crf_box(mask, params.margin_px)  # the CRF's box is around the GrabCut mask
     within = np.zeros_like(crf)
