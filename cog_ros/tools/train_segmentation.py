@@ -17,6 +17,7 @@ frames done. Step 2 trains (minutes) and writes ``OUT``, a parameter YAML for
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 from collections.abc import Sequence
@@ -33,6 +34,7 @@ from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
 from cog_ros.core.scene_flow.second_frame import second_frame_cue
 from cog_ros.core.scene_flow.segment_crf import (
     CrfProblem,
+    CrfSettings,
     SecondFrameCue,
     crf_box,
     crf_problem,
@@ -105,12 +107,12 @@ def load_examples(path: Path) -> list[dict[str, np.ndarray]]:
         ]
 
 
-def _problem(example: dict[str, np.ndarray], settings: dict[str, float]) -> CrfProblem:
+def _problem(example: dict[str, np.ndarray], settings: CrfSettings) -> CrfProblem:
     cue = None
     if 'second' in example:
         cue = SecondFrameCue(example['second'], example['cost'])
     return crf_problem(
-        example['image'], example['mask'], example['disparity'], second_frame=cue, **settings
+        example['image'], example['mask'], example['disparity'], settings, second_frame=cue
     )
 
 
@@ -158,13 +160,7 @@ def train_segmentation_command(
     examples = [e for job in jobs if job[4].exists() for e in load_examples(job[4])]
     if not examples:
         raise InputError(f'{", ".join(map(str, data))}: no moving segment to learn from')
-    settings = {
-        'margin_px': refine.margin_px,
-        'distance_scale_px': refine.crf_distance_scale_px,
-        'sigma_img': refine.crf_sigma_img,
-        'sigma_disp_px': refine.crf_sigma_disp_px,
-        'band_px': refine.crf_band_px,
-    }
+    settings = refine.crf_settings
     problems = [_problem(e, settings) for e in examples]
     truths = [e['truth'][p.rows, p.cols] for e, p in zip(examples, problems, strict=True)]
     bar = tqdm(total=max_epochs, desc='S-SVM', unit='epoch', disable=not progress)
@@ -193,7 +189,7 @@ def train_segmentation_command(
         'epochs': result.epochs,
         'duality_gaps': result.duality_gaps.tolist(),
         'weights': values['objects.refine.crf_weights'],
-        'settings': settings,
+        'settings': dataclasses.asdict(settings),
         'mask_iou_before': float(np.mean(before)),
         'mask_iou_after': float(np.mean(after)),
     }

@@ -9,6 +9,7 @@ import pytest
 from cog_ros.core.errors import InputError
 from cog_ros.core.scene_flow.graph_cut import edge_pairs
 from cog_ros.core.scene_flow.segment_crf import (
+    CrfSettings,
     SecondFrameCue,
     crf_problem,
     energy_features,
@@ -18,13 +19,9 @@ from cog_ros.core.scene_flow.segment_crf import (
     train_crf_weights,
 )
 
-SETTINGS = {
-    'margin_px': 12,
-    'distance_scale_px': 3.0,
-    'sigma_img': 30.0,
-    'sigma_disp_px': 2.0,
-    'band_px': 1000.0,
-}
+SETTINGS = CrfSettings(
+    margin_px=12, distance_scale_px=3.0, sigma_img=30.0, sigma_disp_px=2.0, band_px=1000.0
+)
 
 
 def _scene(rng: np.random.Generator):
@@ -75,7 +72,7 @@ def _cue(rng, box):
 def test_the_features_give_the_energy_and_the_cut_minimises_it() -> None:
     rng = np.random.default_rng(0)
     image, disparity, initial, box = _scene(rng)
-    problem = crf_problem(image, initial, disparity, second_frame=_cue(rng, box), **SETTINGS)
+    problem = crf_problem(image, initial, disparity, SETTINGS, second_frame=_cue(rng, box))
     lam = np.array([1.0, 0.5, 1.0, -0.8, 0.1, 1.5, 0.3, 0.4, 0.6, -0.2, 0.3])
     for labels in (
         problem.initial,
@@ -109,7 +106,7 @@ def test_learned_weights_move_a_shifted_mask_onto_the_object() -> None:
     scenes = [_scene(np.random.default_rng(seed)) for seed in range(10, 20)]
     examples = []
     for image, disparity, initial, box in scenes[:6]:
-        problem = crf_problem(image, initial, disparity, **SETTINGS)
+        problem = crf_problem(image, initial, disparity, SETTINGS)
         examples.append((problem, box[problem.rows, problem.cols]))
     weights, result = train_crf_weights(
         examples, lam=1e-3, max_epochs=20, rng=np.random.default_rng(0)
@@ -117,27 +114,27 @@ def test_learned_weights_move_a_shifted_mask_onto_the_object() -> None:
     assert result.duality_gaps[-1] < result.duality_gaps[0]
     before, after = [], []
     for image, disparity, initial, box in scenes[6:]:  # held out
-        refined = refine_with_crf(image, initial, disparity, weights, **SETTINGS)
+        refined = refine_with_crf(image, initial, disparity, weights, SETTINGS)
         before.append(_iou(initial, box))
         after.append(_iou(refined, box))
     assert np.mean(before) < 0.85 and np.mean(after) > 0.97
     # Without the pairwise terms nothing pulls the border off the initial mask.
     image, disparity, initial, _ = scenes[6]
     unary_only = np.array([1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
-    assert (refine_with_crf(image, initial, disparity, unary_only, **SETTINGS) == initial).all()
+    assert (refine_with_crf(image, initial, disparity, unary_only, SETTINGS) == initial).all()
 
 
 def test_bad_inputs_are_named() -> None:
     image, disparity, initial, _ = _scene(np.random.default_rng(1))
     with pytest.raises(InputError, match='at least one object pixel'):
-        crf_problem(image, np.zeros_like(initial), disparity, **SETTINGS)
+        crf_problem(image, np.zeros_like(initial), disparity, SETTINGS)
     with pytest.raises(InputError, match='disparity'):
-        crf_problem(image, initial, disparity[:, :10], **SETTINGS)
-    problem = crf_problem(image, initial, disparity, **SETTINGS)
+        crf_problem(image, initial, disparity[:, :10], SETTINGS)
+    problem = crf_problem(image, initial, disparity, SETTINGS)
     with pytest.raises(InputError, match='11 values'):
         solve_crf(problem, np.zeros(7))
     assert not refine_with_crf(
-        image, np.zeros_like(initial), disparity, np.ones(7), **SETTINGS
+        image, np.zeros_like(initial), disparity, np.ones(7), SETTINGS
     ).any()
 
 
@@ -159,7 +156,7 @@ def test_the_temporal_terms_fix_a_mask_that_no_image_edge_can() -> None:
         examples = []
         for image, disparity, initial, box, cue in scenes[:6]:
             problem = crf_problem(
-                image, initial, disparity, second_frame=cue if with_cue else None, **SETTINGS
+                image, initial, disparity, SETTINGS, second_frame=cue if with_cue else None
             )
             examples.append((problem, box[problem.rows, problem.cols]))
         return train_crf_weights(examples, lam=1e-3, max_epochs=20, rng=np.random.default_rng(0))[
@@ -173,7 +170,7 @@ def test_the_temporal_terms_fix_a_mask_that_no_image_edge_can() -> None:
             [
                 _iou(
                     refine_with_crf(
-                        image, initial, disparity, weights, **SETTINGS,
+                        image, initial, disparity, weights, SETTINGS,
                         second_frame=cue if with_cue else None,
                     ),
                     box,

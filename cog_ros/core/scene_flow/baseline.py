@@ -134,6 +134,19 @@ def compute_optical_flow(
     return np.ascontiguousarray(flow, dtype=np.float32)
 
 
+def flow_targets(flow: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(H, W) float32 x and y of each reference pixel's match p + flow(p) in the second image,
+    for ``cv2.remap``; −1 (outside any image) where the flow is NaN."""
+    h, w = flow.shape[:2]
+    grid_x, grid_y = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    with np.errstate(invalid='ignore'):
+        map_x = grid_x + flow[..., 0]
+        map_y = grid_y + flow[..., 1]
+    map_x = np.where(np.isfinite(map_x), map_x, -1.0).astype(np.float32)
+    map_y = np.where(np.isfinite(map_y), map_y, -1.0).astype(np.float32)
+    return map_x, map_y
+
+
 def warp_to_reference(values_next: np.ndarray, flow: np.ndarray) -> np.ndarray:
     """Sample a second-frame map at ``p + flow(p)``: the value seen by each reference pixel.
 
@@ -143,11 +156,7 @@ def warp_to_reference(values_next: np.ndarray, flow: np.ndarray) -> np.ndarray:
     if flow.shape != (*values_next.shape[:2], 2):
         raise InputError(f'flow: expected shape {(*values_next.shape[:2], 2)}, got {flow.shape}')
     h, w = values_next.shape[:2]
-    grid_x, grid_y = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    map_x = grid_x + flow[..., 0]
-    map_y = grid_y + flow[..., 1]
-    map_x = np.where(np.isfinite(map_x), map_x, -1.0).astype(np.float32)
-    map_y = np.where(np.isfinite(map_y), map_y, -1.0).astype(np.float32)
+    map_x, map_y = flow_targets(flow)
     warped = cv2.remap(
         values_next.astype(np.float32),
         map_x,

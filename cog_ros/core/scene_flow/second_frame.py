@@ -18,6 +18,7 @@ import numpy as np
 
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.errors import check_shape
+from cog_ros.core.scene_flow.baseline import flow_targets
 from cog_ros.core.scene_flow.ego_motion import EgoMotion, rigid_flow
 from cog_ros.core.scene_flow.fusion import FusionParams, forward_backward_error, motion_evidence
 from cog_ros.core.scene_flow.ground import GroundParams, fill_above_ground, on_ground
@@ -60,14 +61,9 @@ def second_frame_cue(
     every reference pixel's match under ``flow`` (nearest pixel for s⁽²⁾, bilinear colour;
     matches outside the image get −1)."""
     check_shape('flow', flow, (*moving_next.shape, 2))
-    h, w = moving_next.shape
-    ys, xs = np.mgrid[0:h, 0:w]
-    with np.errstate(invalid='ignore'):
-        qx = (xs + flow[..., 0]).astype(np.float32)
-        qy = (ys + flow[..., 1]).astype(np.float32)
+    qx, qy = flow_targets(flow)
     labels = moving_next.astype(np.float32)
     linked = cv2.remap(labels, qx, qy, cv2.INTER_NEAREST, borderValue=-1.0)
-    linked[~np.isfinite(qx) | ~np.isfinite(qy)] = -1.0
     first = left_0.astype(np.float32)
     seen = cv2.remap(left_1.astype(np.float32), qx, qy, cv2.INTER_LINEAR, borderValue=0.0)
     difference = np.abs(first - seen)

@@ -74,6 +74,18 @@ class CrfProblem:
         return self.initial.size
 
 
+@dataclass(frozen=True, slots=True)
+class CrfSettings:
+    """The CRF's fixed settings (:func:`crf_problem`): box margin, the signed distance's sigmoid
+    scale, the colour and disparity bandwidths, the band of labelled pixels."""
+
+    margin_px: int
+    distance_scale_px: float
+    sigma_img: float
+    sigma_disp_px: float
+    band_px: float
+
+
 @dataclass(frozen=True, slots=True, eq=False)
 class SecondFrameCue:
     """The temporal link of thesis §4.3 for every reference pixel i: the second frame's
@@ -106,32 +118,29 @@ def crf_problem(
     image_rgb: np.ndarray,
     mask: np.ndarray,
     disparity: np.ndarray,
+    settings: CrfSettings,
     *,
-    margin_px: int,
-    distance_scale_px: float,
-    sigma_img: float,
-    sigma_disp_px: float,
-    band_px: float,
     second_frame: SecondFrameCue | None = None,
 ) -> CrfProblem:
     """The CRF of ``mask`` (a non-empty (H, W) bool ŝ) on ``image_rgb`` (H, W, 3) or grey and the
-    (H, W) ``disparity`` (NaN = unknown: such edges count as similar). Only pixels within
-    ``band_px`` of ŝ's border are labelled, the rest keep ŝ: the CRF is defined on that band
-    (the thesis: on the whole box). Far from the border the unaries are nearly constant and a
-    flipped region would pay more for its area than it saves on its border; with the packaged
-    weights the band of 15 px gives exactly the whole box's labels on all 142 training
-    segments, at a third of the time. (Loss-augmented labelings do differ: the loss rewards
-    flipping whole regions, which the band does not allow; training and inference use the
-    same band, so the S-SVM learns the model that runs.) Without ``second_frame`` the temporal
-    terms are absent (as for pixels without a match).
+    (H, W) ``disparity`` (NaN = unknown: such edges count as similar), in the box of ŝ grown by
+    ``settings.margin_px``. Only pixels within ``settings.band_px`` of ŝ's border are labelled,
+    the rest keep ŝ: the CRF is defined on that band (the thesis: on the whole box). Far from
+    the border the unaries are nearly constant and a flipped region would pay more for its area
+    than it saves on its border. The band is part of the model: training and inference use the
+    same one (loss-augmented labelings differ most, the loss rewards flipping whole regions).
+    With the packaged weights, labelling the whole box instead changes 0.8 % of the pixels on
+    41 of 142 training segments and gives a lower mask IoU (training 0.959 -> 0.957, held out
+    0.942 -> 0.932) at twice the time. Without ``second_frame`` the temporal terms are absent
+    (as for pixels without a match).
     """
     check_shape('disparity', disparity, mask.shape)
     if not mask.any():
         raise InputError('mask: expected at least one object pixel, got none')
-    rows, cols = crf_box(mask, margin_px)
+    rows, cols = crf_box(mask, settings.margin_px)
     crop = mask[rows, cols]
     distance = signed_distance_px(crop)
-    feature = 1.0 / (1.0 + np.exp(-distance / distance_scale_px))
+    feature = 1.0 / (1.0 + np.exp(-distance / settings.distance_scale_px))
     colour = image_rgb[rows, cols].astype(np.float32)
     if colour.ndim == 2:
         colour = colour[..., None]
@@ -140,12 +149,12 @@ def crf_problem(
     for offset in EIGHT_NEIGHBOURS:
         ri, ci, rj, cj = edge_pairs(crop.shape, offset)
         difference = np.linalg.norm(colour[ri, ci] - colour[rj, cj], axis=-1)
-        rho_img[offset] = np.exp(-difference / sigma_img)
+        rho_img[offset] = np.exp(-difference / settings.sigma_img)
         gap = np.abs(disp[ri, ci] - disp[rj, cj])
         rho_disp[offset] = np.where(
-            np.isfinite(gap), np.exp(-np.nan_to_num(gap) / sigma_disp_px), 1.0
+            np.isfinite(gap), np.exp(-np.nan_to_num(gap) / settings.sigma_disp_px), 1.0
         )
-    fixed = np.abs(distance) > band_px
+    fixed = np.abs(distance) > settings.band_px
     if second_frame is None:
         linked = np.full(crop.shape, -1, np.int8)
         cost = np.zeros(crop.shape, np.float32)
@@ -244,22 +253,14 @@ def refine_with_crf(
     mask: np.ndarray,
     disparity: np.ndarray,
     weights: Sequence[float],
+    settings: CrfSettings,
     *,
-    margin_px: int,
-    distance_scale_px: float,
-    sigma_img: float,
-    sigma_disp_px: float,
-    band_px: float,
     second_frame: SecondFrameCue | None = None,
 ) -> np.ndarray:
     """The refined (H, W) bool mask (``mask`` itself when empty)."""
     if not mask.any():
         return mask
-    problem = crf_problem(
-        image_rgb, mask, disparity, margin_px=margin_px, distance_scale_px=distance_scale_px,
-        sigma_img=sigma_img, sigma_disp_px=sigma_disp_px, band_px=band_px,
-        second_frame=second_frame,
-    )  # fmt: skip
+    problem = crf_problem(image_rgb, mask, disparity, settings, second_frame=second_frame)
     refined = np.zeros_like(mask)
     refined[problem.rows, problem.cols] = solve_crf(problem, np.asarray(weights))
     return refined

@@ -32,6 +32,7 @@ from cog_ros.core.config import param
 from cog_ros.core.errors import InputError
 from cog_ros.core.scene_flow.segment_crf import (
     CRF_WEIGHTS,
+    CrfSettings,
     SecondFrameCue,
     crf_box,
     refine_with_crf,
@@ -84,6 +85,16 @@ class SegmentRefinementParams:
         15.0, 'the CRF labels pixels this close to the mask border; the rest keep it', (1.0, 1e4)
     )
 
+    @property
+    def crf_settings(self) -> CrfSettings:
+        return CrfSettings(
+            margin_px=self.margin_px,
+            distance_scale_px=self.crf_distance_scale_px,
+            sigma_img=self.crf_sigma_img,
+            sigma_disp_px=self.crf_sigma_disp_px,
+            band_px=self.crf_band_px,
+        )
+
     def __post_init__(self) -> None:
         if len(self.crf_weights) != CRF_WEIGHTS:
             raise InputError(
@@ -107,9 +118,7 @@ def refine_segment(
     if not params.crf or not refined.any():
         return refined
     crf = refine_with_crf(
-        image_rgb, refined, filled_disparity, params.crf_weights, margin_px=params.margin_px,
-        distance_scale_px=params.crf_distance_scale_px, sigma_img=params.crf_sigma_img,
-        sigma_disp_px=params.crf_sigma_disp_px, band_px=params.crf_band_px,
+        image_rgb, refined, filled_disparity, params.crf_weights, params.crf_settings,
         second_frame=second_frame,
     )  # fmt: skip
     rows, cols = crf_box(mask, params.margin_px)  # the CRF's box is around the GrabCut mask

@@ -21,6 +21,7 @@ import numpy as np
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
 from cog_ros.core.errors import check_shape
+from cog_ros.core.scene_flow.baseline import flow_targets
 from cog_ros.core.scene_flow.ego_motion import points_at
 
 
@@ -55,9 +56,7 @@ def fill_holes_from_second_pair(
     check_shape('flow', flow, (*disparity_0.shape, 2))
     h, w = disparity_0.shape
     ys, xs = np.mgrid[0:h, 0:w]
-    with np.errstate(invalid='ignore'):
-        qx = (xs + flow[..., 0]).astype(np.float32)
-        qy = (ys + flow[..., 1]).astype(np.float32)
+    qx, qy = flow_targets(flow)
     known = np.where(np.isfinite(disparity_1) & (disparity_1 > 0), disparity_1, 0)
     seen = cv2.remap(known.astype(np.float32), qx, qy, cv2.INTER_NEAREST, borderValue=0)
     out = disparity_0.astype(np.float32, copy=True)
