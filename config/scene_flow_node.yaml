@@ -88,6 +88,8 @@
         range_ratio: 0.3      # labels: the segment's 5-95 % disparities widened by 30 %
         step_px: 0.5          # finest label step (at most 64 labels)
         min_segment_px: 800
+        temporal_per_m: 8.0   # tau_2, Eq. 4.9: per metre between a label's moved depth and the second pair's; 0 = off
+        temporal_truncation_m: 2.0
       iterations: 2           # cascade passes (1-3); later ones fill stereo holes from the second pair
       temporal:
         round_trip_px: 0.5    # ... when the point, moved back by its motion, lands this close

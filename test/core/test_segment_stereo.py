@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from cog_ros.core.camera import StereoCamera
-from cog_ros.core.errors import ShapeError
+from cog_ros.core.errors import InputError, ShapeError
 from cog_ros.core.scene_flow.segment_stereo import (
     SegmentStereoParams,
     _census,
@@ -78,3 +78,34 @@ def test_census_of_a_box_equals_the_whole_image_census_there() -> None:
     whole = _census(grey, 3)
     for box in ((slice(0, 40), slice(0, 50)), (slice(100, 190), slice(500, 620)), BOX):
         np.testing.assert_array_equal(_census_of(grey, box), whole[box])
+
+
+def test_the_second_pair_fixes_a_segment_that_the_first_pair_cannot_match() -> None:
+    """Eq. 4.9: a textureless segment (no census or grey cue) at 10 m; the camera moves 1 m
+    forward and the second pair saw the surface at 9 m. Only the temporal term says where it is,
+    also when half the second pair's disparities are holes."""
+    flat = np.full((*SHAPE, 3), 128, np.uint8)
+    segment = np.zeros(SHAPE, bool)
+    segment[BOX] = True
+    fb = STEREO.focal_px * STEREO.baseline_m
+    truth = fb / 10.0
+    guess = np.full(SHAPE, 30.0, np.float32)  # a wrong but smooth first-pair estimate
+    guess[segment] = np.linspace(28.0, 32.0, segment.sum())  # labels 19.6 .. 41.6 px
+    second = np.full(SHAPE, fb / 9.0, np.float32)
+    forward = (np.eye(3), np.array([0.0, 0.0, -1.0]))
+    on = SegmentStereoParams()  # the default tau_2, 8 per m
+
+    def refined(params, motions, disparity_1):
+        out = refine_segment_disparities(
+            flat, flat, guess, [segment], STEREO, params=params, motions=motions,
+            disparity_1=disparity_1,
+        )  # fmt: skip
+        return out[segment]
+
+    assert np.abs(refined(on, [forward], second) - truth).max() < 0.5
+    off = SegmentStereoParams(temporal_per_m=0.0)
+    assert np.abs(refined(off, [forward], second) - truth).min() > 5.0
+    holes = np.where(np.random.default_rng(3).random(SHAPE) < 0.5, np.nan, second)
+    assert np.median(np.abs(refined(on, [forward], holes) - truth)) < 0.5
+    with pytest.raises(InputError, match='one per segment'):
+        refined(on, [forward, forward], second)

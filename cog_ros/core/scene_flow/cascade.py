@@ -403,12 +403,19 @@ def _with_objects(
             last.left_0, last.left_1, filled, fused.flow, trusted, objects, stereo,
             instances=instances, params=params.recovery, object_params=params.objects, rng=rng,
         )  # fmt: skip
+        assert fused.ego_motion is not None
+        camera = (fused.ego_motion.r, fused.ego_motion.t)
         segments = [o.mask for o in objects]
+        motions = [(o.r, o.t) for o in objects]
         if instances is not None:
-            segments = [instances == i for i in np.unique(instances[instances > 0])]
+            own = {o.instance_id: (o.r, o.t) for o in objects}
+            ids = np.unique(instances[instances > 0])
+            segments = [instances == i for i in ids]
+            motions = [own.get(int(i), camera) for i in ids]
         filled = refine_segment_disparities(
-            last.left_0, last.right_0, filled, segments, stereo, params=params.segment_stereo
-        )
+            last.left_0, last.right_0, filled, segments, stereo, params=params.segment_stereo,
+            motions=motions, disparity_1=initial.disparity_1,
+        )  # fmt: skip
         flow, disparity_1_ref = _rigid_where_static(
             fused, filled, segments, objects, stereo
         )  # fmt: skip

@@ -6,7 +6,13 @@ smoothly, so each segment gets its own CRF over its pixels: disparity labels fro
 30 % above the segment's own range; a data term per pixel and label, the census transform's
 Hamming distance (7×7) plus a small truncated absolute grey difference (a census/SAD blend in the
 spirit of CSAD, Eq. 4.3); and a pairwise term τ·|C/d_i − C/d_j| between 8-neighbours of the
-segment (C = f·B, so the penalty is on the depth difference in metres, Eq. 4.4).
+segment (C = f·B, so the penalty is on the depth difference in metres, Eq. 4.4). In the
+cascade's last pass each segment also has a rigid motion (its object's, or the camera's for a
+static instance), and the thesis' temporal geometric consistency (§4.3, Eq. 4.9) joins the data
+term: τ₂·min(|Z' − Z₂|, truncation), Z' the depth of the label's point moved by that motion and
+Z₂ the second pair's depth where it lands (the point's projection, not the optical flow: the
+flow is least reliable exactly where the first pair fails; no cost where it lands in a hole or
+off the image).
 
 Inference: the thesis runs coarse-to-fine belief propagation with distance transforms; here
 semi-global aggregation along 8 directions restricted to the segment, where the message along a
@@ -26,7 +32,7 @@ import numpy as np
 
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
-from cog_ros.core.errors import check_shape
+from cog_ros.core.errors import InputError, check_shape
 from cog_ros.core.scene_flow.baseline import to_grey
 
 _MAX_LABELS = 64
@@ -54,6 +60,15 @@ class SegmentStereoParams:
         0.5, 'finest label step (coarser for wide ranges: at most 64 labels)', (0.05, 10.0)
     )
     min_segment_px: int = param(800, 'segments smaller than this are left alone', (1, 10**7))
+    temporal_per_m: float = param(
+        8.0,
+        'tau_2 of Eq. 4.9: cost per metre between the depth a label gives the point after its '
+        "segment's motion and the second pair's depth where it lands; 0 = off",
+        (0.0, 1e6),
+    )
+    temporal_truncation_m: float = param(
+        2.0, 'the temporal depth difference is truncated here (occlusions, holes)', (0.0, 1e3)
+    )
 
 
 def refine_segment_disparities(
@@ -64,18 +79,34 @@ def refine_segment_disparities(
     stereo: StereoCamera,
     *,
     params: SegmentStereoParams = SegmentStereoParams(),
+    motions: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
+    disparity_1: np.ndarray | None = None,
 ) -> np.ndarray:
     """``disparity`` (dense, e.g. filled) with every segment's pixels re-estimated by its own
     CRF (see the module doc); ``segments``: (H, W) bool masks, later ones win where they
-    overlap. Returns a new float32 array."""
+    overlap. With ``motions`` ((r, t) per segment, X_1 = r @ X_0 + t) and ``disparity_1`` (the
+    second pair's, NaN holes) and ``params.temporal_per_m`` > 0, each label also pays for its
+    disagreement with the second pair (Eq. 4.9, module doc). Returns a new float32 array."""
     check_shape('disparity', disparity, (None, None))
     out = disparity.astype(np.float32, copy=True)
-    todo = [s for s in segments if np.count_nonzero(s) >= params.min_segment_px]
+    todo = [k for k, s in enumerate(segments) if np.count_nonzero(s) >= params.min_segment_px]
     if not params.enabled or not todo:
         return out
     grey_l, grey_r = (np.ascontiguousarray(to_grey(i), dtype=np.float32) for i in (left, right))
     focal_baseline = stereo.focal_px * stereo.baseline_m
-    for segment in todo:
+    temporal = params.temporal_per_m > 0 and motions is not None and disparity_1 is not None
+    if temporal:
+        assert motions is not None and disparity_1 is not None
+        if len(motions) != len(segments):
+            raise InputError(
+                f'motions: expected one per segment ({len(segments)}), got {len(motions)}'
+            )
+        check_shape('disparity_1', disparity_1, disparity.shape)
+        second = np.ascontiguousarray(np.nan_to_num(disparity_1, nan=0.0), dtype=np.float32)
+        camera = stereo.left
+        intrinsics = np.array([camera.fx, camera.fy, camera.cx, camera.cy, focal_baseline])
+    for index in todo:
+        segment = segments[index]
         check_shape('segment', segment, disparity.shape)
         labels = _labels(disparity[segment], params)
         if labels is None:
@@ -91,6 +122,13 @@ def refine_segment_disparities(
             int(ys.min()), int(xs.min()), right_from, labels,
             np.float32(params.grey_weight), np.float32(params.grey_truncation),
         )  # fmt: skip
+        if temporal:
+            r, t = motions[index]
+            costs += _temporal_costs(
+                inside, int(ys.min()), int(xs.min()), labels, np.asarray(r, np.float64),
+                np.asarray(t, np.float64), second, intrinsics,
+                np.float32(params.temporal_per_m), np.float32(params.temporal_truncation_m),
+            )  # fmt: skip
         depths = (focal_baseline / labels).astype(np.float32)
         total = _aggregate(costs, inside, depths, np.float32(params.smoothness_per_m), _DIRECTIONS)
         refined = _winner(total, labels)
@@ -196,6 +234,38 @@ def _costs(
                 hamming = _popcount(census_l[by, bx] ^ code_r)
                 grey = min(abs(grey_l[y, x] - seen), truncation)
                 out[by, bx, k] = np.float32(hamming) + weight * grey
+    return out
+
+
+@nb.njit(cache=True)
+def _temporal_costs(inside, y0, x0, labels, r, t, second, intrinsics, tau, truncation):
+    """(h, w, K) Eq. 4.9 costs: the point of each segment pixel at each label, moved by (r, t),
+    against the second pair's depth at its projection (nearest pixel; no cost where that is
+    outside the image, a hole, or the point ends behind the camera)."""
+    bh, bw = inside.shape
+    n_labels = labels.shape[0]
+    h, w = second.shape
+    fx, fy, cx, cy, fb = intrinsics[0], intrinsics[1], intrinsics[2], intrinsics[3], intrinsics[4]
+    out = np.zeros((bh, bw, n_labels), np.float32)
+    for by in range(bh):
+        y = y0 + by
+        for bx in range(bw):
+            if not inside[by, bx]:
+                continue
+            x = x0 + bx
+            for k in range(n_labels):
+                z = fb / labels[k]
+                px, py = (x - cx) * z / fx, (y - cy) * z / fy
+                qx = r[0, 0] * px + r[0, 1] * py + r[0, 2] * z + t[0]
+                qy = r[1, 0] * px + r[1, 1] * py + r[1, 2] * z + t[1]
+                qz = r[2, 0] * px + r[2, 1] * py + r[2, 2] * z + t[2]
+                if qz <= 1e-6:
+                    continue
+                u = int(np.round(fx * qx / qz + cx))
+                v = int(np.round(fy * qy / qz + cy))
+                if u < 0 or u >= w or v < 0 or v >= h or second[v, u] <= 0.0:
+                    continue
+                out[by, bx, k] = tau * min(abs(qz - fb / second[v, u]), truncation)
     return out
 
 
