@@ -58,7 +58,7 @@
         grow_px: 0            # grow into unexplained pixels of the object's disparity (+-5 %)
         grow_disparity_ratio: 0.05
         instance_moving_fraction: 0.25  # use_segmentation: an instance moves if this much of it does
-        refine:               # GrabCut on colour per moving segment (not a segmenter's instances)
+        refine:               # GrabCut + the thesis' CRF per moving segment (last pass)
           iterations: 1       # GrabCut iterations, in the last pass (3: same accuracy, +0.5 s); 0 = off
           margin_px: 30       # the mask grows at most this far beyond the segment's box
           disparity_ratio: 0.2  # refined pixels within +-20 % of the segment's disparity
@@ -68,6 +68,7 @@
           crf_sigma_img: 30.0         # exp(-|RGB difference| / this)
           crf_sigma_disp_px: 2.0      # exp(-|disparity difference| / this)
           crf_band_px: 15.0           # pixels farther from the border keep the mask
+          instances: false    # true: refine left/segmentation's instances too (a real segmenter's masks)
       recovery:               # last pass: objects the optical flow lost, from SIFT matches
         enabled: true
         min_region_px: 1500   # untrusted regions (or instances) at least this large

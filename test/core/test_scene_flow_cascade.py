@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -322,3 +323,30 @@ def test_a_wrong_instance_map_is_refused() -> None:
     ):
         with pytest.raises(InputError, match=why):
             estimate_scene_flow(*pairs, params=SMALL, rng=np.random.default_rng(0), instances=bad)
+
+
+def test_refining_a_segmenters_instances_recovers_their_true_extent() -> None:
+    """A segmenter whose masks stop 3 px short of every object border: with
+    ``refine.instances`` the objects' masks come back close to the true instances."""
+    scene = render_stereo_scene(StereoSceneParams(), rng=np.random.default_rng(7))
+    truth = scene.ground_truth['obj_map'].astype(np.int32)
+    eroded = np.zeros_like(truth)
+    for i in np.unique(truth[truth > 0]):
+        inner = cv2.erode((truth == i).astype(np.uint8), np.ones((7, 7), np.uint8))
+        eroded[inner.astype(bool)] = i
+    pairs = (scene.left_0, scene.right_0, scene.left_1, scene.right_1, scene.stereo)
+
+    def ious(refine: bool) -> list[float]:
+        objects = replace(SMALL.objects, refine=replace(SMALL.objects.refine, instances=refine))
+        result = estimate_scene_flow(
+            *pairs, params=replace(SMALL, objects=objects), rng=np.random.default_rng(0),
+            instances=eroded,
+        )  # fmt: skip
+        return [
+            ((o.mask & (truth == o.instance_id)).sum() / (o.mask | (truth == o.instance_id)).sum())
+            for o in result.objects
+        ]
+
+    given, refined = ious(False), ious(True)
+    assert len(given) == len(refined) == 2
+    assert all(r > g + 0.05 for r, g in zip(refined, given, strict=True)) and min(refined) > 0.8

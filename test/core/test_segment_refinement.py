@@ -7,7 +7,11 @@ import numpy as np
 import pytest
 
 from cog_ros.core.errors import InputError
-from cog_ros.core.scene_flow.segment_refinement import SegmentRefinementParams, refine_segment
+from cog_ros.core.scene_flow.segment_refinement import (
+    SegmentRefinementParams,
+    refine_instance_map,
+    refine_segment,
+)
 
 
 def _scene(rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -71,3 +75,20 @@ def test_the_crf_after_grabcut_and_alone() -> None:
     assert abs(_iou(alone, car) - _iou(partial, car)) < 0.02
     with pytest.raises(InputError, match='crf_weights: expected 11 values, got 3'):
         SegmentRefinementParams(crf_weights=(1.0, 2.0, 3.0))
+
+
+def test_a_segmenters_instances_are_refined_without_taking_each_others_pixels() -> None:
+    image, car, disparity = _scene(np.random.default_rng(3))
+    other = np.zeros_like(car)
+    other[40:80, 185:235] = True  # a second, blue object right of the car
+    image[other] = (30, 30, 200)
+    disparity = np.where(other, 15.0, disparity).astype(np.float32)
+    instances = np.zeros(car.shape, np.int32)
+    instances[45:75, 85:140] = 7  # the segmenter found part of the car
+    instances[other] = 9  # and all of the other object
+    params = SegmentRefinementParams(margin_px=50)
+    refined = refine_instance_map(image, instances, disparity, params=params, min_px=100)
+    assert _iou(instances == 7, car) < 0.5 and _iou(refined == 7, car) > 0.95
+    np.testing.assert_array_equal(refined == 9, other)  # kept, and not taken by the car
+    small = refine_instance_map(image, instances, disparity, params=params, min_px=10**6)
+    np.testing.assert_array_equal(small, instances)  # instances below min_px stay as they are

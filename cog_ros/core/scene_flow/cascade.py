@@ -75,6 +75,7 @@ from cog_ros.core.scene_flow.object_motion import (
 from cog_ros.core.scene_flow.params import BaselineSceneFlowParams, FlowParams, StereoParams
 from cog_ros.core.scene_flow.recovery import RecoveryParams, recover_lost_objects
 from cog_ros.core.scene_flow.second_frame import second_frame_cue, second_frame_moving
+from cog_ros.core.scene_flow.segment_refinement import refine_instance_map
 from cog_ros.core.scene_flow.segment_stereo import (
     SegmentStereoParams,
     refine_segment_disparities,
@@ -370,7 +371,8 @@ def _with_objects(
 ) -> SceneFlow:
     """Stage 4: the fused estimate with every moving object's pixels moved by its own motion.
     In the ``last`` pass, motion segments are refined on the reference image, linked to the
-    second frame's own segmentation (a segmenter's instances are taken as they are), objects
+    second frame's own segmentation (a segmenter's instances only with ``refine.instances``: by
+    GrabCut and the CRF without the temporal terms), objects
     the optical flow lost are recovered from keypoint matches and every segment's disparity is
     re-estimated by its own stereo CRF (the objects', or every instance's)."""
     disparity_0, filled, trusted, explained = evidence
@@ -393,6 +395,11 @@ def _with_objects(
             second_frame=cue,
         )  # fmt: skip
     else:
+        if last is not None and params.objects.refine.instances:
+            instances = refine_instance_map(
+                last.left_0, instances, filled, params=params.objects.refine,
+                min_px=params.objects.min_object_px,
+            )  # fmt: skip
         objects = estimate_instance_motions(
             instances, moving, disparity_0, initial.flow, trusted, stereo,
             params=params.objects, rng=rng,

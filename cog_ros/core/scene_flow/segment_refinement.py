@@ -67,6 +67,11 @@ class SegmentRefinementParams:
         0.2, 'refined pixels must be within this fraction of the segment disparity', (0.0, 10.0)
     )
     crf: bool = param(True, "after GrabCut, the thesis' CRF with ``crf_weights``")
+    instances: bool = param(
+        False,
+        "also refine a segmenter's instance masks (left/segmentation; without the temporal "
+        'terms, which were learned on moving segments); off: instances are used as given',
+    )
     crf_weights: tuple[float, ...] = param(
         CRF_DEFAULT_WEIGHTS,
         'the CRF weights lambda_1..11 (Eqs. 4.1-4.2 and the temporal terms of 4.3), learned by '
@@ -125,6 +130,28 @@ def refine_segment(
     within = np.zeros_like(crf)
     within[rows, cols] = crf[rows, cols]
     return within
+
+
+def refine_instance_map(
+    image_rgb: np.ndarray,
+    instances: np.ndarray,
+    filled_disparity: np.ndarray,
+    *,
+    params: SegmentRefinementParams,
+    min_px: int,
+) -> np.ndarray:
+    """A copy of the (H, W) instance id map (ids <= 0: no object) with every instance of at
+    least ``min_px`` pixels refined by :func:`refine_segment` (thesis §4.2.1: the segmenter's
+    instances are the CRF's initial masks). A refined instance never takes another instance's
+    pixels; pixels it gives up become 0."""
+    out = instances.copy()
+    ids, areas = np.unique(instances[instances > 0], return_counts=True)
+    for instance_id in ids[areas >= min_px]:
+        mask = instances == instance_id
+        refined = refine_segment(image_rgb, mask, filled_disparity, params=params)
+        out[mask & ~refined] = 0
+        out[refined & (instances <= 0) & (out <= 0)] = instance_id
+    return out
 
 
 def _grabcut(
