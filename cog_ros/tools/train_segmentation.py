@@ -1,18 +1,19 @@
 """``cog-ros train segmentation``: the segmentation refinement CRF's weights learned by S-SVM.
 
-Thesis §4.2.1 learns λ1..λ7 of its refinement CRF with a structural SVM, the loss being the
-fraction of the box's pixels labelled wrongly. The examples here are what the CRF sees in the
-node: every moving segment the packaged cascade hands to the refinement (after GrabCut), with
-the disparity it has then, on KITTI-layout frames that carry an ``obj_map`` (``cog-ros synth
-road``). A segment's truth is the annotated instance it overlaps most (none: all background);
-its temporal link is the cascade's second-frame segmentation at each pixel's flow match
-(:mod:`cog_ros.core.scene_flow.second_frame`).
+Thesis §4.2.1 learns λ1..λ7 of its refinement CRF (and §4.3 λ8..λ11 of its temporal terms) with
+a structural SVM, the loss being the fraction of the box's pixels labelled wrongly. The examples
+here are what the CRF sees in the node: every moving segment the packaged cascade hands to the
+refinement (after GrabCut), with the disparity it has then, on KITTI-layout frames that carry an
+``obj_map`` (``cog-ros synth road``). A segment's truth is the annotated instance it overlaps
+most (none: all background); its temporal link is the cascade's second-frame segmentation at
+each pixel's flow match (:mod:`cog_ros.core.scene_flow.second_frame`).
 
 Step 1 runs the cascade on every frame (the CRF itself, the recovery and the per-segment stereo
 off: they come after the refinement and do not change what it sees) and stores each segment's
 crop in ``WORK/examples/<frame>.npz`` (written whole, then renamed), so ``--resume`` skips the
 frames done. Step 2 trains (minutes) and writes ``OUT``, a parameter YAML for
-``--params-file`` / ``replay --params`` holding ``objects.refine.crf_*``, and ``OUT.log.json``.
+``--params-file`` / ``replay --params`` holding ``objects.refine.crf`` and ``crf_weights``, and
+``OUT.log.json``.
 """
 
 from __future__ import annotations

@@ -15,21 +15,23 @@ per-object rigid motions.
    disparity of the second pair sampled along it; every other pixel takes the rigid flow and
    rigid second-frame disparity, which are far less noisy wherever the scene is static.
 4. Objects (:mod:`cog_ros.core.scene_flow.object_motion`): one rigid motion per large moving
-   segment, its mask grown and refined on the image (GrabCut, thesis §4.2.1:
-   :mod:`cog_ros.core.scene_flow.segment_refinement`), or, given an instance map (a
-   segmenter's, or ground truth), per moving instance; the object's pixels take its motion
-   flow and second-frame disparity. In the last pass, objects the optical flow lost get their
-   motions from keypoint matches (:mod:`cog_ros.core.scene_flow.recovery`, thesis §4.3) and
-   every object (or instance) has its disparity re-estimated by its own stereo CRF
-   (:mod:`cog_ros.core.scene_flow.segment_stereo`, thesis §4.2.2).
+   segment, or, given an instance map (a segmenter's, or ground truth), per moving instance;
+   the object's pixels take its motion flow and second-frame disparity. In the last pass the
+   segments' masks are refined on the image (GrabCut, then the thesis' S-SVM-learned CRF with
+   its temporal terms linked to the second frame's own motion segmentation, §4.2.1 and §4.3:
+   :mod:`cog_ros.core.scene_flow.segment_refinement`, :mod:`cog_ros.core.scene_flow.
+   second_frame`; a segmenter's instances only on request), objects the optical flow lost get
+   their motions from keypoint matches (:mod:`cog_ros.core.scene_flow.recovery`, thesis §4.3)
+   and every object (or instance) has its disparity re-estimated by its own stereo CRF with
+   the temporal term of Eq. 4.9 (:mod:`cog_ros.core.scene_flow.segment_stereo`, §4.2.2).
 5. Further passes (``iterations`` 2-3, thesis §4.3): the first-frame stereo holes are filled
    from the second pair through the optical flow and the previous pass's motions
    (:mod:`cog_ros.core.scene_flow.temporal`), then stages 2-4 run again on that disparity (the
    initial flows are reused).
 
 The result carries the estimate after each stage (``SceneFlow.stages``) for per-stage
-evaluation. Still to come (issue 9): the refinement CRF of a segmenter's instances, the flow
-CRF, the temporal segmentation and stereo CRFs, S-SVM-learned CRF weights.
+evaluation. Still to come (issue 9): the flow CRF (§4.2.4), the silhouette cost (Eq. 4.10),
+joint two-frame segmentation inference.
 """
 
 from __future__ import annotations
@@ -371,10 +373,10 @@ def _with_objects(
 ) -> SceneFlow:
     """Stage 4: the fused estimate with every moving object's pixels moved by its own motion.
     In the ``last`` pass, motion segments are refined on the reference image, linked to the
-    second frame's own segmentation (a segmenter's instances only with ``refine.instances``: by
-    GrabCut and the CRF without the temporal terms), objects
-    the optical flow lost are recovered from keypoint matches and every segment's disparity is
-    re-estimated by its own stereo CRF (the objects', or every instance's)."""
+    second frame's own segmentation (a segmenter's instances only with ``refine.instances``,
+    without that link), objects the optical flow lost are recovered from keypoint matches and
+    every segment's disparity is re-estimated by its own stereo CRF (the objects', or every
+    instance's), with its motion linking it to the second pair."""
     disparity_0, filled, trusted, explained = evidence
     moving, moving_next = fused.moving, None
     if instances is None:

@@ -12,8 +12,9 @@ the segment's median disparity (the thesis' disparity pairwise term keeps the ma
 surface in the same way).
 
 Then the thesis' own CRF (:mod:`segment_crf`: Eqs. 4.1-4.2, signed-distance unaries, colour and
-disparity pairwise terms, weights learned by S-SVM with ``cog-ros train segmentation``) moves the
-GrabCut mask's border onto the image and disparity edges near it. GrabCut first because the
+disparity pairwise terms, §4.3's temporal terms when the second frame's segmentation is given,
+weights learned by S-SVM with ``cog-ros train segmentation``) moves the GrabCut mask's border
+onto the image and disparity edges near it. GrabCut first because the
 CRF alone cannot grow a segment far beyond its border (its unaries come from the initial mask
 only), while the colour models can; measured on held-out synthetic road scenes (seed 2018, 17
 segments, mask IoU with the true instance): motion segment 0.833, GrabCut 0.918, the CRF alone
@@ -39,19 +40,12 @@ from cog_ros.core.scene_flow.segment_crf import (
 )
 
 # Learned on 142 segments of 80 synthetic road scenes (seeds 5, 31, 77, 404; README: the command).
+# fmt: off
 CRF_DEFAULT_WEIGHTS = (
-    0.9248,
-    0.5914,
-    0.4194,
-    0.548,
-    0.8006,
-    2.5344,
-    -0.1321,
-    1.0623,
-    -0.5221,
-    -0.5402,
-    0.0359,
+    0.9248, 0.5914, 0.4194, 0.548, 0.8006, 2.5344, -0.1321,  # lambda 1-7, Eqs. 4.1-4.2
+    1.0623, -0.5221, -0.5402, 0.0359,  # lambda 8-11, the temporal terms
 )
+# fmt: on
 _CORE_ERODE_PX = 5  # the segment's pixels this far inside are certain object
 
 
