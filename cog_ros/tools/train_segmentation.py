@@ -32,12 +32,12 @@ from cog_ros.core.config import from_flat, to_flat
 from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
+from cog_ros.core.scene_flow.masks import mask_box
 from cog_ros.core.scene_flow.second_frame import second_frame_cue
 from cog_ros.core.scene_flow.segment_crf import (
     CrfProblem,
     CrfSettings,
     SecondFrameCue,
-    crf_box,
     crf_problem,
     solve_crf,
     train_crf_weights,
@@ -82,7 +82,7 @@ def collect_frame(job: Job) -> int:
         ids, counts = np.unique(truth_map[obj.mask], return_counts=True)
         counts[ids == 0] = 0
         truth = truth_map == ids[np.argmax(counts)] if counts.max() > 0 else obj.mask & False
-        rows, cols = crf_box(obj.mask, margin)
+        rows, cols = mask_box(obj.mask, margin)
         arrays[f'image_{k}'] = frame.left_0[rows, cols]
         arrays[f'mask_{k}'] = obj.mask[rows, cols]
         arrays[f'disparity_{k}'] = result.disparity_0[rows, cols]

@@ -13,7 +13,7 @@ import numpy as np
 from scipy import sparse
 from scipy.sparse.csgraph import breadth_first_order, maximum_flow
 
-from cog_ros.core.errors import check_shape
+from cog_ros.core.errors import InputError, check_shape
 
 # (row offset, column offset) of the 8-neighbourhood's four forward edges.
 EIGHT_NEIGHBOURS = ((0, 1), (1, 0), (1, 1), (1, -1))
@@ -54,7 +54,8 @@ def minimum_cut_labels(
     unary_0, unary_1 = unary_0.astype(np.float64), unary_1.astype(np.float64)
     if fixed is None:
         fixed, fixed_labels = np.zeros((h, w), bool), np.zeros((h, w), bool)
-    assert fixed_labels is not None, 'fixed pixels need their labels'
+    elif fixed_labels is None:
+        raise InputError('fixed_labels: expected the labels of the fixed pixels, got None')
     check_shape('fixed', fixed, (h, w))
     check_shape('fixed_labels', fixed_labels, (h, w))
     free = ~fixed
@@ -75,7 +76,7 @@ def minimum_cut_labels(
             unary_1[a] += np.where(lone & ~other, weight, 0.0)
         both = free[rows_i, cols_i] & free[rows_j, cols_j]
         pairs.append((index[rows_i, cols_i][both], index[rows_j, cols_j][both], weight[both]))
-    labels = fixed_labels.copy() if fixed.any() else np.zeros((h, w), bool)
+    labels = fixed_labels.astype(bool)  # a copy; the free pixels are overwritten below
     if n == 0:
         return labels
     gain = (unary_0 - unary_1)[free]  # > 0: label 1 is cheaper, paid when cut off the source

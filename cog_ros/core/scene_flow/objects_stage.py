@@ -59,7 +59,7 @@ def with_objects(
     moving, moving_next = fused.moving, None
     if instances is None:
         cue = None
-        if last is not None:
+        if last is not None and moving.any():  # nothing moves: no segment to refine
             assert fused.ego_motion is not None
             moving_next = second_frame_moving(
                 initial.disparity_1, last.backward_flow, initial.flow, fused.ego_motion,

@@ -31,6 +31,7 @@ from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
 from cog_ros.core.scene_flow.baseline import to_grey
 from cog_ros.core.scene_flow.ego_motion import EgoMotion, points_at, project_points
+from cog_ros.core.scene_flow.masks import mask_box
 from cog_ros.core.scene_flow.object_motion import (
     ObjectMotion,
     ObjectMotionParams,
@@ -181,22 +182,12 @@ def _match_motion(
     rng: np.random.Generator,
 ) -> EgoMotion | None:
     """The rigid motion of ``region``'s keypoints matched into the second image, or None."""
-    ys, xs = np.nonzero(region)
     h, w = region.shape
-    pad = _CROP_PADDING_PX  # SIFT keeps off the crop's border
-    box = (
-        slice(max(ys.min() - pad, 0), ys.max() + pad + 1),
-        slice(max(xs.min() - pad, 0), xs.max() + pad + 1),
-    )
+    box = mask_box(region, _CROP_PADDING_PX)  # padded: SIFT keeps off the crop's border
     first, desc_0 = _keypoints(frames.sift, frames.grey_0, box, region[box])
     if len(first) < params.min_inliers:
         return None
-    window = (
-        slice(max(ys.min() - params.search_rows_px, 0), ys.max() + params.search_rows_px + 1),
-        slice(
-            max(xs.min() - params.search_columns_px, 0), xs.max() + params.search_columns_px + 1
-        ),
-    )
+    window = mask_box(region, params.search_rows_px, params.search_columns_px)
     second, desc_1 = _keypoints(frames.sift, frames.grey_1, window, None)
     if len(second) < 2:
         return None
@@ -275,11 +266,7 @@ def _explained_mask(
     """The connected pixels around ``region`` (within ``mask_margin_px`` of its box and the
     disparity band) that ``motion`` explains better than the current flow, with the cost maps
     (:func:`_cost_maps`) of every pixel it may contain; None if there is no such mask."""
-    ys, xs = np.nonzero(region)
-    h, w = region.shape
-    m = params.mask_margin_px
-    rows = slice(max(ys.min() - m, 0), min(ys.max() + m + 1, h))
-    cols = slice(max(xs.min() - m, 0), min(xs.max() + m + 1, w))
+    rows, cols = mask_box(region, params.mask_margin_px)
     median = float(np.nanmedian(frames.disparity[region]))
     area = np.zeros(region.shape, dtype=bool)
     with np.errstate(invalid='ignore'):

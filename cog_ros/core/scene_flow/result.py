@@ -40,8 +40,8 @@ class SceneFlow:
         objects: the rigid motions of the large moving segments (cascade).
         stages: the estimate after each stage that ran, in order (the last one is this result).
         moving_next: (H, W) bool pixels of the *second* left image judged moving (the cascade's
-            last pass without an instance map: the segmentation s⁽²⁾ the mask refinement
-            links to), else None.
+            last pass without an instance map, when something moves: the segmentation s⁽²⁾
+            the mask refinement links to), else None.
     """
 
     disparity_0: np.ndarray

@@ -40,6 +40,7 @@ import numpy as np
 from cog_ros.core.cog.ssvm import SsvmExample, SsvmResult, train_ssvm
 from cog_ros.core.errors import InputError, check_shape
 from cog_ros.core.scene_flow.graph_cut import EIGHT_NEIGHBOURS, edge_pairs, minimum_cut_labels
+from cog_ros.core.scene_flow.masks import mask_box
 
 CRF_WEIGHTS = 11  # λ1..λ11
 
@@ -97,15 +98,6 @@ class SecondFrameCue:
     match_cost: np.ndarray
 
 
-def crf_box(mask: np.ndarray, margin_px: int) -> tuple[slice, slice]:
-    """Rows and columns of ``mask``'s bounding box grown by ``margin_px``, clipped."""
-    ys, xs = np.nonzero(mask)
-    h, w = mask.shape
-    rows = slice(max(int(ys.min()) - margin_px, 0), min(int(ys.max()) + margin_px + 1, h))
-    cols = slice(max(int(xs.min()) - margin_px, 0), min(int(xs.max()) + margin_px + 1, w))
-    return rows, cols
-
-
 def signed_distance_px(mask: np.ndarray) -> np.ndarray:
     """Distance of each pixel to the border of ``mask``: positive inside, negative outside."""
     m = mask.astype(np.uint8)
@@ -137,7 +129,7 @@ def crf_problem(
     check_shape('disparity', disparity, mask.shape)
     if not mask.any():
         raise InputError('mask: expected at least one object pixel, got none')
-    rows, cols = crf_box(mask, settings.margin_px)
+    rows, cols = mask_box(mask, settings.margin_px)
     crop = mask[rows, cols]
     distance = signed_distance_px(crop)
     feature = 1.0 / (1.0 + np.exp(-distance / settings.distance_scale_px))

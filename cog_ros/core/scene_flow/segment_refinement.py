@@ -31,11 +31,11 @@ import numpy as np
 
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError
+from cog_ros.core.scene_flow.masks import mask_box
 from cog_ros.core.scene_flow.segment_crf import (
     CRF_WEIGHTS,
     CrfSettings,
     SecondFrameCue,
-    crf_box,
     refine_with_crf,
 )
 
@@ -120,7 +120,7 @@ def refine_segment(
         image_rgb, refined, filled_disparity, params.crf_weights, params.crf_settings,
         second_frame=second_frame,
     )  # fmt: skip
-    rows, cols = crf_box(mask, params.margin_px)  # the CRF's box is around the GrabCut mask
+    rows, cols = mask_box(mask, params.margin_px)  # the CRF's box is around the GrabCut mask
     within = np.zeros_like(crf)
     within[rows, cols] = crf[rows, cols]
     return within
@@ -156,7 +156,7 @@ def _grabcut(
 ) -> np.ndarray:
     if params.iterations == 0 or not mask.any():
         return mask
-    rows, cols = crf_box(mask, params.margin_px)
+    rows, cols = mask_box(mask, params.margin_px)
     crop = mask[rows, cols]
     labels = np.full(crop.shape, cv2.GC_PR_BGD, np.uint8)
     labels[crop] = cv2.GC_PR_FGD

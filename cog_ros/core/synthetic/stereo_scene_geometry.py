@@ -131,6 +131,23 @@ def _safe_inverse(values: np.ndarray) -> np.ndarray:
     return 1.0 / np.where(np.abs(values) < 1e-12, tiny, values)
 
 
+def _slabs(
+    origins: np.ndarray,
+    dirs: np.ndarray,
+    rotation: np.ndarray,
+    center: np.ndarray,
+    half: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Slab test in box coordinates for rays ``origins + t * dirs`` (either (3,) or (N, 3)):
+    (per-axis entry distances (N, 3), exit distance (N,), directions in box coordinates)."""
+    d_local = dirs @ rotation
+    inv = _safe_inverse(d_local)
+    o_local = (origins - center) @ rotation
+    t_a = (-half - o_local) * inv
+    t_b = (half - o_local) * inv
+    return np.minimum(t_a, t_b), np.maximum(t_a, t_b).min(axis=1), d_local
+
+
 def _box_entry(
     origin: np.ndarray,
     dirs: np.ndarray,
@@ -139,14 +156,8 @@ def _box_entry(
     half: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Slab test in box coordinates: (entry distance (N,) or inf, face index (N,))."""
-    o_local = (origin - center) @ rotation
-    d_local = dirs @ rotation
-    inv = _safe_inverse(d_local)
-    t_a = (-half - o_local) * inv
-    t_b = (half - o_local) * inv
-    t_near = np.minimum(t_a, t_b)
+    t_near, t_exit, d_local = _slabs(origin, dirs, rotation, center, half)
     t_enter = t_near.max(axis=1)
-    t_exit = np.maximum(t_a, t_b).min(axis=1)
     axis = t_near.argmax(axis=1)
     # The entered face's outward normal points against the ray along that axis.
     positive_side = np.take_along_axis(d_local, axis[:, None], axis=1)[:, 0] < 0
@@ -252,14 +263,9 @@ def _blocks(
     half: np.ndarray,
 ) -> np.ndarray:
     """(N,) bool: whether the box lies on the ray from each of the (N, 3) points towards
-    ``direction`` (slab test in box coordinates with one origin per point)."""
-    origins = (points - center) @ rotation
-    inv = _safe_inverse(direction @ rotation)
-    t_a = (-half - origins) * inv
-    t_b = (half - origins) * inv
-    t_enter = np.minimum(t_a, t_b).max(axis=1)
-    t_exit = np.maximum(t_a, t_b).min(axis=1)
-    return (t_enter <= t_exit) & (t_exit > 0)
+    ``direction`` (one origin per point)."""
+    t_near, t_exit, _ = _slabs(points, direction, rotation, center, half)
+    return (t_near.max(axis=1) <= t_exit) & (t_exit > 0)
 
 
 def shade(
