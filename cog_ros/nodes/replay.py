@@ -16,9 +16,12 @@ subscribes to, or when a node was fed but published nothing (every input dropped
 from __future__ import annotations
 
 import json
+import signal
+import threading
 import time
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -100,11 +103,40 @@ def _check_outputs(nodes: Sequence[CogNode], bag: Path) -> None:
             )
 
 
+@contextmanager
+def _interrupts_between_steps() -> Iterator[Callable[[], None]]:
+    """Ctrl-C deferred to the points where the replay calls the yielded check (between
+    executor steps and messages), which raises KeyboardInterrupt there. Raised asynchronously,
+    it can land inside rclpy's C++ message conversion, which turns it into a RuntimeError
+    (pybind11) and a traceback instead of the CLI's 'interrupted'. Off the main thread, or with
+    SIGINT ignored, nothing changes."""
+    pending: list[bool] = []
+
+    def check() -> None:
+        if pending:
+            raise KeyboardInterrupt
+
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or previous is signal.SIG_IGN:
+        yield check
+        return
+    signal.signal(signal.SIGINT, lambda *_: pending.append(True))
+    try:
+        yield check
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _spin_until(
-    executor: SingleThreadedExecutor, done: Callable[[], bool], timeout_s: float, what: str
+    executor: SingleThreadedExecutor,
+    done: Callable[[], bool],
+    timeout_s: float,
+    what: str,
+    interrupted: Callable[[], None],
 ) -> None:
     deadline = time.monotonic() + timeout_s
     while not done():
+        interrupted()
         if time.monotonic() > deadline:
             raise ReplayError(f'timed out after {timeout_s:.0f} s waiting for {what}')
         executor.spin_once(timeout_sec=0.01)
@@ -128,7 +160,10 @@ def replay_bag(
     # 'interrupted', exit 130, nothing written) instead of silently shutting the context down.
     rclpy.init(context=context, args=[], signal_handler_options=SignalHandlerOptions.NO)
     executor = SingleThreadedExecutor(context=context)
-    try:
+    with ExitStack() as stack:
+        interrupted = stack.enter_context(_interrupts_between_steps())
+        stack.callback(rclpy.shutdown, context=context)
+        stack.callback(executor.shutdown)
         nodes = _make_nodes(node_names, context, params_file)
         _check_inputs_present(nodes, topics, in_bag)
         io = Node('cog_ros_replay', context=context)
@@ -169,6 +204,7 @@ def replay_bag(
                 ),
                 timeout_s,
                 'publishers and subscribers to match',
+                interrupted,
             )
             total = sum(count for _, count in topics.values())
             for message in tqdm(
@@ -178,6 +214,7 @@ def replay_bag(
                 unit='msg',
                 disable=not progress,
             ):
+                interrupted()
                 report.messages_in += 1
                 current_time[0] = message.log_time_ns
                 writer.write_raw(message.topic, message.msgtype, message.log_time_ns, message.raw)
@@ -194,6 +231,7 @@ def replay_bag(
                     ),
                     timeout_s,
                     f'the nodes to handle {topic} @ {message.log_time_ns}',
+                    interrupted,
                 )
                 _spin_until(
                     executor,
@@ -202,6 +240,7 @@ def replay_bag(
                     ),
                     timeout_s,
                     'node outputs to reach the recorder',
+                    interrupted,
                 )
             _check_outputs(nodes, in_bag)
             frames = topics.get('/dataset/frame', ('', 0))[1]
@@ -221,8 +260,5 @@ def replay_bag(
             writer.write('/replay/stats', String(data=json.dumps(stats)), current_time[0])
         report.messages_out.update(received)
         report.rejected = {n.get_name(): Counter(n.rejected) for n in nodes}
-    finally:
-        executor.shutdown()
-        rclpy.shutdown(context=context)
     report.seconds = time.monotonic() - started
     return report

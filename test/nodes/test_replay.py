@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +20,7 @@ from cog_ros.core.scene_flow.cascade import estimate_scene_flow
 from cog_ros.core.scene_flow.node_params import SceneFlowNodeParams
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.nodes.console import default_params_file
-from cog_ros.nodes.replay import replay_bag
+from cog_ros.nodes.replay import _interrupts_between_steps, replay_bag
 from cog_ros.nodes.scene_flow_node import SceneFlowNode
 from cog_ros.tools.convert import convert_kitti, frame_stamp_ns
 from cog_ros.tools.evaluate import estimates_from_results_bag
@@ -106,3 +109,25 @@ def test_node_declares_the_packaged_parameters() -> None:
         descriptor = node.describe_parameter('algorithm.stereo.block_size_px')
         assert descriptor.integer_range[0].to_value == 31 and descriptor.description
         node.destroy_node()
+
+
+def test_ctrl_c_is_raised_between_steps_only() -> None:
+    """SIGINT during the replay is held until the replay checks for it: raised inside rclpy's
+    message conversion it would come out as a RuntimeError and a traceback."""
+    inherited = signal.getsignal(signal.SIGINT)  # a background job (CI) may ignore SIGINT
+    try:
+        signal.signal(signal.SIGINT, signal.default_int_handler)  # as from a terminal
+        with _interrupts_between_steps() as interrupted:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)  # the handler has run: nothing was raised here
+            with pytest.raises(KeyboardInterrupt):
+                interrupted()
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # ignored stays ignored
+        with _interrupts_between_steps() as interrupted:
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.01)
+            interrupted()
+    finally:
+        signal.signal(signal.SIGINT, inherited)
