@@ -1,14 +1,15 @@
 """Benchmark of the COG detector pipeline (not a test: prints numbers).
 
 Runs ``detect_rgbd`` (what ``cog_detector`` runs per frame) on a 561×427 synthetic Kinect v1
-frame with every model of ``--models`` (default the packaged ones), and prints per stage the
-median seconds over repeats (wall and process CPU), next to two baselines measured in the same
-process, with the ratios: every yaw binned on its own (before a yaw + π was mirrored from its
-opposite, :func:`cog_ros.core.cog.window_grid.mirrored_grid`) and 250,000 points per frame (the
-subsampling used before 60,000 became the default).
+frame with every model of ``--models`` (default the packaged ones) and, for ``stage`` 'full',
+the folder's context cascade; prints per stage the median seconds over repeats (wall and
+process CPU), next to two baselines measured in the same process, with the ratios: the first
+stage alone (``stage`` 'first', what the second stage adds) and every yaw binned on its own
+(before a yaw + π was mirrored from its opposite, :func:`cog_ros.core.cog.window_grid.
+mirrored_grid`; first stage).
 
     .venv/bin/python benchmarks/bench_detection.py [--repeats 5] [--models models/]
-        [--min-confidence 0] [--refine-iterations 0]
+        [--min-confidence 0.2] [--refine-iterations 0]
 """
 
 from __future__ import annotations
@@ -22,12 +23,18 @@ from dataclasses import replace
 from pathlib import Path
 
 from cog_ros.core.cog import detection
-from cog_ros.core.cog.detection import DetectionParams, detect_rgbd
+from cog_ros.core.cog.detection import DetectionParams
+from cog_ros.core.cog.pipeline import detect_rgbd
 from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.synthetic.indoor.generate import synthesize_indoor_frame
-from cog_ros.tools.eval_detection import load_models, packaged_model_dir
+from cog_ros.tools.eval_detection import (
+    load_models,
+    load_stage_cascade,
+    node_detection_params,
+    packaged_model_dir,
+)
 
-STAGES = ('prepare', 'yaw_bins', 'grids', 'scores', 'nms', 'refine')
+STAGES = ('prepare', 'yaw_bins', 'grids', 'scores', 'nms', 'refine', 'room', 'context')
 
 
 def _kinect_v1_frame(seed: int = 7):
@@ -49,14 +56,15 @@ def _every_yaw_binned() -> Iterator[None]:
         detection.opposite_yaws = paired
 
 
-def _run(frame, models, repeats: int, params: DetectionParams) -> dict[str, float]:
+def _run(frame, models, repeats: int, params: DetectionParams, cascade) -> dict[str, float]:
     rgb, depth, camera, r = sunrgbd_rgbd(frame)
     rows: dict[str, list[float]] = {s: [] for s in (*STAGES, 'total', 'cpu')}
-    detect_rgbd(rgb, depth, camera, r, models, params=params)  # compile + warm caches
+    run = dict(params=params, cascade=cascade)
+    detect_rgbd(rgb, depth, camera, r, models, **run)  # compile + warm caches
     for _ in range(repeats):
         timings: dict[str, float] = {}
         wall, cpu = time.perf_counter(), time.process_time()
-        detect_rgbd(rgb, depth, camera, r, models, params=params, timings=timings)
+        detect_rgbd(rgb, depth, camera, r, models, timings=timings, **run)
         rows['total'].append(time.perf_counter() - wall)
         rows['cpu'].append(time.process_time() - cpu)
         for stage in STAGES:
@@ -68,37 +76,43 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument('--repeats', type=int, default=5)
     parser.add_argument('--models', type=Path, default=None)
-    parser.add_argument('--min-confidence', type=float, default=0.0, help='0: every NMS survivor')
+    parser.add_argument(
+        '--min-confidence', type=float, default=None, help="default: the node's (0: keep all)"
+    )
     parser.add_argument('--refine-iterations', type=int, default=0)
     args = parser.parse_args()
-    params = DetectionParams(
-        min_confidence=args.min_confidence, refine_iterations=args.refine_iterations
+    node = node_detection_params()
+    params = replace(
+        node,
+        min_confidence=node.min_confidence if args.min_confidence is None else args.min_confidence,
+        refine_iterations=args.refine_iterations,
     )
-    models = load_models(args.models or packaged_model_dir())
+    folder = args.models or packaged_model_dir()
+    models = load_models(folder)
+    cascade = load_stage_cascade(folder, replace(params, stage='full'))
+    first = replace(params, stage='first')
     frame = _kinect_v1_frame()
-    baseline = [replace(m, params=replace(m.params, max_points=250_000)) for m in models]
-    current = [replace(m, params=replace(m.params, max_points=60_000)) for m in models]
     templates = sum(len(m.templates.sizes_m) for m in models)
     print(
         f'{len(models)} categories ({", ".join(m.category for m in models)}), {templates} size '
         f'templates, {models[0].hypothesis_params.num_yaws} yaws, frame {frame.rgb.shape[1]}x'
         f'{frame.rgb.shape[0]}; {params}; median of {args.repeats}'
     )
-    base = _run(frame, baseline, args.repeats, params)
+    alone = _run(frame, models, args.repeats, first, None)
     with _every_yaw_binned():
-        unpaired = _run(frame, current, args.repeats, params)
-    now = _run(frame, current, args.repeats, params)
+        unpaired = _run(frame, models, args.repeats, first, None)
+    now = _run(frame, models, args.repeats, params, cascade)
     print(
-        f'{"stage":10s} {"now s":>8s} {"every yaw s":>12s} {"ratio":>6s} '
-        f'{"250k pts s":>11s} {"ratio":>6s}'
+        f'{"stage":10s} {"full s":>8s} {"first s":>8s} {"ratio":>6s} '
+        f'{"first, every yaw s":>19s} {"ratio":>6s}'
     )
     for stage in (*STAGES, 'total', 'cpu'):
         r1, r2 = (
-            now[stage] / b[stage] if b[stage] > 0 else float('nan') for b in (unpaired, base)
+            now[stage] / b[stage] if b[stage] > 0 else float('nan') for b in (alone, unpaired)
         )
         print(
-            f'{stage:10s} {now[stage]:8.3f} {unpaired[stage]:12.3f} {r1:6.2f} '
-            f'{base[stage]:11.3f} {r2:6.2f}'
+            f'{stage:10s} {now[stage]:8.3f} {alone[stage]:8.3f} {r1:6.2f} '
+            f'{unpaired[stage]:19.3f} {r2:6.2f}'
         )
     return 0
 

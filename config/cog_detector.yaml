@@ -26,3 +26,7 @@
       max_depth_m: 8.0        # depth clamped here, as the SUN RGB-D toolbox does
       refine_iterations: 0    # local size/position/yaw refinement rounds per kept box
       time_budget_s: 5.0      # past this, remaining yaws are skipped (counted partial time_budget)
+      stage: full             # full: context cascade (<model_dir>/cog_context) | first: first stage only
+      candidates: 10          # full: first-stage boxes per category the cascade rescores
+      candidate_min_confidence: 0.0  # full: first-stage confidence a candidate needs
+      keep_first_stage: true  # full: never below the first-stage confidence (no box the first stage publishes is lost)

@@ -1,4 +1,4 @@
-"""``cog_detector``: oriented 3D cuboids from an RGB-D camera (first-stage COG detectors).
+"""``cog_detector``: oriented 3D cuboids from an RGB-D camera (COG detectors + context cascade).
 
 Subscribes (relative, remappable; sensor-data QoS): ``color/image_raw`` (rgb8 / bgr8),
 ``depth/image_raw`` (REP 118: 16UC1 mm or 32FC1 m, registered to the colour image: same size),
@@ -11,7 +11,9 @@ transform. Boxes are gravity-aligned: each CUBE's z axis is "up".
 
 One model per category (``<model_dir>/cog_<category>.npz`` + ``.json``, see
 ``cog_ros.core.cog.model_io``), trained with ``cog-ros train cog``; the packaged models were
-trained on synthetic scenes only (``models/README.md``).
+trained on synthetic scenes only (``models/README.md``). ``detection.stage`` 'full' (default)
+rescores the first stage's candidates with the context cascade ``<model_dir>/cog_context``
+(``cog-ros train context``; :mod:`cog_ros.core.cog.pipeline`).
 """
 
 from __future__ import annotations
@@ -22,10 +24,12 @@ from typing import Any
 from sensor_msgs.msg import CameraInfo, Image, Imu
 from visualization_msgs.msg import MarkerArray
 
-from cog_ros.core.cog.detection import detect_rgbd
+from cog_ros.core.cog.cascade import CascadeModel, check_cascade_categories
+from cog_ros.core.cog.cascade_io import CASCADE_STEM, load_cascade_model
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.model_io import load_cog_model
 from cog_ros.core.cog.node_params import CogDetectorNodeParams
+from cog_ros.core.cog.pipeline import detect_rgbd
 from cog_ros.core.errors import InputError
 from cog_ros.nodes.console import run_node
 from cog_ros.nodes.framework import CogNode
@@ -49,11 +53,28 @@ def load_models(model_dir: str, categories: tuple[str, ...]) -> list[CogModel]:
     return [load_cog_model(folder / f'cog_{category}.npz') for category in categories]
 
 
+def load_cascade(model_dir: str, params: CogDetectorNodeParams) -> CascadeModel | None:
+    """The context cascade ``<model_dir>/cog_context`` when ``detection.stage`` is 'full'."""
+    if params.detection.stage != 'full':
+        return None
+    folder = Path(model_dir) if model_dir else find_package_dir('models')
+    path = None if folder is None else folder / f'{CASCADE_STEM}.npz'
+    if path is None or not path.is_file():
+        raise InputError(
+            f"detection.stage 'full': no context cascade {path or 'models/' + CASCADE_STEM}; "
+            'train one with `cog-ros train context`, or set detection.stage: first'
+        )
+    cascade = load_cascade_model(path)
+    check_cascade_categories(cascade, params.categories)
+    return cascade
+
+
 class CogDetectorNode(CogNode):
     def __init__(self, **kwargs: Any) -> None:
         super().__init__(NODE_NAME, CogDetectorNodeParams, **kwargs)
         params: CogDetectorNodeParams = self.params
         self._models = load_models(params.model_dir, params.categories)
+        self._cascade = load_cascade(params.model_dir, params)
         self._gravity = GravityTracker(params.gravity)
         self._pub_cuboids = self.advertise(MarkerArray, 'cuboids')
         self.subscribe_synchronized(
@@ -72,7 +93,8 @@ class CogDetectorNode(CogNode):
             )
         self.get_logger().info(
             f'detecting {", ".join(m.category for m in self._models)} '
-            f'({self._models[0].params.descriptor_dim}-dim COG descriptors)'
+            f'({self._models[0].params.descriptor_dim}-dim COG descriptors, '
+            + ('context cascade)' if self._cascade is not None else 'first stage only)')
         )
 
     def _on_rgbd(self, color_msg: Image, depth_msg: Image, info: CameraInfo) -> None:
@@ -101,6 +123,7 @@ class CogDetectorNode(CogNode):
             r_world_camera,
             self._models,
             params=params.detection,
+            cascade=self._cascade,
             skipped_yaws=skipped,
         )
         if skipped:

@@ -1,11 +1,12 @@
-"""``cog-ros calibrate cog``: fit each model's score -> confidence map on held-out frames.
+"""``cog-ros calibrate cog``: fit the score -> confidence maps on held-out frames.
 
-Runs exactly the node's pipeline (``cog-ros eval detection``'s runner) with every box the NMS
-keeps (``min_confidence`` 0, the node's box count), labels each box true / false positive with
-the SUN RGB-D matching at IoU 0.25, fits the logistic map of
-:mod:`cog_ros.core.cog.calibration` per category and writes the models back (format 2 JSON,
-``calibration`` plus a ``calibration_fit`` entry in the metadata). Use frames that were not used
-for training (another synthesis seed).
+Runs exactly the node's pipeline (``cog-ros eval detection``'s runner) with every box it keeps
+(``min_confidence`` 0, the node's box count), labels each box true / false positive with the
+SUN RGB-D matching at IoU 0.25 and fits the logistic map of :mod:`cog_ros.core.cog.calibration`
+per category. ``stage`` 'first': the maps of the first-stage models' S-SVM scores ``z``,
+written back into each model (format 2 JSON, ``calibration`` plus a ``calibration_fit`` entry in
+the metadata); 'full': the maps of the cascade's ``z + z'``, written into ``cog_context``. Use
+frames that were not used for training (another synthesis seed).
 """
 
 from __future__ import annotations
@@ -16,12 +17,14 @@ from pathlib import Path
 from typing import Any
 
 from cog_ros.core.cog.calibration import fit_platt
+from cog_ros.core.cog.cascade_io import CASCADE_STEM, save_cascade_model
 from cog_ros.core.cog.model_io import model_paths, save_cog_model
 from cog_ros.core.errors import DatasetError
 from cog_ros.tools.eval_detection import (
     ap_summary,
     frame_loaders,
     load_models,
+    load_stage_cascade,
     node_detection_params,
     packaged_model_dir,
     run_detection,
@@ -37,21 +40,30 @@ def calibrate_cog_command(
     max_frames: int | None = None,
     progress: bool = False,
     iou_threshold: float = 0.25,
+    stage: str | None = None,
     executor: ExecutorSpec | None = None,
 ) -> dict[str, dict[str, Any]]:
-    """Calibrate the models (a file or folder; None = packaged) on the frames under ``data``
-    (on ``executor``, default this process; an unreadable frame stops it); write them to
-    ``out`` (None: in place). Returns the fit per category."""
+    """Calibrate the models (a file or folder; None = packaged) of ``stage`` (None: the
+    node's) on the frames under ``data`` (on ``executor``, default this process; an unreadable
+    frame stops it); write them to ``out`` (None: in place). Returns the fit per category."""
     source = packaged_model_dir() if model is None else Path(model)
     models = load_models(source)
-    detection = replace(node_detection_params(), min_confidence=0.0)
+    base = node_detection_params()
+    detection = replace(base, min_confidence=0.0, stage=stage or base.stage)
+    cascade = load_stage_cascade(source, detection)
     loaders = frame_loaders(data, max_frames)
     with open_executor(executor or ExecutorSpec(workers=1)) as pool:
         detections, truth, _ = run_detection(
-            loaders, models, detection=detection, progress=progress, confidence=False, pool=pool
+            loaders,
+            models,
+            detection=detection,
+            progress=progress,
+            confidence=False,
+            cascade=cascade,
+            pool=pool,
         )
     _, _, results = ap_summary(detections, truth, [m.category for m in models], iou_threshold)
-    fits = {}
+    fits, maps = {}, {}
     for m in models:
         result = results[m.category]
         true, false = int(result.is_tp.sum()), int((~result.is_tp).sum())
@@ -72,7 +84,11 @@ def calibrate_cog_command(
             'iou_threshold': iou_threshold,
             'score_at_confidence_0.5': calibration.score_at(0.5),
             'fitted_utc': datetime.now(UTC).isoformat(timespec='seconds'),
+            'stage': detection.stage,
         }
+        fits[m.category], maps[m.category] = fit, calibration
+        if cascade is not None:
+            continue
         calibrated = replace(
             m, calibration=calibration, metadata={**m.metadata, 'calibration_fit': fit}
         )
@@ -80,5 +96,9 @@ def calibrate_cog_command(
         if target is None:
             target = model_paths(source / f'cog_{m.category}' if source.is_dir() else source)[0]
         save_cog_model(target, calibrated)
-        fits[m.category] = fit
+    if cascade is not None:
+        metadata = {**cascade.metadata, 'calibration_fit': fits}
+        calibrated_cascade = replace(cascade, calibration=maps, metadata=metadata)
+        target = (Path(out) if out is not None else source) / CASCADE_STEM
+        save_cascade_model(target, calibrated_cascade)
     return fits

@@ -83,6 +83,7 @@ def _eval_detection(args: argparse.Namespace) -> None:
         'min_confidence': args.min_confidence,
         'max_detections': args.max_detections,
         'refine_iterations': args.refine_iterations,
+        'stage': args.stage,
     }
     detection = replace(
         node_detection_params(), **{k: v for k, v in overrides.items() if v is not None}
@@ -196,6 +197,29 @@ def _train_segmentation(args: argparse.Namespace) -> None:
     )
 
 
+def _train_context(args: argparse.Namespace) -> None:
+    from cog_ros.core.cog.cascade import CascadeTrainingParams
+    from cog_ros.tools.train_context import train_context_command
+
+    training = CascadeTrainingParams(loss=args.loss, lam=1e-2 if args.lam is None else args.lam)
+    log = train_context_command(
+        [Path(part) for part in str(args.data).split(',')],
+        args.out,
+        model=args.model,
+        work=args.work,
+        resume=args.resume,
+        training=training,
+        max_frames=args.max_frames,
+        seed=args.seed,
+        executor=_executor(args),
+        strict=args.strict,
+        progress=True,
+    )
+    for category, count in log['examples'].items():
+        print(f'{category:14s} {count["true"]:5d} true / {count["false"]:6d} false candidates')
+    print(f'{log["frames"]} frames; cascade: {args.out}')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -265,6 +289,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 args.model,
                 out=args.out,
                 max_frames=args.max_frames,
+                stage=args.stage,
                 progress=True,
                 executor=_executor(args),
             )
@@ -279,6 +304,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             _train_sceneflow(args)
         elif args.command == 'train' and args.model_kind == 'segmentation':
             _train_segmentation(args)
+        elif args.command == 'train' and args.model_kind == 'context':
+            _train_context(args)
         elif args.command == 'train':
             if not args.categories:
                 raise InputError('train cog: --categories is required (e.g. bed,chair)')

@@ -60,6 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
     detection.add_argument(
         '--refine-iterations', type=int, help="override the node's detection.refine_iterations"
     )
+    detection.add_argument(
+        '--stage',
+        choices=['full', 'first'],
+        help="override the node's detection.stage (first: without the context cascade)",
+    )
     _add_executor(detection, workers_default=1, strict=True)
     layout = tasks.add_parser('layout', help="room-layout IoUs of layout_node's pipeline")
     layout_source = layout.add_mutually_exclusive_group(required=True)
@@ -148,7 +153,9 @@ def build_parser() -> argparse.ArgumentParser:
     train = sub.add_parser(
         'train', help='train detectors and room layouts (resumable); tune the scene-flow cascade'
     )
-    train.add_argument('model_kind', choices=['cog', 'layout', 'sceneflow', 'segmentation'])
+    train.add_argument(
+        'model_kind', choices=['cog', 'context', 'layout', 'sceneflow', 'segmentation']
+    )
     train.add_argument(
         '--data',
         type=Path,
@@ -162,8 +169,17 @@ def build_parser() -> argparse.ArgumentParser:
         '--out',
         type=Path,
         required=True,
-        help='cog: folder for cog_<cat>.npz; layout: OUT; sceneflow, segmentation: the '
-        'parameter YAML',
+        help='cog: folder for cog_<cat>.npz; context: the cascade (e.g. models/cog_context); '
+        'layout: OUT; sceneflow, segmentation: the parameter YAML',
+    )
+    train.add_argument(
+        '--model', type=Path, help='context: the first-stage model folder (packaged models/)'
+    )
+    train.add_argument(
+        '--loss',
+        choices=['logistic', 'hinge'],
+        default='logistic',
+        help="context: logistic (sigmoid(z + z') is a probability) or the thesis' hinge",
     )
     train.add_argument('--cubical', action='store_true', help='layout: cubical-voxel ablation')
     train.add_argument(
@@ -183,7 +199,9 @@ def build_parser() -> argparse.ArgumentParser:
         help='BCFW epochs per round (default 8; segmentation: epochs, 15)',
     )
     train.add_argument(
-        '--lam', type=float, help='regulariser 1/C (cog 0.01, layout and segmentation 0.001)'
+        '--lam',
+        type=float,
+        help='regulariser 1/C (cog and context 0.01, layout and segmentation 0.001)',
     )
     train.add_argument('--negatives-per-positive', type=float, default=1.0)
     train.add_argument('--templates', type=int, default=4, help='window sizes per category')
@@ -213,6 +231,12 @@ def build_parser() -> argparse.ArgumentParser:
     calibrate.add_argument('--model', type=Path, help='model file or folder (packaged models/)')
     calibrate.add_argument('-o', '--out', type=Path, help='write here (default: in place)')
     calibrate.add_argument('--max-frames', type=int)
+    calibrate.add_argument(
+        '--stage',
+        choices=['full', 'first'],
+        help="full: the cascade's z + z' (in <model>/cog_context); first: each first-stage "
+        "model's z (default: the node's detection.stage)",
+    )
     _add_executor(calibrate, workers_default=1, strict=False)
 
     demo = sub.add_parser('demo', help='the end-to-end demo run by `make demo`')

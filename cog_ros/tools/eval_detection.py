@@ -1,14 +1,17 @@
 """``cog-ros eval detection``: 3D detection AP of COG models on SUN RGB-D frames.
 
-Runs the models on every frame ``sunrgbd_frame_sources`` finds under ``data`` and scores them
-at 3D IoU 0.25 with the SUN RGB-D toolbox rules (:mod:`cog_ros.core.metrics.sunrgbd`). Frames
-annotated with no box count as empty (every detection there is a false positive); frames with
-no box annotation at all (such as ``votenet_rgbd/000011``) are skipped and listed.
+Runs the node's pipeline (:mod:`cog_ros.core.cog.pipeline`; ``detection.stage`` 'full': the
+first-stage models, then the context cascade of the model folder) on every frame
+``sunrgbd_frame_sources`` finds under ``data`` and scores them at 3D IoU 0.25 with the SUN
+RGB-D toolbox rules (:mod:`cog_ros.core.metrics.sunrgbd`). Frames annotated with no box count
+as empty (every detection there is a false positive); frames with no box annotation at all
+(such as ``votenet_rgbd/000011``) are skipped and listed.
 
 The JSON report::
 
     {"mAP": 12.3,                    # percent; mean over the models' categories with GT
      "AP": {"bed": 32.7, ...},       # percent per model category; null without GT boxes
+     "stage": "full",                # detection.stage: 'full' (with the cascade) or 'first'
      "frames": 6, "seconds_per_frame": 5.6, "iou_threshold": 0.25, "data": ..., "model": ...,
      "categories": {"bed": {"num_gt": 4, "detections": 120, "true_positives": 4}, ...},
      "per_frame": [{"frame": "votenet_rgbd/000001", "seconds": 5.1,
@@ -31,10 +34,13 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from cog_ros.core.cog.detection import DetectionParams, detect_sunrgbd_frame
+from cog_ros.core.cog.cascade import CascadeModel, check_cascade_categories
+from cog_ros.core.cog.cascade_io import CASCADE_STEM, load_cascade_model
+from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.cog.detector import CogModel
-from cog_ros.core.cog.model_io import load_cog_model
+from cog_ros.core.cog.model_io import load_cog_model, model_paths
 from cog_ros.core.cog.node_params import CogDetectorNodeParams
+from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
 from cog_ros.core.config import load_ros_yaml, to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
@@ -87,7 +93,7 @@ def load_models(path: Path) -> list[CogModel]:
     """
     path = Path(path)
     if path.is_dir():
-        files = sorted(path.glob('cog_*.npz'))
+        files = sorted(f for f in path.glob('cog_*.npz') if f.stem != CASCADE_STEM)
         if not files:
             raise DatasetError(f'{path}: no cog_*.npz model file in this folder')
         models = [load_cog_model(f) for f in files]
@@ -98,6 +104,31 @@ def load_models(path: Path) -> list[CogModel]:
     if repeated:
         raise DatasetError(f'{path}: more than one model for {", ".join(repeated)}')
     return models
+
+
+def load_stage_cascade(path: Path, detection: DetectionParams) -> CascadeModel | None:
+    """The cascade the pipeline needs for ``detection.stage``: None for 'first'; for 'full',
+    ``<folder>/cog_context`` of the model folder ``path``.
+
+    Raises:
+        DatasetError: stage 'full' with a single model file or a folder without a cascade.
+    """
+    if detection.stage != 'full':
+        return None
+    path = Path(path)
+    npz, _ = model_paths(path / CASCADE_STEM)
+    if not path.is_dir() or not npz.is_file():
+        where = f'{path}: no {CASCADE_STEM}.npz' if path.is_dir() else f'{path}: one model file'
+        raise DatasetError(
+            f"detection.stage 'full' needs a model folder with the context cascade ({where}); "
+            'train one with `cog-ros train context`, or use --stage first'
+        )
+    cascade = load_cascade_model(npz)
+    try:
+        check_cascade_categories(cascade, [m.category for m in load_models(path)])
+    except InputError as exc:
+        raise DatasetError(f'{npz}: {exc}') from exc
+    return cascade
 
 
 def frame_loaders(
@@ -111,14 +142,18 @@ def frame_loaders(
 
 
 def _detect_one(
-    job: tuple[Callable[[], SunRgbdFrame], list[CogModel], DetectionParams, bool],
+    job: tuple[
+        Callable[[], SunRgbdFrame], list[CogModel], DetectionParams, bool, CascadeModel | None
+    ],
 ) -> tuple[list[Cuboid], list[Cuboid], float] | None:
-    load, models, detection, confidence = job
+    load, models, detection, confidence, cascade = job
     start = time.perf_counter()
     frame = load()
     if not frame.annotated:
         return None
-    found = detect_sunrgbd_frame(frame, models, params=detection, confidence=confidence)
+    found = detect_sunrgbd_frame(
+        frame, models, params=detection, cascade=cascade, confidence=confidence
+    )
     return found, list(frame.objects), time.perf_counter() - start
 
 
@@ -129,11 +164,13 @@ def run_detection(
     detection: DetectionParams,
     progress: bool,
     confidence: bool = True,
+    cascade: CascadeModel | None = None,
     pool: FrameExecutor | None = None,
     failures: Failures | None = None,
 ) -> tuple[dict[str, list[Cuboid]], dict[str, list[Cuboid]], dict[str, float]]:
     """The node's pipeline on every annotated frame: detections, ground truth and seconds per
-    frame (read + detect), keyed by frame name; ``confidence`` False keeps raw S-SVM scores.
+    frame (read + detect), keyed by frame name; ``confidence`` False keeps raw scores
+    (``cascade``: the second stage, used when ``detection.stage`` is 'full').
     Frames without any box annotation (``SunRgbdFrame.annotated`` False: unlabelled, not
     empty) are left out, since every detection there would wrongly count as false.
     ``pool``: where the frames run (default: here); a frame that cannot be read is left out
@@ -145,7 +182,7 @@ def run_detection(
     seconds: dict[str, float] = {}
     if pool.client is not None or pool.workers > 1:  # a worker per core: no yaw threads on top
         detection = replace(detection, threads=1)
-    jobs = [(load, models, detection, confidence) for _, load in loaders]
+    jobs = [(load, models, detection, confidence, cascade) for _, load in loaders]
     results = pool.imap(_detect_one, jobs)
     bar = tqdm(results, total=len(jobs), desc='detect', unit='frame', disable=not progress)
     for (name, _), result in zip(loaders, bar, strict=True):
@@ -233,12 +270,19 @@ def eval_cog_command(
     detection = node_detection_params() if detection is None else detection
     model = packaged_model_dir() if model is None else Path(model)
     models = load_models(model)
+    cascade = load_stage_cascade(model, detection)
     categories = [normalize_category(m.category) for m in models]
     loaders = frame_loaders(data, max_frames)
     failures = Failures(strict, tqdm.write)
     with open_executor(executor or ExecutorSpec(workers=1)) as pool:
         detections, truth, seconds_per_frame = run_detection(
-            loaders, models, detection=detection, progress=progress, pool=pool, failures=failures
+            loaders,
+            models,
+            detection=detection,
+            progress=progress,
+            cascade=cascade,
+            pool=pool,
+            failures=failures,
         )
     per_frame = [
         {
@@ -254,6 +298,7 @@ def eval_cog_command(
     scored = [ap for ap in aps.values() if ap is not None]
     report = {
         'mAP': float(np.mean(scored)) if scored else None,
+        'stage': detection.stage,
         'AP': aps,
         'frames': len(detections),
         'skipped_unannotated': [

@@ -25,7 +25,8 @@ import numpy as np
 from tqdm import tqdm
 
 from cog_ros.core.camera import PinholeCamera
-from cog_ros.core.cog.detection import DetectionParams, detect_sunrgbd_frame
+from cog_ros.core.cog.detection import DetectionParams
+from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
 from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.sunrgbd import normalize_category
@@ -38,6 +39,7 @@ from cog_ros.tools.eval_detection import (
     ap_summary,
     frame_loaders,
     load_models,
+    load_stage_cascade,
     node_detection_params,
     node_params,
     packaged_model_dir,
@@ -92,14 +94,16 @@ def frames_from_data(
     """The node's pipeline on the SUN RGB-D frames under ``data`` (the first ``max_frames`` by
     name), one frame at a time, and the models' categories."""
     detection = node_detection_params() if detection is None else detection
-    models = load_models(packaged_model_dir() if model is None else Path(model))
+    source = packaged_model_dir() if model is None else Path(model)
+    models = load_models(source)
+    cascade = load_stage_cascade(source, detection)
     loaders = frame_loaders(data, max_frames)
 
     def frames() -> Iterator[DetectionFrame]:
         for name, load in tqdm(loaders, desc='detect', unit='frame', disable=not progress):
             start = time.perf_counter()
             frame = load()
-            boxes = tuple(detect_sunrgbd_frame(frame, models, params=detection))
+            boxes = tuple(detect_sunrgbd_frame(frame, models, params=detection, cascade=cascade))
             _, _, camera, r_upright_optical = sunrgbd_rgbd(frame)
             yield DetectionFrame(
                 name=name,

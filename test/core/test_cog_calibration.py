@@ -76,7 +76,7 @@ def test_calibrate_command_writes_fitted_models(tmp_path: Path) -> None:
     packaged = load_cog_model(REPO / 'models' / 'cog_bed.npz')
     small = replace(packaged, hypothesis_params=HypothesisParams(num_yaws=4))
     save_cog_model(tmp_path / 'in' / 'cog_bed', small)
-    fits = calibrate_cog_command(data, tmp_path / 'in', out=tmp_path / 'out')
+    fits = calibrate_cog_command(data, tmp_path / 'in', out=tmp_path / 'out', stage='first')
     fit = fits['bed']
     assert fit['frames'] == 3 and fit['true_positives'] >= 1 and fit['false_positives'] >= 1
     model = load_cog_model(tmp_path / 'out' / 'cog_bed.npz')

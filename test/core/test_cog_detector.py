@@ -12,7 +12,6 @@ from cog_ros.core.cog.detection import (
     DetectionParams,
     _Best,
     detect_cuboids,
-    detect_sunrgbd_frame,
     greedy_nms_arrays,
 )
 from cog_ros.core.cog.detector import (
@@ -32,6 +31,7 @@ from cog_ros.core.cog.hypotheses import (
 )
 from cog_ros.core.cog.model_io import load_cog_model, model_paths, save_cog_model
 from cog_ros.core.cog.params import CogParams
+from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
 from cog_ros.core.cog.training import TrainingParams
 from cog_ros.core.cog.window_grid import mirrored_grid
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
@@ -42,7 +42,7 @@ from cog_ros.core.synthetic.indoor.generate import (
     synthesize_indoor_frame,
     write_synthetic_indoor_frame,
 )
-from cog_ros.tools.eval_detection import eval_cog_command
+from cog_ros.tools.eval_detection import eval_cog_command, node_detection_params
 from cog_ros.tools.train_cog import train_cog_command
 
 SEED = 11
@@ -402,7 +402,10 @@ def test_train_and_eval_commands(tmp_path: Path) -> None:
     assert meta['metadata']['frames_read'] == 2 and len(meta['metadata']['passes']) == 2
     log = json.loads((tmp_path / 'work' / 'bed' / 'log.json').read_text())
     assert len(log['epochs']) == 2 and log['duality_gap'] == meta['metadata']['duality_gap']
-    report = eval_cog_command(data, models, max_frames=None, json_out=tmp_path / 'ap.json')
+    first = replace(node_detection_params(), stage='first')  # these models have no cascade
+    report = eval_cog_command(
+        data, models, max_frames=None, json_out=tmp_path / 'ap.json', detection=first
+    )
     assert report['frames'] == 3 and set(report['AP']) == set(report['categories']) == {'bed'}
     assert report['categories']['bed']['num_gt'] >= 2
     assert 0.0 <= report['AP']['bed'] <= 100.0 and report['mAP'] == report['AP']['bed']
@@ -425,7 +428,9 @@ def test_train_and_eval_commands(tmp_path: Path) -> None:
     )
     assert [r['round'] for r in baseline['bed']['rounds']] == [0, 1]
     assert (tmp_path / 'work' / 'bed_binary' / 'log.json').exists()
-    assert eval_cog_command(data, tmp_path / 'binary', max_frames=None)['frames'] == 3
+    assert eval_cog_command(data, tmp_path / 'binary', detection=first)['frames'] == 3
+    with pytest.raises(DatasetError, match='cog_context'):
+        eval_cog_command(data, tmp_path / 'binary')  # the node's default stage: full
     with pytest.raises(InputError, match='solver'):
         train_cog_command(data, ['bed'], models, solver='svm', progress=False)
     with pytest.raises(InputError, match='binary solver learns from every descriptor entry'):
@@ -468,7 +473,7 @@ def test_coarse_to_fine_yaw_order_spreads_every_prefix() -> None:
 def test_time_budget_skips_the_finer_yaws_and_says_which(
     bed_model: CogModel, frames: list[SunRgbdFrame]
 ) -> None:
-    from cog_ros.core.cog.detection import detect_rgbd
+    from cog_ros.core.cog.pipeline import detect_rgbd
     from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 
     inputs = sunrgbd_rgbd(frames[-1])

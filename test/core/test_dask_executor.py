@@ -10,6 +10,7 @@ import shutil
 import signal
 import time
 from collections.abc import Iterator
+from dataclasses import replace
 from pathlib import Path
 
 import distributed
@@ -25,7 +26,7 @@ from cog_ros.core.synthetic.indoor.generate import (
 )
 from cog_ros.tools.calibrate_cog import calibrate_cog_command
 from cog_ros.tools.cli import main
-from cog_ros.tools.eval_detection import eval_cog_command
+from cog_ros.tools.eval_detection import eval_cog_command, node_detection_params
 from cog_ros.tools.executor import (
     SCHEDULER_ENV,
     ExecutorSpec,
@@ -203,14 +204,17 @@ def test_dask_training_and_detection_eval_match_local(cluster, tmp_path: Path) -
         )
 
     def report(executor: ExecutorSpec) -> dict:
-        doc = eval_cog_command(data, tmp_path / 'm1', executor=executor)
+        first = replace(node_detection_params(), stage='first')
+        doc = eval_cog_command(data, tmp_path / 'm1', executor=executor, detection=first)
         for row in doc['per_frame']:
             row.pop('seconds')
         doc.pop('seconds_per_frame')
         return doc
 
     with pytest.raises(DatasetError, match=r'synth_7_broken: DatasetError: .*undecodable'):
-        calibrate_cog_command(data, tmp_path / 'm1', out=tmp_path / 'c', executor=_dask(cluster))
+        calibrate_cog_command(
+            data, tmp_path / 'm1', out=tmp_path / 'c', stage='first', executor=_dask(cluster)
+        )
     expected = report(ExecutorSpec('local', 1))
     assert expected['frames'] == 3 and len(expected['failed_frames']) == 1
     assert report(_dask(cluster)) == expected

@@ -127,6 +127,13 @@ def test_segmentation_through_convert_and_replay_equals_the_in_process_run(
     assert not (tmp_path / 'x.mcap').exists()
 
 
+def _packaged_categories() -> list[str]:
+    """The categories of the packaged first-stage models (models/cog_<category>.npz; the
+    context cascade models/cog_context is not one)."""
+    files = (REPO / 'models').glob('cog_*.npz')
+    return sorted(p.stem.removeprefix('cog_') for p in files if p.stem != 'cog_context')
+
+
 def test_eval_detection_writes_the_report(tmp_path: Path, capsys) -> None:
     data, out = tmp_path / 'data', tmp_path / 'detection.json'
     for index in range(2):
@@ -137,9 +144,10 @@ def test_eval_detection_writes_the_report(tmp_path: Path, capsys) -> None:
     assert 'mAP' in capsys.readouterr().out
     report = json.loads(out.read_text())
     assert {'mAP', 'AP', 'frames', 'seconds_per_frame', 'categories', 'per_frame'} <= set(report)
-    packaged = sorted(p.stem.removeprefix('cog_') for p in (REPO / 'models').glob('cog_*.npz'))
+    packaged = _packaged_categories()
     assert sorted(report['AP']) == sorted(report['categories']) == packaged
     assert report['model'] == str((REPO / 'models').resolve())
+    assert report['stage'] == 'full'  # the node's default: first stage + context cascade
     scored = [ap for ap in report['AP'].values() if ap is not None]
     assert scored and all(0.0 <= ap <= 100.0 for ap in scored)
     assert report['mAP'] == pytest.approx(np.mean(scored))
@@ -158,9 +166,12 @@ def test_eval_detection_writes_the_report(tmp_path: Path, capsys) -> None:
     one = tmp_path / 'bed.json'
     model = REPO / 'models' / 'cog_bed.npz'
     command = ['eval', 'detection', '--data', str(data), '--model', str(model)]
+    assert main([*command, '--max-frames', '1', '--json', str(one)]) == 2  # one file: no cascade
+    assert "stage 'full' needs a model folder" in capsys.readouterr().err
+    command += ['--stage', 'first']
     assert main([*command, '--max-frames', '1', '--json', str(one)]) == 0
     report = json.loads(one.read_text())
-    assert list(report['AP']) == ['bed'] and report['frames'] == 1
+    assert list(report['AP']) == ['bed'] and report['frames'] == 1 and report['stage'] == 'first'
     assert [f['frame'] for f in report['per_frame']] == ['kv2/synthetic/synth_5_000000']
     assert report['detection_params']['max_detections'] == 5  # the node's default
     overrides = ['--min-confidence', '0', '--max-detections', '1', '--json', str(one)]
@@ -184,7 +195,7 @@ def test_render_detection_writes_the_pictures(tmp_path: Path, capsys) -> None:
         frames.append(frame.frame)
     assert main(['render', 'detection', '--data', str(data), '-o', str(out)]) == 0
     assert 'mAP' in capsys.readouterr().out
-    packaged = sorted(p.stem.removeprefix('cog_') for p in (REPO / 'models').glob('cog_*.npz'))
+    packaged = _packaged_categories()
     expected = [f.name.replace('/', '__') + '.png' for f in frames]
     expected += [f'pr_{category}.png' for category in packaged]
     assert sorted(p.name for p in out.iterdir()) == sorted(expected)
@@ -304,8 +315,7 @@ def test_shipped_indoor_demo_bag_is_what_the_generator_makes(tmp_path: Path) -> 
         for m in read_raw_messages(shipped, ['/ground_truth/cuboids'])
         for box in marker_array_to_cuboids(m.decode())
     ]
-    packaged = {p.stem.removeprefix('cog_') for p in (REPO / 'models').glob('cog_*.npz')}
-    assert packaged <= set(truth)
+    assert set(_packaged_categories()) <= set(truth)
 
 
 def test_demo_runs_without_the_shared_data(tmp_path: Path, capsys) -> None:
@@ -322,7 +332,7 @@ def test_demo_runs_without_the_shared_data(tmp_path: Path, capsys) -> None:
 
     # The indoor half: what cog_detector published, scored against the bag's ground truth.
     indoor = summary['indoor_synthetic']
-    packaged = sorted(p.stem.removeprefix('cog_') for p in (REPO / 'models').glob('cog_*.npz'))
+    packaged = _packaged_categories()
     assert indoor['frames'] == 6 and sorted(indoor['AP']) == packaged
     assert all(ap is not None and 0.0 <= ap <= 100.0 for ap in indoor['AP'].values())
     pictures = out / 'indoor' / 'demo_indoor'

@@ -8,11 +8,13 @@ import numpy as np
 import pytest
 import yaml
 
-from cog_ros.core.cog.detection import DetectionParams, detect_rgbd, detect_sunrgbd_frame
+from cog_ros.core.cog.detection import DetectionParams
+from cog_ros.core.cog.node_params import CogDetectorNodeParams
+from cog_ros.core.cog.pipeline import detect_rgbd, detect_sunrgbd_frame
 from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
 from cog_ros.core.metrics.sunrgbd import cuboid_iou_matrix
 from cog_ros.nodes.bagio import read_raw_messages
-from cog_ros.nodes.cog_detector import load_models
+from cog_ros.nodes.cog_detector import load_cascade, load_models
 from cog_ros.nodes.replay import replay_bag
 from cog_ros.tools.convert import convert_sunrgbd
 from msg_adapters.camera_info import camera_info_to_pinhole
@@ -56,6 +58,9 @@ def test_replayed_detections_equal_core(tmp_path: Path) -> None:
     # The same inputs through the core pipeline, decoded from the same bag messages.
     (model,) = load_models('', ('bed',))
     detection = DetectionParams(max_detections=3)
+    node_params = CogDetectorNodeParams(categories=('bed',), detection=detection)
+    cascade = load_cascade('', node_params)  # stage 'full' (default): the packaged cascade
+    assert cascade is not None and 'bed' in cascade.categories
     core = detect_rgbd(
         image_to_rgb(messages['/camera/color/image_raw']),
         depth_image_to_metres(messages['/camera/depth/image_raw']),
@@ -63,10 +68,11 @@ def test_replayed_detections_equal_core(tmp_path: Path) -> None:
         r_world_camera,
         [model],
         params=detection,
+        cascade=cascade,
     )
     # ... and the evaluation's path, straight from the dataset files (cog-ros eval detection).
     evaluated = detect_sunrgbd_frame(
-        sunrgbd_frame_sources(SUN)[frame](), [model], params=detection
+        sunrgbd_frame_sources(SUN)[frame](), [model], params=detection, cascade=cascade
     )
     # Labels carry the score with two decimals.
     for other in (core, evaluated):

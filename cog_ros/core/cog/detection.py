@@ -1,11 +1,10 @@
-"""Detection with first-stage COG models: the one pipeline of ``cog_detector`` and evaluation.
+"""First-stage detection with COG models on a prepared scene, and what the pipeline keeps.
 
-:func:`detect_rgbd` is what the node runs on every RGB-D frame and what ``cog-ros eval
-detection`` runs on every dataset frame (:func:`detect_sunrgbd_frame` only converts the frame
-the way ``cog-ros convert sunrgbd`` does): depth clamped as the SUN RGB-D toolbox does, the
-floor estimated from the points (never from annotations), every model scored on every
-floor-standing window, per-category NMS, the box count and score threshold of
-:class:`DetectionParams`.
+:func:`detect_models` scores every model on every floor-standing window (the floor estimated
+from the points, never from annotations) and runs the per-category NMS;
+:class:`DetectionParams` are the node's and the evaluation's ``detection.*`` parameters. The
+whole per-frame pipeline (depth handling, first stage, context cascade) is
+:mod:`cog_ros.core.cog.pipeline`.
 
 Models that share feature and window parameters are run yaw-major: the per-point yaw work
 (:func:`cog_ros.core.cog.hypotheses.yaw_points`) is done once per yaw for all of them.
@@ -17,26 +16,22 @@ import math
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
-from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import scene_floor_z, window_grid, yaw_points
 from cog_ros.core.cog.refinement import RefinementParams, refine_cuboids
-from cog_ros.core.cog.scene_features import (
-    SceneFeatures,
-    prepare_scene,
-    sunrgbd_rgbd,
-    toolbox_depth_m,
-)
+from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.cog.window_grid import mirrored_grid, opposite_yaws
 from cog_ros.core.config import param
-from cog_ros.core.datasets.sunrgbd import TOOLBOX_MAX_DEPTH_M, SunRgbdFrame
+from cog_ros.core.datasets.sunrgbd import TOOLBOX_MAX_DEPTH_M
 from cog_ros.core.errors import InputError
 from cog_ros.core.geometry.cuboid_overlap import box_array_iou_matrix
 from cog_ros.core.scene3d import Cuboid
+
+STAGES = ('full', 'first')
 
 
 @dataclass(frozen=True, slots=True)
@@ -70,6 +65,28 @@ class DetectionParams:
         'fine order, the first always runs): fewer hypotheses instead of a stall; 0 = no limit',
         (0.0, 3600.0),
     )
+    stage: str = param(
+        'full',
+        "'full': first-stage boxes rescored by the context cascade (<model_dir>/cog_context); "
+        "'first': the first-stage detectors alone",
+    )
+    candidates: int = param(
+        10, 'full: first-stage boxes per category the cascade rescores', (1, 1000)
+    )
+    candidate_min_confidence: float = param(
+        0.0,
+        'full: first-stage boxes below this first-stage confidence are not candidates',
+        (0, 1),
+    )
+    keep_first_stage: bool = param(
+        True,
+        "full: a box's confidence is at least its first-stage one, so the cascade re-ranks and "
+        'adds but never drops a box the first stage alone would publish',
+    )
+
+    def __post_init__(self) -> None:
+        if self.stage not in STAGES:
+            raise InputError(f'stage: expected one of {STAGES}, got {self.stage!r}')
 
 
 def greedy_nms_arrays(
@@ -102,7 +119,7 @@ def greedy_nms_arrays(
     return kept
 
 
-class _StageClock:
+class StageClock:
     """Adds the seconds since the last mark to ``timings[stage]`` (no-op without a dict)."""
 
     def __init__(self, timings: dict[str, float] | None) -> None:
@@ -186,7 +203,7 @@ def detect_models(
     ``skipped_yaws``. A yaw and its opposite (+ π, :func:`~cog_ros.core.cog.window_grid.
     mirrored_grid`) are scored together from one binning.
     """
-    clock = _StageClock(timings)
+    clock = StageClock(timings)
     if max_detections < 0 or pre_nms < 1:
         raise InputError(
             f'expected max_detections >= 0, pre_nms >= 1, got {max_detections}, {pre_nms}'
@@ -214,7 +231,7 @@ def detect_models(
             return {}
         opposite = partner[i]
         stages: dict[str, float] = {}
-        yaw_clock = _StageClock(stages)
+        yaw_clock = StageClock(stages)
         points = yaw_points(scene, yaws[i])
         yaw_clock.stop('yaw_bins')
         found: dict[int, list[list[tuple]]] = {i: []} | (
@@ -311,75 +328,3 @@ def _refined(
 def detect_cuboids(scene: SceneFeatures, model: CogModel, **kwargs) -> list[Cuboid]:
     """:func:`detect_models` with one model."""
     return detect_models(scene, [model], **kwargs)
-
-
-def detect_rgbd(
-    rgb: np.ndarray,
-    depth_m: np.ndarray,
-    camera: PinholeCamera,
-    r_upright_optical: np.ndarray,
-    models: Sequence[CogModel],
-    *,
-    params: DetectionParams = DetectionParams(),
-    confidence: bool = True,
-    timings: dict[str, float] | None = None,
-    skipped_yaws: list[float] | None = None,
-) -> list[Cuboid]:
-    """The detector pipeline on one registered RGB-D frame (module docstring); box scores are
-    confidences in [0, 1] (``confidence`` False: raw S-SVM scores, for calibrating).
-    ``timings``: seconds per stage are added to it (``prepare`` and :func:`detect_models`').
-    Past ``params.time_budget_s`` the remaining yaws are skipped and listed in ``skipped_yaws``.
-
-    ``depth_m``: metres, NaN / <= 0 invalid; ``camera``: 0-based; ``r_upright_optical``:
-    optical -> gravity-aligned upright frame. Deterministic (fixed subsampling seed).
-    """
-    deadline_s = time.monotonic() + params.time_budget_s if params.time_budget_s > 0 else None
-    depth = toolbox_depth_m(depth_m, max_depth_m=params.max_depth_m)
-    groups: dict[tuple, list[CogModel]] = {}
-    for model in models:
-        groups.setdefault((model.params, model.hypothesis_params), []).append(model)
-    found: dict[str, list[Cuboid]] = {}
-    for (feature_params, _), members in groups.items():
-        clock = _StageClock(timings)
-        scene = prepare_scene(
-            rgb,
-            depth,
-            camera,
-            r_upright_optical,
-            params=feature_params,
-            rng=np.random.default_rng(0),
-        )
-        clock.stop('prepare')
-        if scene.num_points == 0:
-            continue
-        boxes = detect_models(
-            scene,
-            members,
-            max_detections=params.max_detections,
-            nms_iou=params.nms_iou,
-            score_threshold=[m.calibration.score_at(params.min_confidence) for m in members],
-            pre_nms=params.pre_nms,
-            threads=params.threads,
-            refine_iterations=params.refine_iterations,
-            timings=timings,
-            deadline_s=deadline_s,
-            skipped_yaws=skipped_yaws,
-        )
-        calibration = {m.category: m.calibration for m in members}
-        for b in boxes:
-            if confidence:
-                b = replace(b, score=float(calibration[b.category].confidence(b.score)))
-            found.setdefault(b.category, []).append(b)
-    return [b for m in models for b in found.pop(m.category, [])]
-
-
-def detect_sunrgbd_frame(
-    frame: SunRgbdFrame,
-    models: Sequence[CogModel],
-    *,
-    params: DetectionParams = DetectionParams(),
-    confidence: bool = True,
-) -> list[Cuboid]:
-    """:func:`detect_rgbd` on a SUN RGB-D frame, converted as ``cog-ros convert`` does
-    (millimetre depth, 0-based camera, camera rotation from Rtilt)."""
-    return detect_rgbd(*sunrgbd_rgbd(frame), models, params=params, confidence=confidence)

@@ -79,6 +79,16 @@ def read_model_json(npz_path: Path, json_path: Path) -> dict[str, Any]:
     return doc
 
 
+def require_format(doc: dict[str, Any], json_path: Path, name: str, version: int) -> None:
+    """DatasetError unless the model JSON says ``format`` ``name``, ``format_version``
+    ``version``."""
+    if doc.get('format') != name or doc.get('format_version') != version:
+        raise DatasetError(
+            f'{json_path}: expected {name!r} format_version {version}, got '
+            f'{doc.get("format")!r} {doc.get("format_version")!r}'
+        )
+
+
 def _field(doc: dict[str, Any], key: str, kind: type, where: Path) -> Any:
     if key not in doc or not isinstance(doc[key], kind):
         raise DatasetError(f'{where}: expected a {kind.__name__} {key!r}, got {doc.get(key)!r}')

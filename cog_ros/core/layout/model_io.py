@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from cog_ros.core.cog.model_io import model_paths, read_model_json
+from cog_ros.core.cog.model_io import model_paths, read_model_json, require_format
 from cog_ros.core.config import from_mapping, to_flat
 from cog_ros.core.errors import ConfigError, DatasetError, InputError
 from cog_ros.core.layout.hypotheses import LayoutHypothesisParams
@@ -52,11 +52,7 @@ def load_layout_model(path: Path) -> LayoutModel:
     """
     npz_path, json_path = model_paths(path)
     doc = read_model_json(npz_path, json_path)
-    if doc.get('format') != FORMAT_NAME or doc.get('format_version') != FORMAT_VERSION:
-        raise DatasetError(
-            f'{json_path}: expected {FORMAT_NAME!r} format_version {FORMAT_VERSION}, got '
-            f'{doc.get("format")!r} {doc.get("format_version")!r}'
-        )
+    require_format(doc, json_path, FORMAT_NAME, FORMAT_VERSION)
     try:
         hyp = from_mapping(LayoutHypothesisParams, doc.get('hypothesis_params', {}))
         voxels = from_mapping(ManhattanVoxelParams, doc.get('voxel_params', {}))

@@ -1,0 +1,283 @@
+"""The second-stage cascade of context classifiers (thesis §3.2.3): ``z_i + z'_i``.
+
+Every first-stage box gets a contextual score ``z'_i = w_c · ψ̂_i`` from a linear classifier of
+its category ``c`` (the thesis' scalable option: "the performance of a linear SVM is only
+slightly worse" than its RBF kernel); ``ψ̂`` is ψ (:mod:`cog_ros.core.cog.context`) standardised
+with the training set's mean and spread, so one regulariser suits every feature. The
+published score is ``z_i + z'_i``, mapped to a confidence by the cascade's own per-category
+calibration (:mod:`cog_ros.core.cog.calibration`).
+
+Training (:func:`train_cascade`) is the thesis' binary problem: a first-stage box is true when
+its IoU with a ground-truth box of its category is at least 0.25 and it is that box's best
+detection (:func:`cascade_labels`), false otherwise; one L2-regularised hinge-loss SVM per
+category, solved by dual coordinate descent (:func:`cog_ros.core.cog.binary_training.
+solve_binary_svm`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize
+
+from cog_ros.core.cog.binary_training import solve_binary_svm
+from cog_ros.core.cog.calibration import ScoreCalibration
+from cog_ros.core.cog.context import ContextFeatureParams, context_feature_dim, context_features
+from cog_ros.core.config import param, to_flat
+from cog_ros.core.errors import InputError
+from cog_ros.core.metrics.sunrgbd import cuboid_iou_matrix, normalize_category
+from cog_ros.core.scene3d import Cuboid, RoomLayout
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class CascadeModel:
+    """Per category ``c`` (row ``k`` of ``weights``): ``z' = weights[k] · (ψ − mean) / scale``.
+
+    ``calibration`` maps ``z + z'`` of each category to a confidence; ``metadata`` records the
+    training (free-form JSON)."""
+
+    categories: tuple[str, ...]
+    weights: np.ndarray
+    mean: np.ndarray
+    scale: np.ndarray
+    feature_params: ContextFeatureParams = ContextFeatureParams()
+    calibration: Mapping[str, ScoreCalibration] = field(default_factory=dict)
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        categories = tuple(self.categories)
+        dim = context_feature_dim(len(categories), self.feature_params)
+        weights = np.asarray(self.weights, np.float64)
+        mean, scale = np.asarray(self.mean, np.float64), np.asarray(self.scale, np.float64)
+        if len(set(categories)) != len(categories) or not categories:
+            raise InputError(f'cascade categories: expected distinct names, got {categories}')
+        if (
+            weights.shape != (len(categories), dim)
+            or mean.shape != (dim,)
+            or scale.shape != (dim,)
+        ):
+            raise InputError(
+                f'cascade: expected weights ({len(categories)}, {dim}), mean and scale ({dim},),'
+                f' got {weights.shape}, {mean.shape}, {scale.shape}'
+            )
+        if not (np.all(np.isfinite(weights)) and np.all(np.isfinite(mean))):
+            raise InputError('cascade: weights and mean must be finite')
+        if not np.all(scale > 0):
+            raise InputError('cascade: every feature scale must be > 0')
+        unknown = sorted(set(self.calibration) - set(categories))
+        if unknown:
+            raise InputError(f'cascade calibration of {unknown}: not among {categories}')
+        object.__setattr__(self, 'categories', categories)
+        object.__setattr__(self, 'weights', weights)
+        object.__setattr__(self, 'mean', mean)
+        object.__setattr__(self, 'scale', scale)
+        object.__setattr__(self, 'calibration', dict(self.calibration))
+
+    def calibration_of(self, category: str) -> ScoreCalibration:
+        return self.calibration.get(category, ScoreCalibration())
+
+
+def check_cascade_categories(model: CascadeModel, categories: Sequence[str]) -> None:
+    """Raise InputError unless the cascade knows every one of ``categories``."""
+    unknown = sorted(set(categories) - set(model.categories))
+    if unknown:
+        raise InputError(
+            f'the context cascade was trained for {", ".join(model.categories)}; it cannot '
+            f'rescore {", ".join(unknown)} (use detection.stage first, or retrain it with '
+            '`cog-ros train context`)'
+        )
+
+
+def cascade_scores(
+    boxes: Sequence[Cuboid], model: CascadeModel, room: RoomLayout | None
+) -> np.ndarray:
+    """(N,) second-stage scores ``z + z'`` of one frame's first-stage boxes (``score`` = raw
+    S-SVM ``z``); every box's category must be one of the cascade's."""
+    z = np.array([b.score for b in boxes], np.float64)
+    if not len(boxes):
+        return z
+    psi = context_features(boxes, model.categories, room, params=model.feature_params)
+    rows = np.array([model.categories.index(b.category) for b in boxes])
+    return z + np.einsum('nd,nd->n', (psi - model.mean) / model.scale, model.weights[rows])
+
+
+def rescored(
+    boxes: Sequence[Cuboid], model: CascadeModel, room: RoomLayout | None
+) -> list[Cuboid]:
+    """The boxes with ``score`` = :func:`cascade_scores` (same order)."""
+    scores = cascade_scores(boxes, model, room)
+    return [replace(b, score=float(s)) for b, s in zip(boxes, scores)]
+
+
+def cascade_labels(
+    boxes: Sequence[Cuboid], truth: Sequence[Cuboid], *, iou_threshold: float = 0.25
+) -> np.ndarray:
+    """(N,) bool: box i is some ground-truth box's best detection of its category, with IoU
+    >= ``iou_threshold`` (thesis §3.2.3)."""
+    out = np.zeros(len(boxes), bool)
+    categories = {normalize_category(b.category) for b in boxes}
+    for category in categories:
+        mine = [i for i, b in enumerate(boxes) if normalize_category(b.category) == category]
+        gts = [g for g in truth if normalize_category(g.category) == category]
+        if not gts:
+            continue
+        iou = cuboid_iou_matrix([boxes[i] for i in mine], gts)
+        best = iou.argmax(axis=0)
+        hit = iou[best, np.arange(len(gts))] >= iou_threshold
+        out[np.asarray(mine)[best[hit]]] = True
+    return out
+
+
+CASCADE_LOSSES = ('logistic', 'hinge')
+
+
+@dataclass(frozen=True, slots=True)
+class CascadeTrainingParams:
+    loss: str = param(
+        'logistic',
+        "'logistic': z' fitted so that sigmoid(z + z') is the probability of a true box; "
+        "'hinge': the thesis' binary SVM on ψ",
+    )
+    lam: float = param(1e-3, 'L2 regulariser of each category classifier', (1e-9, 1e3))
+    epochs: int = param(200, 'hinge: dual coordinate descent epochs (at most)', (1, 100000))
+    tolerance: float = param(1e-3, 'hinge: stop at this projected-gradient spread', (0, 1))
+
+    def __post_init__(self) -> None:
+        if self.loss not in CASCADE_LOSSES:
+            raise InputError(f'loss: expected one of {CASCADE_LOSSES}, got {self.loss!r}')
+
+
+def fit_offset_logistic(
+    x: np.ndarray, y: np.ndarray, offset: np.ndarray, *, lam: float
+) -> np.ndarray:
+    """``w`` minimising mean log-loss of ``sigmoid(offset + x w)`` against ``y`` (bool) +
+    ``lam``/2 ‖w[1:]‖² (column 0, the constant, is not regularised)."""
+    target = np.asarray(y, np.float64)
+
+    def objective(w: np.ndarray) -> tuple[float, np.ndarray]:
+        logit = offset + x @ w
+        loss = np.logaddexp(0.0, logit) - target * logit
+        p = 0.5 * (1.0 + np.tanh(0.5 * logit))
+        penalty = np.r_[0.0, w[1:]]
+        value = float(loss.mean() + 0.5 * lam * penalty @ penalty)
+        return value, x.T @ (p - target) / len(x) + lam * penalty
+
+    result = minimize(objective, np.zeros(x.shape[1]), jac=True, method='L-BFGS-B')
+    return np.asarray(result.x, np.float64)
+
+
+@dataclass(frozen=True, slots=True)
+class CascadeExamples:
+    """ψ of first-stage boxes with their categories and true / false labels (any frames)."""
+
+    features: np.ndarray
+    categories: np.ndarray
+    is_true: np.ndarray
+
+
+def cascade_examples(
+    frames: Sequence[tuple[Sequence[Cuboid], Sequence[Cuboid], RoomLayout | None]],
+    categories: Sequence[str],
+    *,
+    feature_params: ContextFeatureParams = ContextFeatureParams(),
+    iou_threshold: float = 0.25,
+) -> CascadeExamples:
+    """Examples from ``(first-stage boxes, ground truth, room)`` per frame."""
+    dim = context_feature_dim(len(categories), feature_params)
+    psi, cats, labels = [np.zeros((0, dim))], [], [np.zeros(0, bool)]
+    for boxes, truth, room in frames:
+        if not boxes:
+            continue
+        psi.append(context_features(boxes, categories, room, params=feature_params))
+        cats += [b.category for b in boxes]
+        labels.append(cascade_labels(boxes, truth, iou_threshold=iou_threshold))
+    return CascadeExamples(np.vstack(psi), np.array(cats, dtype=object), np.concatenate(labels))
+
+
+def train_cascade(
+    examples: CascadeExamples,
+    categories: Sequence[str],
+    *,
+    feature_params: ContextFeatureParams = ContextFeatureParams(),
+    params: CascadeTrainingParams = CascadeTrainingParams(),
+    rng: np.random.Generator,
+) -> CascadeModel:
+    """One linear SVM per category on the standardised examples (module docstring). A
+    category without both true and false examples gets zero weights (``z' = 0``).
+
+    Raises:
+        InputError: no example at all.
+    """
+    x = np.asarray(examples.features, np.float64)
+    if not len(x):
+        raise InputError('cascade training: no first-stage box in the training frames')
+    mean, scale = x.mean(axis=0), x.std(axis=0)
+    constant = scale < 1e-9
+    mean[constant], scale[constant] = 0.0, 1.0
+    mean[0], scale[0] = 0.0, 1.0  # the bias feature stays 1
+    xs = (x - mean) / scale
+    weights = np.zeros((len(categories), x.shape[1]))
+    counts = {}
+    for k, category in enumerate(categories):
+        rows = examples.categories == category
+        y = np.where(examples.is_true[rows], 1.0, -1.0)
+        positives, negatives = int((y > 0).sum()), int((y < 0).sum())
+        counts[category] = {'true': positives, 'false': negatives}
+        if not positives or not negatives:
+            continue
+        if params.loss == 'logistic':
+            z = x[rows, 1]  # ψ's first-stage score: the fixed offset of z + z'
+            weights[k] = fit_offset_logistic(xs[rows], y > 0, z, lam=params.lam)
+            continue
+        # C per example: the hinge sum averaged over examples, as λ/2‖w‖² + mean(loss).
+        weights[k], _ = solve_binary_svm(
+            xs[rows],
+            y,
+            c=1.0 / (params.lam * len(y)),
+            epochs=params.epochs,
+            tolerance=params.tolerance,
+            rng=rng,
+        )
+    return CascadeModel(
+        tuple(categories),
+        weights,
+        mean,
+        scale,
+        feature_params,
+        metadata={'examples': counts, 'training': to_flat(params)},
+    )
+
+
+def second_stage(
+    boxes: Sequence[Cuboid],
+    model: CascadeModel,
+    room: RoomLayout | None,
+    *,
+    max_detections: int,
+    min_confidence: float,
+    confidence: bool = True,
+    floor_confidence: np.ndarray | None = None,
+) -> list[Cuboid]:
+    """The cascade's output for one frame's first-stage boxes (raw scores): rescored
+    (:func:`cascade_scores`) and mapped to confidences by the cascade's calibration, per
+    category (in first-appearance order) most confident first, at most ``max_detections``,
+    those below ``min_confidence`` dropped; ``score`` = that confidence (``confidence`` False:
+    ``z + z'``). ``floor_confidence`` (N,): a confidence each box keeps at least (its first
+    stage's own, so that the second stage re-ranks and adds but never drops a box the first
+    stage alone would publish)."""
+    scores = cascade_scores(boxes, model, room)
+    conf = np.array(
+        [model.calibration_of(b.category).confidence(s) for b, s in zip(boxes, scores)]
+    )
+    if floor_confidence is not None:
+        conf = np.maximum(conf, np.asarray(floor_confidence, np.float64))
+    out: list[Cuboid] = []
+    for category in dict.fromkeys(b.category for b in boxes):
+        rows = [i for i, b in enumerate(boxes) if b.category == category]
+        rows.sort(key=lambda i: (-conf[i], -scores[i]))
+        kept = [i for i in rows if conf[i] >= min_confidence][:max_detections]
+        out += [replace(boxes[i], score=float(conf[i] if confidence else scores[i])) for i in kept]
+    return out

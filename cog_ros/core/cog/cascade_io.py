@@ -1,0 +1,97 @@
+"""Cascade model files: ``<stem>.npz`` (``weights`` (C, D), ``mean`` (D,), ``scale`` (D,)) +
+``<stem>.json`` (``format``, ``format_version``, ``categories``, ``feature_dim``,
+``feature_params``, ``calibration`` per category, free-form ``metadata``). Never pickled; the
+``.npz`` is read with ``allow_pickle=False``. The packaged one is ``models/cog_context``."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from cog_ros.core.cog.calibration import ScoreCalibration
+from cog_ros.core.cog.cascade import CascadeModel
+from cog_ros.core.cog.context import ContextFeatureParams, context_feature_dim
+from cog_ros.core.cog.model_io import model_paths, read_model_json, require_format
+from cog_ros.core.config import from_mapping, to_flat
+from cog_ros.core.errors import ConfigError, DatasetError, InputError
+
+CASCADE_FORMAT_VERSION = 1
+CASCADE_FORMAT_NAME = 'cog_ros second-stage context cascade'
+CASCADE_STEM = 'cog_context'
+
+
+def save_cascade_model(path: Path, model: CascadeModel) -> tuple[Path, Path]:
+    """Write ``model`` as ``<stem>.npz`` + ``<stem>.json`` (the JSON last, through a temporary
+    name, so a reader never pairs new arrays with an old description); returns both paths."""
+    npz_path, json_path = model_paths(path)
+    npz_path.parent.mkdir(parents=True, exist_ok=True)
+    doc = {
+        'format': CASCADE_FORMAT_NAME,
+        'format_version': CASCADE_FORMAT_VERSION,
+        'categories': list(model.categories),
+        'feature_dim': int(model.weights.shape[1]),
+        'feature_params': to_flat(model.feature_params),
+        'calibration': {
+            c: {'slope': cal.slope, 'offset': cal.offset, 'source': cal.source}
+            for c, cal in model.calibration.items()
+        },
+        'metadata': dict(model.metadata),
+    }
+    try:
+        text = json.dumps(doc, indent=2)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f'cascade metadata: expected JSON-serialisable values ({exc})') from exc
+    partial = json_path.with_name(json_path.name + '.partial')
+    with open(npz_path, 'wb') as stream:
+        np.savez(stream, weights=model.weights, mean=model.mean, scale=model.scale)
+    partial.write_text(text + '\n')
+    partial.replace(json_path)
+    return npz_path, json_path
+
+
+def load_cascade_model(path: Path) -> CascadeModel:
+    """Read a model written by :func:`save_cascade_model` (the ``.npz``, ``.json`` or stem).
+
+    Raises:
+        DatasetError: a file is missing or malformed, or of another format or version.
+    """
+    npz_path, json_path = model_paths(path)
+    doc = read_model_json(npz_path, json_path)
+    require_format(doc, json_path, CASCADE_FORMAT_NAME, CASCADE_FORMAT_VERSION)
+    categories = doc.get('categories')
+    if not isinstance(categories, list) or not all(isinstance(c, str) for c in categories):
+        raise DatasetError(f'{json_path}: expected a list of category names, got {categories!r}')
+    try:
+        feature_params = from_mapping(ContextFeatureParams, doc.get('feature_params', {}))
+    except ConfigError as exc:
+        raise DatasetError(f'{json_path}: {exc}') from exc
+    dim = context_feature_dim(len(categories), feature_params)
+    if doc.get('feature_dim') != dim:
+        raise DatasetError(
+            f'{json_path}: feature_dim {doc.get("feature_dim")!r} does not match '
+            f'{len(categories)} categories (expected {dim})'
+        )
+    try:
+        with np.load(npz_path, allow_pickle=False) as arrays:
+            weights, mean, scale = (
+                np.asarray(arrays[k], np.float64) for k in ('weights', 'mean', 'scale')
+            )
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise DatasetError(f'{npz_path}: not a cascade array file ({exc})') from exc
+    calibration_doc = doc.get('calibration', {})
+    metadata = doc.get('metadata', {})
+    if not isinstance(calibration_doc, dict) or not isinstance(metadata, dict):
+        raise DatasetError(f'{json_path}: expected objects "calibration" and "metadata"')
+    try:
+        calibration = {
+            c: ScoreCalibration(float(v['slope']), float(v['offset']), str(v.get('source', '')))
+            for c, v in calibration_doc.items()
+        }
+        return CascadeModel(
+            tuple(categories), weights, mean, scale, feature_params, calibration, metadata
+        )
+    except (InputError, KeyError, TypeError, ValueError) as exc:
+        raise DatasetError(f'{npz_path}: {exc}') from exc

@@ -1,0 +1,144 @@
+"""Second-stage context features of first-stage detections (thesis §3.2.3, §3.5.2).
+
+For every first-stage box ``B_i`` (score ``z_i = w · φ``) of a frame, ``ψ_i`` describes how it
+sits among the other categories' boxes and in the room:
+
+1. a constant, ``z_i`` and ``z_i²`` (the thesis' "quadratic function of ``z_i``");
+2. per category ``c`` (the model's category list, the box's own included): with ``i_c`` the
+   highest-scoring box of ``c`` that overlaps ``B_i`` (another box than ``B_i``),
+   ``S_m(i, i_c)``, ``S_m · z_{i_c}`` and ``S_m · z_i`` for ``m`` = 1, 2, 3 —
+   ``S_1 = O / V(B_i)``, ``S_2 = O / V(B_{i_c})``, ``S_3`` = IoU; zeros when nothing of ``c``
+   overlaps;
+3. per category: ``z_i − z_{i_c}`` (0 when nothing of ``c`` overlaps) and ``z_i − max z_c``,
+   the difference to the frame's best box of ``c`` (``missing_score_ssvm`` when ``c`` has
+   none). The thesis lists one difference; the second lets the stage see that a box is not its
+   own category's best in the frame, the cross-frame ranking error the first stage makes most;
+4. a radial-basis expansion of ``D``, the horizontal distance from the box centre to the
+   nearest wall of the room (centres 0..5 m every 0.5 m, σ 0.5 m);
+5. ``|cos A|``, ``A`` the angle between the box heading and that wall, and a bit that is 1
+   when the frame has no room estimate (4 and 5 are then 0).
+
+Everything here is a pure function of boxes and a room; :mod:`cog_ros.core.cog.cascade`
+scores it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from cog_ros.core.config import param
+from cog_ros.core.errors import InputError
+from cog_ros.core.geometry.cuboid_overlap import cuboid_overlap_volume_matrix, cuboid_volumes
+from cog_ros.core.scene3d import Cuboid, RoomLayout
+
+
+@dataclass(frozen=True, slots=True)
+class ContextFeatureParams:
+    """The fixed parts of ψ (module docstring); stored with a cascade model."""
+
+    wall_rbf_step_m: float = param(0.5, 'spacing of the wall-distance RBF centres', (0.01, 5))
+    wall_rbf_max_m: float = param(5.0, 'last wall-distance RBF centre', (0.0, 50))
+    wall_rbf_sigma_m: float = param(0.5, 'width of the wall-distance RBFs', (0.01, 10))
+    missing_score_ssvm: float = param(
+        -2.0, 'z used for a category with no first-stage box in the frame', (-100, 0)
+    )
+
+    def wall_centres_m(self) -> np.ndarray:
+        count = math.floor(self.wall_rbf_max_m / self.wall_rbf_step_m + 1e-9) + 1
+        return np.arange(count) * self.wall_rbf_step_m
+
+
+def context_feature_dim(num_categories: int, params: ContextFeatureParams) -> int:
+    """Length of ψ for ``num_categories`` categories."""
+    return 3 + 11 * num_categories + len(params.wall_centres_m()) + 2
+
+
+def wall_distance_and_cosine(
+    centers_xy_m: np.ndarray, yaws_rad: np.ndarray, room: RoomLayout
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) distances from box centres to the nearest edge of the room's floor polygon, and
+    ``|cos|`` of the angle between each box heading and that edge."""
+    poly = room.floor_polygon_xy_m
+    start, end = poly, np.roll(poly, -1, axis=0)
+    edge = end - start
+    length2 = np.maximum(np.einsum('ij,ij->i', edge, edge), 1e-12)
+    rel = centers_xy_m[:, None, :] - start[None, :, :]
+    t = np.clip(np.einsum('nij,ij->ni', rel, edge) / length2, 0.0, 1.0)
+    nearest = start[None] + t[..., None] * edge[None]
+    distance = np.linalg.norm(centers_xy_m[:, None, :] - nearest, axis=2)
+    which = distance.argmin(axis=1)
+    rows = np.arange(len(centers_xy_m))
+    direction = edge[which] / np.sqrt(length2[which])[:, None]
+    heading = np.stack([np.cos(yaws_rad), np.sin(yaws_rad)], axis=1)
+    cosine = np.abs(np.einsum('ij,ij->i', heading, direction))
+    return distance[rows, which], cosine
+
+
+def context_features(
+    boxes: Sequence[Cuboid],
+    categories: Sequence[str],
+    room: RoomLayout | None,
+    *,
+    params: ContextFeatureParams = ContextFeatureParams(),
+) -> np.ndarray:
+    """(N, :func:`context_feature_dim`) float64 ψ of every box (``Cuboid.score`` = raw
+    first-stage S-SVM score), in input order.
+
+    Raises:
+        InputError: a box of a category not in ``categories``, or repeated categories.
+    """
+    categories = list(categories)
+    if len(set(categories)) != len(categories):
+        raise InputError(f'categories: expected distinct names, got {categories}')
+    index = {c: k for k, c in enumerate(categories)}
+    unknown = sorted({b.category for b in boxes} - set(index))
+    if unknown:
+        raise InputError(f'boxes of {unknown}: expected categories among {categories}')
+    n, num_c = len(boxes), len(categories)
+    out = np.zeros((n, context_feature_dim(num_c, params)))
+    if n == 0:
+        return out
+    z = np.array([b.score for b in boxes], np.float64)
+    cat = np.array([index[b.category] for b in boxes])
+    overlap = cuboid_overlap_volume_matrix(boxes, boxes)
+    np.fill_diagonal(overlap, 0.0)
+    volume = cuboid_volumes(boxes)
+    s1 = overlap / volume[:, None]
+    s2 = overlap / volume[None, :]
+    s3 = overlap / (volume[:, None] + volume[None, :] - overlap)
+
+    out[:, 0], out[:, 1], out[:, 2] = 1.0, z, z * z
+    col = 3
+    best_in_frame = np.full(num_c, params.missing_score_ssvm)
+    np.maximum.at(best_in_frame, cat, z)
+    for c in range(num_c):
+        candidates = np.where((overlap > 0) & (cat[None, :] == c), z[None, :], -np.inf)
+        j = candidates.argmax(axis=1)
+        has = np.isfinite(candidates[np.arange(n), j])
+        rows = np.arange(n)
+        for s in (s1, s2, s3):
+            value = np.where(has, s[rows, j], 0.0)
+            out[:, col] = value
+            out[:, col + 1] = value * np.where(has, z[j], 0.0)
+            out[:, col + 2] = value * z
+            col += 3
+        out[:, col] = np.where(has, z - z[j], 0.0)
+        out[:, col + 1] = z - best_in_frame[c]
+        col += 2
+    centres = params.wall_centres_m()
+    if room is None:
+        out[:, -1] = 1.0
+    else:
+        distance, cosine = wall_distance_and_cosine(
+            np.array([b.center_m[:2] for b in boxes]), np.array([b.yaw_rad for b in boxes]), room
+        )
+        gap = distance[:, None] - centres[None, :]
+        rbf = np.exp(-(gap**2) / (2 * params.wall_rbf_sigma_m**2))
+        out[:, col : col + len(centres)] = rbf
+        out[:, col + len(centres)] = cosine
+    assert col + len(centres) + 2 == out.shape[1]
+    return out

@@ -1,0 +1,197 @@
+"""``cog-ros train context``: the second-stage context cascade (thesis §3.2.3) for a model folder.
+
+Step 1 runs the node's first stage (:func:`cog_ros.core.cog.pipeline.first_stage_candidates`
+with the node's ``detection.candidates`` and ``candidate_min_confidence``, and the room box from
+the same points) on every annotated frame under the ``--data`` folders and stores its
+candidates, the ground truth and the room in ``WORK/candidates/<frame>.npz`` (written whole,
+then renamed), so ``--resume`` skips the frames done; ``WORK/fingerprint.json`` names the
+first-stage models and parameters the candidates came from, and ``--resume`` refuses other
+ones. Step 2 (seconds) labels, standardises and fits one classifier per category
+(:func:`cog_ros.core.cog.cascade.train_cascade`) and writes ``OUT`` (default
+``<model folder>/cog_context``) and ``OUT.log.json``.
+
+Use frames the first-stage models were not trained on (another synthesis seed): on their own
+training frames the first-stage scores are optimistic, and the cascade would learn to trust
+them.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from cog_ros.core.cog.calibration import ScoreCalibration
+from cog_ros.core.cog.cascade import CascadeTrainingParams, cascade_examples, train_cascade
+from cog_ros.core.cog.cascade_io import CASCADE_STEM, save_cascade_model
+from cog_ros.core.cog.detection import DetectionParams
+from cog_ros.core.cog.detector import CogModel
+from cog_ros.core.cog.pipeline import first_stage_candidates
+from cog_ros.core.cog.scene_features import sunrgbd_rgbd
+from cog_ros.core.cog.working_set import atomic_save_npz
+from cog_ros.core.config import to_flat
+from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
+from cog_ros.core.errors import DatasetError, InputError
+from cog_ros.core.scene3d import Cuboid, RoomLayout
+from cog_ros.tools.eval_detection import (
+    frame_loaders,
+    load_models,
+    node_detection_params,
+    packaged_model_dir,
+)
+from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
+from cog_ros.tools.reports import write_json_report
+
+Job = tuple[Callable[[], SunRgbdFrame], list[CogModel], DetectionParams, Path]
+
+
+def _box_rows(boxes: Sequence[Cuboid]) -> tuple[np.ndarray, np.ndarray]:
+    rows = np.array(
+        [[*b.center_m, *b.size_m, b.yaw_rad, b.score] for b in boxes], np.float64
+    ).reshape(-1, 8)
+    return rows, np.array([b.category for b in boxes], dtype='<U64')
+
+
+def _boxes(rows: np.ndarray, names: np.ndarray) -> list[Cuboid]:
+    return [Cuboid(str(n), r[0:3], r[3:6], float(r[6]), float(r[7])) for r, n in zip(rows, names)]
+
+
+def collect_frame(job: Job) -> int | None:
+    """Step 1 for one frame; returns its number of candidates (None: not annotated)."""
+    load, models, detection, out = job
+    frame = load()
+    if not frame.annotated:
+        return None
+    found = first_stage_candidates(
+        *sunrgbd_rgbd(frame),
+        models,
+        max_detections=detection.candidates,
+        min_confidence=detection.candidate_min_confidence,
+        params=detection,
+        with_room=True,
+    )
+    boxes, box_names = _box_rows(found.boxes)
+    truth, truth_names = _box_rows(frame.objects)
+    room = found.room
+    room_z = [] if room is None else [room.floor_z_m, room.ceiling_z_m]
+    atomic_save_npz(
+        out,
+        {
+            'boxes': boxes,
+            'box_categories': box_names,
+            'truth': truth,
+            'truth_categories': truth_names,
+            'room_polygon_xy_m': np.zeros((0, 2)) if room is None else room.floor_polygon_xy_m,
+            'room_z_m': np.array(room_z, np.float64),
+        },
+    )
+    return len(found.boxes)
+
+
+def read_candidates(path: Path) -> tuple[list[Cuboid], list[Cuboid], RoomLayout | None]:
+    """A step-1 file: (first-stage boxes, ground truth, room box or None)."""
+    with np.load(path, allow_pickle=False) as f:
+        boxes = _boxes(f['boxes'], f['box_categories'])
+        truth = _boxes(f['truth'], f['truth_categories'])
+        z = f['room_z_m']
+        room = None if not len(z) else RoomLayout(f['room_polygon_xy_m'], float(z[0]), float(z[1]))
+    return boxes, truth, room
+
+
+def _fingerprint(models: list[CogModel], detection: DetectionParams) -> dict[str, Any]:
+    digest = hashlib.sha256()
+    for m in models:
+        digest.update(m.category.encode())
+        digest.update(np.ascontiguousarray(m.w, np.float64).tobytes())
+        digest.update(np.ascontiguousarray(m.templates.sizes_m, np.float64).tobytes())
+        digest.update(json.dumps([m.calibration.slope, m.calibration.offset]).encode())
+    return {
+        'models': digest.hexdigest(),
+        'categories': [m.category for m in models],
+        'detection': to_flat(replace(detection, threads=1)),
+    }
+
+
+def train_context_command(
+    data: Sequence[Path],
+    out: Path | None = None,
+    *,
+    model: Path | None = None,
+    work: Path | None = None,
+    resume: bool = False,
+    training: CascadeTrainingParams = CascadeTrainingParams(),
+    max_frames: int | None = None,
+    seed: int = 0,
+    executor: ExecutorSpec | None = None,
+    strict: bool = False,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Steps 1 and 2 of the module docstring; returns the training log (also OUT.log.json)."""
+    source = packaged_model_dir() if model is None else Path(model)
+    if not source.is_dir():
+        raise InputError(f'--model: expected a folder of cog_<category> models, got {source}')
+    models = load_models(source)
+    detection = replace(node_detection_params(), threads=1)
+    out = source / CASCADE_STEM if out is None else Path(out)
+    work = out.with_name(out.name + '.work') if work is None else Path(work)
+    fingerprint = _fingerprint(models, detection)
+    stamp = work / 'fingerprint.json'
+    if resume and stamp.is_file() and json.loads(stamp.read_text()) != fingerprint:
+        raise DatasetError(
+            f'{work}: its candidates came from other first-stage models or detection '
+            'parameters; start without --resume (or with another --work)'
+        )
+    (work / 'candidates').mkdir(parents=True, exist_ok=True)
+    stamp.write_text(json.dumps(fingerprint, indent=2) + '\n')
+    loaders = []
+    for k, root in enumerate(data):
+        for name, load in frame_loaders(Path(root), max_frames):
+            loaders.append((f'{k}/{name}', load))
+    if not loaders:
+        raise DatasetError(f'{", ".join(map(str, data))}: no SUN RGB-D frame')
+    path_of = {
+        name: work / 'candidates' / (name.replace('/', '__') + '.npz') for name, _ in loaders
+    }
+    todo = [(n, load) for n, load in loaders if not (resume and path_of[n].is_file())]
+    jobs: list[Job] = [(load, models, detection, path_of[n]) for n, load in todo]
+    failures = Failures(strict, tqdm.write)
+    start = time.perf_counter()
+    with open_executor(executor or ExecutorSpec(workers=1)) as pool:
+        results = pool.imap(collect_frame, jobs)
+        bar = tqdm(results, total=len(jobs), desc='candidates', unit='frame', disable=not progress)
+        for (name, _), result in zip(todo, bar, strict=True):
+            failures.ok(name, result)
+    collect_s = time.perf_counter() - start
+    frames = [read_candidates(path_of[n]) for n, _ in loaders if path_of[n].is_file()]
+    if not frames:
+        raise DatasetError(f'{", ".join(map(str, data))}: no annotated frame')
+    categories = [m.category for m in models]
+    examples = cascade_examples(frames, categories)
+    cascade = train_cascade(examples, categories, params=training, rng=np.random.default_rng(seed))
+    calibration = {}
+    if training.loss == 'logistic':  # sigmoid(z + z') is the fitted probability itself
+        where = f'logistic fit on {len(frames)} training frames'
+        calibration = {c: ScoreCalibration(1.0, 0.0, where) for c in categories}
+    log = {
+        'data': [str(Path(d).resolve()) for d in data],
+        'frames': len(frames),
+        'failed_frames': failures.failed,
+        'first_stage_models': str(source.resolve()),
+        'fingerprint': fingerprint,
+        'examples': cascade.metadata['examples'],
+        'training': to_flat(training),
+        'collect_seconds': round(collect_s, 1),
+        'trained_utc': datetime.now(UTC).isoformat(timespec='seconds'),
+    }
+    cascade = replace(cascade, calibration=calibration, metadata=log)
+    save_cascade_model(out, cascade)
+    write_json_report(out.with_name(out.name + '.log.json'), log)
+    return log
