@@ -327,3 +327,23 @@ def test_train_context_then_calibrate_and_evaluate_the_full_pipeline(tmp_path: P
     report = eval_cog_command(data, models)
     assert report['stage'] == 'full' and report['frames'] == 3
     assert 0.0 <= report['AP']['bed'] <= 100.0
+
+
+def test_node_loads_the_cascade_only_for_stage_full(tmp_path: Path) -> None:
+    from cog_ros.core.cog.node_params import CogDetectorNodeParams
+    from cog_ros.nodes.cog_detector import load_cascade
+
+    full = CogDetectorNodeParams(categories=('bed',))
+    assert full.detection.stage == 'full'
+    packaged = load_cascade('', full)
+    assert packaged is not None and 'bed' in packaged.categories
+    with pytest.raises(InputError, match=r'cog_context.*stage: first'):
+        load_cascade(str(tmp_path), full)  # a model folder without a cascade
+    first = replace(full, detection=DetectionParams(stage='first'))
+    assert load_cascade(str(tmp_path), first) is None
+    save_cascade_model(
+        tmp_path / 'cog_context', _model(('bed', 'chair'), np.random.default_rng(0))
+    )
+    with pytest.raises(InputError, match='sofa'):
+        load_cascade(str(tmp_path), replace(full, categories=('bed', 'sofa')))
+    assert load_cascade(str(tmp_path), full).categories == ('bed', 'chair')

@@ -14,7 +14,7 @@ import numpy as np
 from cog_ros.core.cog.calibration import ScoreCalibration
 from cog_ros.core.cog.cascade import CascadeModel
 from cog_ros.core.cog.context import ContextFeatureParams, context_feature_dim
-from cog_ros.core.cog.model_io import model_paths, read_model_json, require_format
+from cog_ros.core.cog.model_io import model_paths, read_versioned_model_json
 from cog_ros.core.config import from_mapping, to_flat
 from cog_ros.core.errors import ConfigError, DatasetError, InputError
 
@@ -58,9 +58,9 @@ def load_cascade_model(path: Path) -> CascadeModel:
     Raises:
         DatasetError: a file is missing or malformed, or of another format or version.
     """
-    npz_path, json_path = model_paths(path)
-    doc = read_model_json(npz_path, json_path)
-    require_format(doc, json_path, CASCADE_FORMAT_NAME, CASCADE_FORMAT_VERSION)
+    npz_path, json_path, doc = read_versioned_model_json(
+        path, CASCADE_FORMAT_NAME, CASCADE_FORMAT_VERSION
+    )
     categories = doc.get('categories')
     if not isinstance(categories, list) or not all(isinstance(c, str) for c in categories):
         raise DatasetError(f'{json_path}: expected a list of category names, got {categories!r}')

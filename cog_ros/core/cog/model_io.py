@@ -79,14 +79,20 @@ def read_model_json(npz_path: Path, json_path: Path) -> dict[str, Any]:
     return doc
 
 
-def require_format(doc: dict[str, Any], json_path: Path, name: str, version: int) -> None:
-    """DatasetError unless the model JSON says ``format`` ``name``, ``format_version``
-    ``version``."""
+def read_versioned_model_json(
+    path: Path, name: str, version: int
+) -> tuple[Path, Path, dict[str, Any]]:
+    """(``.npz``, ``.json``, JSON object) of the model at ``path`` (either file or the stem);
+    DatasetError unless both files exist and the JSON says ``format`` ``name``,
+    ``format_version`` ``version``."""
+    npz_path, json_path = model_paths(path)
+    doc = read_model_json(npz_path, json_path)
     if doc.get('format') != name or doc.get('format_version') != version:
         raise DatasetError(
             f'{json_path}: expected {name!r} format_version {version}, got '
             f'{doc.get("format")!r} {doc.get("format_version")!r}'
         )
+    return npz_path, json_path, doc
 
 
 def _field(doc: dict[str, Any], key: str, kind: type, where: Path) -> Any:

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from cog_ros.core.cog.model_io import model_paths, read_model_json, require_format
+from cog_ros.core.cog.model_io import model_paths, read_versioned_model_json
 from cog_ros.core.config import from_mapping, to_flat
 from cog_ros.core.errors import ConfigError, DatasetError, InputError
 from cog_ros.core.layout.hypotheses import LayoutHypothesisParams
@@ -50,9 +50,7 @@ def load_layout_model(path: Path) -> LayoutModel:
     Raises:
         DatasetError: a file is missing or malformed, or of another format or version.
     """
-    npz_path, json_path = model_paths(path)
-    doc = read_model_json(npz_path, json_path)
-    require_format(doc, json_path, FORMAT_NAME, FORMAT_VERSION)
+    npz_path, json_path, doc = read_versioned_model_json(path, FORMAT_NAME, FORMAT_VERSION)
     try:
         hyp = from_mapping(LayoutHypothesisParams, doc.get('hypothesis_params', {}))
         voxels = from_mapping(ManhattanVoxelParams, doc.get('voxel_params', {}))
