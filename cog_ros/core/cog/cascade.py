@@ -9,9 +9,13 @@ calibration (:mod:`cog_ros.core.cog.calibration`).
 
 Training (:func:`train_cascade`) is the thesis' binary problem: a first-stage box is true when
 its IoU with a ground-truth box of its category is at least 0.25 and it is that box's best
-detection (:func:`cascade_labels`), false otherwise; one L2-regularised hinge-loss SVM per
-category, solved by dual coordinate descent (:func:`cog_ros.core.cog.binary_training.
-solve_binary_svm`).
+detection (:func:`cascade_labels`), false otherwise. Per category, ``loss`` 'logistic'
+(default) fits ``w`` by L2-regularised logistic regression with ``z`` as a fixed offset
+(:func:`fit_offset_logistic`), so σ(z + z') is itself a probability fitted on the training
+frames — measured better than the hinge on held-out synthetic frames (``models/README.md``);
+'hinge' is the thesis' binary SVM, solved by dual coordinate descent
+(:func:`cog_ros.core.cog.binary_training.solve_binary_svm`), whose ``z + z'`` needs
+``cog-ros calibrate cog --stage full``.
 """
 
 from __future__ import annotations
