@@ -24,8 +24,8 @@ from typing import Any
 from sensor_msgs.msg import CameraInfo, Image, Imu
 from visualization_msgs.msg import MarkerArray
 
-from cog_ros.core.cog.cascade import CascadeModel, check_cascade_categories
-from cog_ros.core.cog.cascade_io import CASCADE_STEM, load_cascade_model
+from cog_ros.core.cog.cascade import CascadeModel
+from cog_ros.core.cog.cascade_io import load_folder_cascade
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.model_io import load_cog_model
 from cog_ros.core.cog.node_params import CogDetectorNodeParams
@@ -58,15 +58,9 @@ def load_cascade(model_dir: str, params: CogDetectorNodeParams) -> CascadeModel 
     if params.detection.stage != 'full':
         return None
     folder = Path(model_dir) if model_dir else find_package_dir('models')
-    path = None if folder is None else folder / f'{CASCADE_STEM}.npz'
-    if path is None or not path.is_file():
-        raise InputError(
-            f"detection.stage 'full': no context cascade {path or 'models/' + CASCADE_STEM}; "
-            'train one with `cog-ros train context`, or set detection.stage: first'
-        )
-    cascade = load_cascade_model(path)
-    check_cascade_categories(cascade, params.categories)
-    return cascade
+    if folder is None:
+        raise InputError("model_dir '': no packaged models/ folder")
+    return load_folder_cascade(folder, params.categories, remedy='set detection.stage: first')
 
 
 class CogDetectorNode(CogNode):

@@ -50,7 +50,7 @@ def calibrate_cog_command(
     models = load_models(source)
     base = node_detection_params()
     detection = replace(base, min_confidence=0.0, stage=stage or base.stage)
-    cascade = load_stage_cascade(source, detection)
+    cascade = load_stage_cascade(source, detection, [m.category for m in models])
     loaders = frame_loaders(data, max_frames)
     with open_executor(executor or ExecutorSpec(workers=1)) as pool:
         detections, truth, _ = run_detection(

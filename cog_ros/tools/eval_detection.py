@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -34,11 +34,11 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from cog_ros.core.cog.cascade import CascadeModel, check_cascade_categories
-from cog_ros.core.cog.cascade_io import CASCADE_STEM, load_cascade_model
+from cog_ros.core.cog.cascade import CascadeModel
+from cog_ros.core.cog.cascade_io import CASCADE_STEM, load_folder_cascade
 from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.cog.detector import CogModel
-from cog_ros.core.cog.model_io import load_cog_model, model_paths
+from cog_ros.core.cog.model_io import load_cog_model
 from cog_ros.core.cog.node_params import CogDetectorNodeParams
 from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
 from cog_ros.core.config import load_ros_yaml, to_flat
@@ -106,29 +106,19 @@ def load_models(path: Path) -> list[CogModel]:
     return models
 
 
-def load_stage_cascade(path: Path, detection: DetectionParams) -> CascadeModel | None:
+def load_stage_cascade(
+    path: Path, detection: DetectionParams, categories: Sequence[str]
+) -> CascadeModel | None:
     """The cascade the pipeline needs for ``detection.stage``: None for 'first'; for 'full',
-    ``<folder>/cog_context`` of the model folder ``path``.
+    ``<folder>/cog_context`` of the model folder ``path``, checked against the first-stage
+    models' ``categories``.
 
     Raises:
         DatasetError: stage 'full' with a single model file or a folder without a cascade.
     """
     if detection.stage != 'full':
         return None
-    path = Path(path)
-    npz, _ = model_paths(path / CASCADE_STEM)
-    if not path.is_dir() or not npz.is_file():
-        where = f'{path}: no {CASCADE_STEM}.npz' if path.is_dir() else f'{path}: one model file'
-        raise DatasetError(
-            f"detection.stage 'full' needs a model folder with the context cascade ({where}); "
-            'train one with `cog-ros train context`, or use --stage first'
-        )
-    cascade = load_cascade_model(npz)
-    try:
-        check_cascade_categories(cascade, [m.category for m in load_models(path)])
-    except InputError as exc:
-        raise DatasetError(f'{npz}: {exc}') from exc
-    return cascade
+    return load_folder_cascade(Path(path), categories, remedy='use --stage first')
 
 
 def frame_loaders(
@@ -270,7 +260,7 @@ def eval_cog_command(
     detection = node_detection_params() if detection is None else detection
     model = packaged_model_dir() if model is None else Path(model)
     models = load_models(model)
-    cascade = load_stage_cascade(model, detection)
+    cascade = load_stage_cascade(model, detection, [m.category for m in models])
     categories = [normalize_category(m.category) for m in models]
     loaders = frame_loaders(data, max_frames)
     failures = Failures(strict, tqdm.write)

@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import json
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
 from cog_ros.core.cog.calibration import ScoreCalibration
-from cog_ros.core.cog.cascade import CascadeModel
+from cog_ros.core.cog.cascade import CascadeModel, check_cascade_categories
 from cog_ros.core.cog.context import ContextFeatureParams, context_feature_dim
 from cog_ros.core.cog.model_io import model_paths, read_versioned_model_json
 from cog_ros.core.config import from_mapping, to_flat
@@ -95,3 +96,30 @@ def load_cascade_model(path: Path) -> CascadeModel:
         )
     except (InputError, KeyError, TypeError, ValueError) as exc:
         raise DatasetError(f'{npz_path}: {exc}') from exc
+
+
+def load_folder_cascade(folder: Path, categories: Sequence[str], *, remedy: str) -> CascadeModel:
+    """``<folder>/cog_context``, checked to rescore every one of ``categories`` (what
+    ``detection.stage`` 'full' needs, for the node and the command line alike).
+
+    Raises:
+        DatasetError: ``folder`` is not a folder or holds no cascade (the message ends with
+            ``remedy``, the caller's way out), the file is malformed, or it does not know one of
+            ``categories``.
+    """
+    folder = Path(folder)
+    npz, _ = model_paths(folder / CASCADE_STEM)
+    if not folder.is_dir() or not npz.is_file():
+        where = (
+            f'{folder}: no {CASCADE_STEM}.npz' if folder.is_dir() else f'{folder}: not a folder'
+        )
+        raise DatasetError(
+            f"detection.stage 'full' needs a model folder with the context cascade ({where}); "
+            f'train one with `cog-ros train context`, or {remedy}'
+        )
+    cascade = load_cascade_model(npz)
+    try:
+        check_cascade_categories(cascade, categories)
+    except InputError as exc:
+        raise DatasetError(f'{npz}: {exc}') from exc
+    return cascade

@@ -142,20 +142,14 @@ def detect_rgbd(
         timings=timings,
         skipped_yaws=skipped_yaws,
     )
+    calibration = {m.category: m.calibration for m in models}
+    first_confidence = [float(calibration[b.category].confidence(b.score)) for b in found.boxes]
     if not full:
         if not confidence:
             return found.boxes
-        calibration = {m.category: m.calibration for m in models}
-        return [
-            replace(b, score=float(calibration[b.category].confidence(b.score)))
-            for b in found.boxes
-        ]
+        return [replace(b, score=p) for b, p in zip(found.boxes, first_confidence)]
     assert cascade is not None
     clock = StageClock(timings)
-    floor = None
-    if params.keep_first_stage:
-        calibration = {m.category: m.calibration for m in models}
-        floor = np.array([calibration[b.category].confidence(b.score) for b in found.boxes])
     out = second_stage(
         found.boxes,
         cascade,
@@ -163,7 +157,7 @@ def detect_rgbd(
         max_detections=params.max_detections,
         min_confidence=params.min_confidence,
         confidence=confidence,
-        floor_confidence=floor,
+        floor_confidence=np.array(first_confidence) if params.keep_first_stage else None,
     )
     clock.stop('context')
     return out
