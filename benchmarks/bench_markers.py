@@ -1,10 +1,12 @@
 """Benchmark of ``cuboids_to_marker_array`` (not a test: prints numbers).
 
 Prints the median milliseconds to build the MarkerArray of 50 labelled cuboids with the batched
-builder and with a straightforward per-box reference (one scipy ``Rotation`` per box, new
-sub-messages per marker: the builder before it was batched), both measured in this process,
-and their ratio; once with no frame rotation and once with a tilted camera frame (as
-``cog_detector`` publishes). It also checks that both give the same markers.
+builder, with the same builder taking its blank markers from the generated ``Marker()``
+constructor instead of ``blank_factory`` (the builder before blanks), and with a
+straightforward per-box reference (one scipy ``Rotation`` per box, new sub-messages per marker:
+the builder before it was batched), all measured in this process, and the ratios; once with no
+frame rotation and once with a tilted camera frame (as ``cog_detector`` publishes). It also
+checks that the batched builder and the reference give the same markers.
 
     .venv/bin/python benchmarks/bench_markers.py [--boxes 50] [--repeats 200]
 """
@@ -23,6 +25,7 @@ from scipy.spatial.transform import Rotation
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+import msg_adapters.markers
 from cog_ros.core.scene3d import Cuboid
 from msg_adapters.header import make_header, resolve_header
 from msg_adapters.markers import (
@@ -141,13 +144,21 @@ def main() -> int:
     }
     print(f'{args.boxes} boxes with labels, median of {args.repeats} runs\n')
     print(
-        f'{"case":22s} {"batched ms":>11s} {"per-box ms":>11s} {"speed-up":>9s} {"max diff":>9s}'
+        f'{"case":22s} {"batched ms":>11s} {"Marker() ms":>12s} {"per-box ms":>11s} '
+        f'{"vs Marker()":>12s} {"vs per-box":>11s} {"max diff":>9s}'
     )
+    blank = msg_adapters.markers.new_marker
     for name, rotation in frames.items():
-        new = median_ms(
-            lambda r=rotation: cuboids_to_marker_array(cuboids, header=header, r_frame_box=r),
-            args.repeats,
-        )
+
+        def batched(r: np.ndarray | None = rotation) -> MarkerArray:
+            return cuboids_to_marker_array(cuboids, header=header, r_frame_box=r)
+
+        new = median_ms(batched, args.repeats)
+        msg_adapters.markers.new_marker = Marker
+        try:
+            constructed = median_ms(batched, args.repeats)
+        finally:
+            msg_adapters.markers.new_marker = blank
         ref = median_ms(
             lambda r=rotation: reference_marker_array(cuboids, header, r), args.repeats
         )
@@ -155,7 +166,10 @@ def main() -> int:
             cuboids_to_marker_array(cuboids, header=header, r_frame_box=rotation),
             reference_marker_array(cuboids, header, rotation),
         )
-        print(f'{name:22s} {new:11.3f} {ref:11.3f} {ref / new:8.1f}x {diff:9.1e}')
+        print(
+            f'{name:22s} {new:11.3f} {constructed:12.3f} {ref:11.3f} '
+            f'{constructed / new:11.1f}x {ref / new:10.1f}x {diff:9.1e}'
+        )
     return 0
 
 

@@ -26,6 +26,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from cog_ros.core.errors import InputError, ShapeError
 from cog_ros.core.scene3d import Cuboid, RoomLayout
+from msg_adapters.blank_messages import blank_factory
 from msg_adapters.errors import MessageContentError
 from msg_adapters.header import resolve_header
 
@@ -49,6 +50,8 @@ PALETTE: tuple[tuple[float, float, float], ...] = tuple(
     )
 )
 _TILT_TOLERANCE = 1e-6
+# Marker() costs ~17 µs, most of a 50-box array; blanks are equal and about twice as fast.
+new_marker = blank_factory(Marker)
 
 
 def category_colour(category: str) -> tuple[float, float, float]:
@@ -97,7 +100,7 @@ def cuboids_to_marker_array(
     optical frame, so RViz needs no extra TF); identity when None.
 
     Positions and orientations of all boxes are computed in one batch (``_cuboid_quaternions``);
-    the per-box work left is filling in the messages.
+    the per-box work left is filling in the messages (blank markers from ``new_marker``).
     """
     _check_alpha('alpha', alpha)
     if not text_height_m > 0:
@@ -128,10 +131,10 @@ def cuboids_to_marker_array(
         colour = colours.get(category)
         if colour is None:
             colour = colours[category] = category_colour(category)
-        # Fill in the sub-messages every Marker() already builds instead of building new ones.
-        cube = Marker(
-            ns=CUBOID_NS_PREFIX + category, id=marker_id, type=Marker.CUBE, action=Marker.ADD
-        )
+        # Fill in the sub-messages every blank marker already has instead of building new ones.
+        cube = new_marker()
+        cube.ns, cube.id, cube.type = CUBOID_NS_PREFIX + category, marker_id, Marker.CUBE
+        cube.action = Marker.ADD
         stamp_msg, pose, scale, color = cube.header.stamp, cube.pose, cube.scale, cube.color
         stamp_msg.sec, stamp_msg.nanosec, cube.header.frame_id = stamp
         point, orientation = pose.position, pose.orientation
@@ -142,12 +145,9 @@ def cuboids_to_marker_array(
         color.a = cube_alpha
         markers.append(cube)
         if text:
-            label = Marker(
-                ns=LABEL_NS_PREFIX + category,
-                id=marker_id,
-                type=Marker.TEXT_VIEW_FACING,
-                action=Marker.ADD,
-            )
+            label = new_marker()
+            label.ns, label.id = LABEL_NS_PREFIX + category, marker_id
+            label.type, label.action = Marker.TEXT_VIEW_FACING, Marker.ADD
             stamp_msg, point, color = label.header.stamp, label.pose.position, label.color
             stamp_msg.sec, stamp_msg.nanosec, label.header.frame_id = stamp
             point.x, point.y, point.z = label_position
