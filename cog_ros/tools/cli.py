@@ -310,6 +310,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             if not args.categories:
                 raise InputError('train cog: --categories is required (e.g. bed,chair)')
 
+            from cog_ros.core.cog.params import CogParams, feature_set_orientation_bins
             from cog_ros.core.cog.training import TrainingParams
             from cog_ros.tools.train_cog import train_cog_command
 
@@ -327,6 +328,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 negatives_per_positive=args.negatives_per_positive,
                 templates=args.templates,
                 solver=args.solver,
+                params=CogParams(orientation_bins=feature_set_orientation_bins(args.features)),
                 training=training,
                 progress=True,
             )

@@ -213,9 +213,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument(
         '--features',
-        choices=['geom+cog', 'geom'],
+        choices=['geom+cog', 'geom', 'geom+hog'],
         default='geom+cog',
-        help='cog: descriptor entries learned from (geom: without COG, the Table 3.1 ablation)',
+        help='cog: the features learned from (geom: without COG; geom+hog: COG channels in '
+        'fixed 2D image-angle bins; the Table 3.1 ablation)',
     )
     train.add_argument('--seed', type=int, default=0)
     train.add_argument('--frames', help='sceneflow: comma-separated frame ids (default: all)')

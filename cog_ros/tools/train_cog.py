@@ -28,7 +28,7 @@ from cog_ros.core.cog.binary_training import BinaryTrainingParams, train_binary_
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, scene_floor_z
 from cog_ros.core.cog.model_io import save_cog_model
-from cog_ros.core.cog.params import CogParams
+from cog_ros.core.cog.params import CogParams, descriptor_mask
 from cog_ros.core.cog.scene_cache import (
     cached_point_count,
     load_scene_features,
@@ -193,7 +193,8 @@ def train_cog_command(
     unreadable frame instead of leaving it out (named in the log's ``frames_unreadable``)."""
     if solver not in ('ssvm', 'binary'):
         raise InputError(f"solver: expected 'ssvm' or 'binary', got {solver!r}")
-    if solver == 'binary' and training.feature_set != TrainingParams().feature_set:
+    descriptor_mask(params, training.feature_set)  # raises unless params suit the feature set
+    if solver == 'binary' and training.feature_set == 'geom':
         raise InputError(
             f'feature_set: the binary solver learns from every descriptor entry, '
             f'got {training.feature_set!r}'

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
@@ -10,7 +11,12 @@ import numpy as np
 import pytest
 
 from cog_ros.core.camera import PinholeCamera
-from cog_ros.core.cog.binning import cog_bin_coordinate, grid_cell_areas, yaw_bins
+from cog_ros.core.cog.binning import (
+    cog_bin_coordinate,
+    grid_cell_areas,
+    image_angle_bins,
+    yaw_bins,
+)
 from cog_ros.core.cog.cell_volume import accumulate_cell_volume, window_features
 from cog_ros.core.cog.descriptor import cuboid_features
 from cog_ros.core.cog.params import (
@@ -144,6 +150,52 @@ def test_invariant_to_camera_pose_when_aligned_and_orientation_aware(box_views) 
     assert (
         cosine(cog_histogram(scene_a, BOX.yaw_rad), cog_histogram(scene_b, box_b.yaw_rad)) > 0.95
     )
+
+
+def test_image_angle_bins_are_hog_bins() -> None:
+    gradient = np.array([[1, 0], [-2, 0], [0, 1], [1, 1], [1, -1], [0, 0]], np.float32)
+    magnitude = np.hypot(gradient[:, 0], gradient[:, 1])
+    low, w_low, w_high = image_angle_bins(gradient, magnitude)
+    # 0°, 180° = 0°, 90° (t 4.5), 45° (t 2.25), -45° = 135° (t 6.75), no gradient.
+    np.testing.assert_array_equal(low, [0, 0, 4, 2, 6, 0])
+    np.testing.assert_allclose(w_low, magnitude * [1, 1, 0.5, 0.75, 0.25, 0], atol=1e-6)
+    np.testing.assert_allclose(w_high, magnitude * [0, 0, 0.5, 0.25, 0.75, 0], atol=1e-6)
+    assert image_angle_bins(np.array([[1.0, -1e-12]]), np.ones(1))[0][0] == 8  # wraps below 180°
+
+
+def test_image_orientation_bins_ignore_the_pose(
+    box_views: tuple[SceneFeatures, SceneFeatures, Cuboid],
+) -> None:
+    """The Geom+HOG ablation's bins: the same for every yaw and, unlike COG, not aligned
+    between two views of the same box."""
+    scene_a, scene_b, box_b = box_views
+    hog_a, hog_b = (replace(s, orientation_bins='image') for s in (scene_a, scene_b))
+
+    def histogram(scene: SceneFeatures, yaw: float) -> np.ndarray:
+        bins = yaw_bins(scene, yaw)
+        low = np.bincount(bins.cog_low, bins.cog_weight_low, 9)
+        return low + np.bincount((bins.cog_low + 1) % 9, bins.cog_weight_high, 9)
+
+    np.testing.assert_array_equal(yaw_bins(hog_a, 0.0).cog_low, yaw_bins(hog_a, 1.3).cog_low)
+    np.testing.assert_array_equal(
+        yaw_bins(hog_a, 0.0).cog_weight_high, yaw_bins(hog_a, 1.3).cog_weight_high
+    )
+    assert cosine(histogram(hog_a, BOX.yaw_rad), histogram(hog_b, box_b.yaw_rad)) < 0.8
+    assert cosine(histogram(scene_a, BOX.yaw_rad), histogram(scene_b, box_b.yaw_rad)) > 0.95
+    # Everything but the orientation channels is unchanged.
+    image_params = CogParams(orientation_bins='image')
+    (cog_box,) = cuboid_features(scene_a, [grown(BOX)])
+    (hog_box,) = cuboid_features(hog_a, [grown(BOX)], params=image_params)
+    np.testing.assert_array_equal(
+        cells(cog_box)[:, : COG_CHANNELS.start], cells(hog_box)[:, : COG_CHANNELS.start]
+    )
+    assert cosine(cells(cog_box)[:, COG_CHANNELS], cells(hog_box)[:, COG_CHANNELS]) < 0.99
+    with pytest.raises(InputError, match="prepared with orientation_bins 'image'"):
+        cuboid_features(hog_a, [grown(BOX)])
+    with pytest.raises(InputError, match="prepared with orientation_bins 'cog'"):
+        accumulate_cell_volume(scene_a, 0.0, np.full(3, 0.1), params=image_params)
+    with pytest.raises(InputError, match='orientation_bins'):
+        CogParams(orientation_bins='hog')
 
 
 def test_planted_vertical_stripes_land_in_vertical_cog_bins(box_scene: SceneFeatures) -> None:

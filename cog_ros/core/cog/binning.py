@@ -10,6 +10,10 @@ of exactly one disk direction: ``J d(α) ∥ e`` gives ``tan α = -cross(e, J s)
 The magnitude is split linearly in α between the two nearest bins (cyclic over 180°), which is
 bilinear interpolation between neighbouring bins measured in the warped (projected) bin space.
 
+Image-angle bins (9, ``CogParams.orientation_bins='image'``, the Geom+HOG ablation): the same
+channels, but α is the unsigned image angle of the gradient, ``atan2(dy, dx) mod 180°``, as in
+HOG: fixed 2D bins that ignore the cuboid's pose, split between the two nearest bins the same way.
+
 Normal bins (25), normal expressed in the yaw frame: bin 0 = up (elevation > 67.5°);
 1-8 = upper ring (22.5°..67.5°), 9-16 = horizontal ring (-22.5°..22.5°), 17-24 = lower ring
 (< -22.5°, includes down); within a ring, sector k covers azimuth (from the heading axis towards
@@ -90,15 +94,31 @@ def yaw_bins(scene: SceneFeatures, yaw_rad: float, ids: np.ndarray | None = None
     def pick(array: np.ndarray) -> np.ndarray:
         return np.ascontiguousarray(array if ids is None else np.take(array, ids, axis=0))
 
+    magnitude = pick(scene.gradient_magnitude)
     q, normal_bin, low, w_low, w_high = yaw_frame_bins(
         pick(scene.points_m).astype(np.float64, copy=False),
         pick(scene.cog_terms),
-        pick(scene.gradient_magnitude),
+        magnitude,
         pick(scene.normal_band),
         pick(scene.normal_azimuth_rad),
         float(yaw_rad),
     )
+    if scene.orientation_bins == 'image':
+        low, w_low, w_high = image_angle_bins(pick(scene.gradient), magnitude)
     return YawBins(float(yaw_rad), q, normal_bin, low, w_low, w_high)
+
+
+def image_angle_bins(
+    gradient: np.ndarray, magnitude: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """HOG-style bins of (N, 2) gradients (dx, dy): lower bin (N,) int64 of the unsigned image
+    angle in 20° steps and the magnitude split linearly between it and the next (cyclic)."""
+    angle = np.mod(np.arctan2(gradient[:, 1], gradient[:, 0]).astype(np.float64), math.pi)
+    t = np.minimum(angle / (math.pi / COG_BINS), np.nextafter(COG_BINS, 0))
+    low = np.floor(t)
+    fraction = t - low
+    m = np.asarray(magnitude, np.float64)
+    return low.astype(np.int64) % COG_BINS, m * (1.0 - fraction), m * fraction
 
 
 def grid_cell_areas(

@@ -21,7 +21,7 @@ from cog_ros.core.cog.binning import YawBins, grid_cell_areas, yaw_axes, yaw_bin
 from cog_ros.core.cog.descriptor import finish_descriptors
 from cog_ros.core.cog.fused import accumulate_cells, finish_cells
 from cog_ros.core.cog.params import CELL_CHANNELS, CogParams
-from cog_ros.core.cog.scene_features import SceneFeatures
+from cog_ros.core.cog.scene_features import SceneFeatures, check_scene_params
 from cog_ros.core.errors import InputError, check_shape
 from cog_ros.core.scene3d import Cuboid
 
@@ -93,6 +93,7 @@ def accumulate_cell_volume(
     """
     if not isinstance(scene, SceneFeatures):
         raise InputError(f'scene: expected SceneFeatures, got {type(scene).__name__}')
+    check_scene_params(scene, params)
     cell = np.asarray(cell_m, dtype=np.float64).reshape(-1)
     if cell.shape != (3,) or not np.all(np.isfinite(cell) & (cell > 0)):
         raise InputError(f'cell_m: expected 3 positive sizes, got {cell_m!r}')

@@ -17,7 +17,7 @@ import numpy as np
 from cog_ros.core.cog.binning import YawBins, grid_cell_areas, view_to_camera, yaw_axes, yaw_bins
 from cog_ros.core.cog.params import CELL_CHANNELS, COG_BINS, NORMAL_BINS, CogParams
 from cog_ros.core.cog.point_index import BucketGridIndex, build_bucket_grid_index
-from cog_ros.core.cog.scene_features import SceneFeatures
+from cog_ros.core.cog.scene_features import SceneFeatures, check_scene_params
 from cog_ros.core.errors import InputError
 from cog_ros.core.scene3d import Cuboid
 
@@ -194,6 +194,7 @@ def cuboid_features(
     """
     if not isinstance(scene, SceneFeatures):
         raise InputError(f'scene: expected SceneFeatures, got {type(scene).__name__}')
+    check_scene_params(scene, params)
     items = _as_cuboids(cuboids)
     n = params.cells_per_axis
     if not items:

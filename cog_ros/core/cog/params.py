@@ -12,6 +12,9 @@ Descriptor layout for ``n = cells_per_axis`` (D = n³ · 35 + 11 + 1; 7572 for n
   - ``1..25``: the same density split by surface-normal orientation in the cuboid frame (bins in
     :mod:`cog_ros.core.cog.binning`); the 25 values sum to the density.
   - ``26..34``: COG, 9 orientation bins, magnitude-weighted, then ``phi / sqrt(|phi|² + eps)``.
+    With ``orientation_bins='image'`` (the Geom+HOG ablation) the same channels hold a HOG-style
+    histogram: the gradient's unsigned image angle in fixed 2D bins of 20°, not corrected for
+    the cuboid's 3D pose (thesis §3.4.1, "HOG versus COG").
 
 * next 11: view-to-camera RBFs ``exp(-(x - mu)² / (2 sigma²))``, mu = -1, -0.8, ..., 1, where
   ``x = heading · (camera -> cuboid centre ray)`` in the floor plane (x = -1 when the cuboid's
@@ -22,6 +25,7 @@ Descriptor layout for ``n = cells_per_axis`` (D = n³ · 35 + 11 + 1; 7572 for n
 from __future__ import annotations
 
 from dataclasses import dataclass
+from types import MappingProxyType
 
 import numpy as np
 
@@ -36,19 +40,24 @@ NORMAL_CHANNELS = slice(1, 1 + NORMAL_BINS)
 COG_CHANNELS = slice(1 + NORMAL_BINS, CELL_CHANNELS)
 VIEW_RBF_CENTERS = np.round(np.linspace(-1.0, 1.0, 11), 10)
 NORMAL_METHODS = ('knn', 'organized')
-FEATURE_SETS = ('geom+cog', 'geom')
+FEATURE_SETS = ('geom+cog', 'geom', 'geom+hog')
+ORIENTATION_BINS = ('cog', 'image')
 
 
-def _opposite_yaw_channels() -> np.ndarray:
+def _opposite_yaw_channels(orientation_bins: str) -> np.ndarray:
     """(35,) source channel of each cell channel when the yaw turns by π (heading and side
     axes negated): normal azimuth sectors shift by 4 of 8 (up/down unchanged), COG angle α
-    becomes π - α (bin b -> (9 - b) mod 9), density unchanged. An involution."""
+    becomes π - α (bin b -> (9 - b) mod 9), image-angle (HOG) bins do not depend on the yaw,
+    density unchanged. An involution."""
     normal = [0] + [1 + 8 * (k // 8) + (k % 8 + 4) % 8 for k in range(NORMAL_BINS - 1)]
-    cog = [1 + NORMAL_BINS + (COG_BINS - b) % COG_BINS for b in range(COG_BINS)]
+    flip = orientation_bins == 'cog'
+    cog = [1 + NORMAL_BINS + ((COG_BINS - b) % COG_BINS if flip else b) for b in range(COG_BINS)]
     return np.array([DENSITY_CHANNEL, *(1 + np.array(normal)), *cog], np.int64)
 
 
-OPPOSITE_YAW_CHANNELS = _opposite_yaw_channels()
+OPPOSITE_YAW_CHANNELS = MappingProxyType(
+    {bins: _opposite_yaw_channels(bins) for bins in ORIENTATION_BINS}
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,8 +87,18 @@ class CogParams:
         1.0, 'silhouette areas are floored to this before dividing', (1e-6, 1e6)
     )
     index_cell_m: float = param(0.1, 'bucket side of the upright point index', (0.01, 10))
+    orientation_bins: str = param(
+        'cog',
+        "'cog': 3D orientation bins corrected for perspective (the detector); 'image': fixed "
+        '2D image-angle bins, HOG-style (the Geom+HOG ablation of thesis Table 3.1)',
+    )
 
     def __post_init__(self) -> None:
+        if self.orientation_bins not in ORIENTATION_BINS:
+            raise InputError(
+                f'orientation_bins: expected one of {ORIENTATION_BINS}, '
+                f'got {self.orientation_bins!r}'
+            )
         if self.normal_method not in NORMAL_METHODS:
             raise InputError(
                 f'normal_method: expected one of {NORMAL_METHODS}, got {self.normal_method!r}'
@@ -106,16 +125,32 @@ def check_feature_set(feature_set: str) -> None:
         raise InputError(f'feature_set: expected one of {FEATURE_SETS}, got {feature_set!r}')
 
 
+def feature_set_orientation_bins(feature_set: str) -> str:
+    """The ``CogParams.orientation_bins`` a feature set is computed with: 'image' for
+    ``'geom+hog'``, else 'cog' (``'geom'`` masks those channels, so any would do)."""
+    check_feature_set(feature_set)
+    return 'image' if feature_set == 'geom+hog' else 'cog'
+
+
 def descriptor_mask(params: CogParams, feature_set: str) -> np.ndarray | None:
     """(D,) float32 0/1 mask of the descriptor entries ``feature_set`` keeps, None for all.
 
-    ``'geom+cog'``: everything (the detector); ``'geom'``: point density, normal bins,
-    view-to-camera RBFs and bias, without the COG channels (the "Geom" row of thesis Table 3.1).
-    A model trained on masked descriptors has zero weights on the masked entries, so detection
-    needs no mask.
+    ``'geom+cog'``: everything (the detector); ``'geom+hog'``: everything, with ``params``
+    binning orientations in the image (:func:`feature_set_orientation_bins`); ``'geom'``: point
+    density, normal bins, view-to-camera RBFs and bias, without the COG channels (the "Geom"
+    row of thesis Table 3.1). A model trained on masked descriptors has zero weights on the
+    masked entries, so detection needs no mask.
+
+    Raises:
+        InputError: ``params.orientation_bins`` is not the one ``feature_set`` needs.
     """
-    check_feature_set(feature_set)
-    if feature_set == 'geom+cog':
+    expected = feature_set_orientation_bins(feature_set)
+    if feature_set != 'geom' and params.orientation_bins != expected:
+        raise InputError(
+            f'feature_set {feature_set!r} needs orientation_bins {expected!r}, '
+            f'got {params.orientation_bins!r}'
+        )
+    if feature_set in ('geom+cog', 'geom+hog'):
         return None
     mask = np.ones(params.descriptor_dim, np.float32)
     cells = mask[: params.cells * CELL_CHANNELS].reshape(params.cells, CELL_CHANNELS)

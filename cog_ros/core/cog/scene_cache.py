@@ -137,4 +137,5 @@ def load_scene_features(path: Path, *, params: CogParams) -> SceneFeatures:
         r_upright_optical=data['r_upright_optical'],
         point_weight=float(data['point_weight']),
         index=index,
+        orientation_bins=params.orientation_bins,
     )

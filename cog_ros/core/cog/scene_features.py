@@ -54,6 +54,8 @@ class SceneFeatures:
         r_upright_optical: (3, 3) rotation with ``upright = r @ optical``.
         point_weight: valid points per kept point (>= 1; > 1 after subsampling).
         index: upright-frame bucket grid; all per-point arrays are sorted in its order.
+        orientation_bins: ``CogParams.orientation_bins`` the scene was prepared with: how
+            :func:`cog_ros.core.cog.binning.yaw_bins` bins the gradients ('cog' or 'image').
     """
 
     points_m: np.ndarray
@@ -68,10 +70,21 @@ class SceneFeatures:
     r_upright_optical: np.ndarray
     point_weight: float
     index: BucketGridIndex
+    orientation_bins: str = 'cog'
 
     @property
     def num_points(self) -> int:
         return len(self.points_m)
+
+
+def check_scene_params(scene: SceneFeatures, params: CogParams) -> None:
+    """Raises InputError when ``scene`` was prepared with other orientation bins than
+    ``params`` describe (the descriptor's COG channels would mean something else)."""
+    if scene.orientation_bins != params.orientation_bins:
+        raise InputError(
+            f'scene: prepared with orientation_bins {scene.orientation_bins!r}, but params '
+            f'bin {params.orientation_bins!r} (prepare it with the same CogParams)'
+        )
 
 
 def image_gradients(rgb: np.ndarray) -> np.ndarray:
@@ -155,7 +168,7 @@ def prepare_scene(
         r_upright_optical: (3, 3) rotation taking optical-frame vectors to the gravity-aligned
             upright frame (z up); for SUN RGB-D use :func:`prepare_sunrgbd_scene`.
         params: ``max_points`` (subsampling), ``normal_method``, ``normal_neighbors``,
-            ``normal_window_px``, ``index_cell_m``.
+            ``normal_window_px``, ``index_cell_m``, ``orientation_bins``.
         rng: draws the subsample; None means ``np.random.default_rng(0)``.
     """
     h, w = camera.height_px, camera.width_px
@@ -205,6 +218,7 @@ def prepare_scene(
         r_upright_optical=r,
         point_weight=len(valid_index) / max(len(kept), 1),
         index=index,
+        orientation_bins=params.orientation_bins,
     )
 
 

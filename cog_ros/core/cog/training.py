@@ -50,7 +50,9 @@ class TrainingParams:
     gap_tolerance: float = param(1e-3, 'stop when the exact duality gap falls below', (0, 1e9))
     checkpoint_every_frames: int = param(50, 'checkpoint period of a mining pass', (1, 10**9))
     feature_set: str = param(
-        'geom+cog', f"descriptor entries learned from, one of {FEATURE_SETS} ('geom': ablation)"
+        'geom+cog',
+        f"features learned from, one of {FEATURE_SETS} ('geom', 'geom+hog': ablation; "
+        "'geom+hog' needs CogParams(orientation_bins='image'))",
     )
 
     def __post_init__(self) -> None:

@@ -71,7 +71,7 @@ class WindowGrid:
         assert nz == n
         w_cells = np.asarray(w[:split], np.float32).reshape(n, n, n, CELL_CHANNELS)
         if self.mirrored:  # the mirrored window's cell (a, b) is the volume's (n-1-a, n-1-b)
-            w_cells = w_cells[::-1, ::-1][..., OPPOSITE_YAW_CHANNELS]
+            w_cells = w_cells[::-1, ::-1][..., OPPOSITE_YAW_CHANNELS[params.orientation_bins]]
         w_cells = w_cells.reshape(n * n, n * CELL_CHANNELS)
         table = (self.volume.cells.reshape(nx * ny, n * CELL_CHANNELS) @ w_cells.T).reshape(
             nx, ny, n, n
@@ -91,7 +91,8 @@ class WindowGrid:
         out = window_features(self.volume, at, params=params)
         split = params.cells * CELL_CHANNELS
         cells = out[:, :split].reshape(len(at), n, n, n, CELL_CHANNELS)
-        out[:, :split] = cells[:, ::-1, ::-1][..., OPPOSITE_YAW_CHANNELS].reshape(len(at), split)
+        opposite = OPPOSITE_YAW_CHANNELS[params.orientation_bins]
+        out[:, :split] = cells[:, ::-1, ::-1][..., opposite].reshape(len(at), split)
         out[:, split:-1] = self.view[index]
         return out
 
