@@ -90,7 +90,7 @@ def main() -> int:
     folder = args.models or packaged_model_dir()
     models = load_models(folder)
     full = replace(params, stage='full')
-    cascade = load_stage_cascade(folder, full, [m.category for m in models])
+    cascade = load_stage_cascade(folder, full, models)
     first = replace(params, stage='first')
     frame = _kinect_v1_frame()
     templates = sum(len(m.templates.sizes_m) for m in models)

@@ -30,3 +30,4 @@
       candidates: 10          # full: first-stage boxes per category the cascade rescores
       candidate_min_confidence: 0.0  # full: first-stage confidence a candidate needs
       keep_first_stage: true  # full: never below the first-stage confidence (no box the first stage publishes is lost)
+      support_min_confidence: 0.3  # small-object models (pillow, lamp, ...) search the surfaces of boxes this confident

@@ -7,7 +7,9 @@ disappear; markers live until superseded (lifetime 0).
 
 Layout of a cuboid array: DELETEALL (ns ''), then per box a CUBE in ns ``cuboids/<category>``
 and, optionally, a TEXT_VIEW_FACING label ``"<category> <score>"`` in ns ``labels/<category>``
-with the same id; ids count 0..n-1 per namespace in the order given.
+with the same id; ids count 0..n-1 per namespace in the order given. Support surfaces (flat
+boxes inside the objects that hold them) follow as faded CUBEs in ns
+``supports/<category of the supporting box>``; they are not read back as cuboids.
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ from msg_adapters.header import resolve_header
 
 CUBOID_NS_PREFIX = 'cuboids/'
 LABEL_NS_PREFIX = 'labels/'
+SUPPORT_NS_PREFIX = 'supports/'
 ROOM_NS = 'room'
 # Tableau 10: distinct, colour-blind-friendlier hues.
 PALETTE: tuple[tuple[float, float, float], ...] = tuple(
@@ -91,35 +94,61 @@ def cuboids_to_marker_array(
     alpha: float = 0.5,
     text_height_m: float = 0.15,
     r_frame_box: np.ndarray | None = None,
+    supports: Sequence[Cuboid] = (),
+    support_alpha: float = 0.25,
 ) -> MarkerArray:
     """A MarkerArray drawing each cuboid as a translucent CUBE (plus a label if ``text``).
 
     Pose: position = ``center_m``, orientation = yaw about +z; scale = ``size_m``, so the
     marker's x axis is the box's heading axis. Colours come from ``category_colour``.
     ``r_frame_box`` (3, 3) rotates the boxes' z-up frame into the header's frame (e.g. a camera
-    optical frame, so RViz needs no extra TF); identity when None.
+    optical frame, so RViz needs no extra TF); identity when None. ``supports``: flat boxes
+    (support surfaces, category = the supporting box's) drawn after the boxes, ``support_alpha``
+    opaque, without labels.
 
     Positions and orientations of all boxes are computed in one batch (``_cuboid_quaternions``);
     the per-box work left is filling in the messages (blank markers from ``new_marker``).
     """
     _check_alpha('alpha', alpha)
+    _check_alpha('support_alpha', support_alpha)
     if not text_height_m > 0:
         raise InputError(f'text_height_m must be positive, got {text_height_m}')
     hdr = _header_with_frame(header, frame_id, stamp_ns)
     rotation = optional_rotation('r_frame_box', r_frame_box)
     markers = [_delete_all(hdr, '')]
+    _append_cubes(markers, cuboids, hdr, rotation, r_frame_box is not None, alpha,
+                  CUBOID_NS_PREFIX, text_height_m if text else None)  # fmt: skip
+    _append_cubes(markers, supports, hdr, rotation, r_frame_box is not None, support_alpha,
+                  SUPPORT_NS_PREFIX, None)  # fmt: skip
+    return MarkerArray(markers=markers)
+
+
+def _append_cubes(
+    markers: list[Marker],
+    cuboids: Sequence[Cuboid],
+    hdr: Any,
+    rotation: np.ndarray,
+    rotated: bool,
+    alpha: float,
+    ns_prefix: str,
+    text_height_m: float | None,
+) -> None:
+    """Append a CUBE per box in ns ``<ns_prefix><category>`` (and its label when
+    ``text_height_m`` is not None) to ``markers``, positions and orientations batched."""
     if not cuboids:
-        return MarkerArray(markers=markers)
+        return
+    text = text_height_m is not None
     centers = np.array([c.center_m for c in cuboids])  # (N, 3), boxes' z-up frame
     sizes = np.array([c.size_m for c in cuboids])  # (N, 3)
     yaws = np.array([c.yaw_rad for c in cuboids], dtype=np.float64)
-    quats = _cuboid_quaternions(yaws, None if r_frame_box is None else rotation).tolist()
+    quats = _cuboid_quaternions(yaws, rotation if rotated else None).tolist()
     positions = (centers @ rotation.T).tolist()
+    label_height = float(text_height_m) if text else 0.0
     above = centers.copy()
-    above[:, 2] += sizes[:, 2] / 2 + text_height_m
+    above[:, 2] += sizes[:, 2] / 2 + label_height
     label_positions = (above @ rotation.T).tolist()
     stamp = (int(hdr.stamp.sec), int(hdr.stamp.nanosec), str(hdr.frame_id))
-    cube_alpha, label_height = float(alpha), float(text_height_m)
+    cube_alpha = float(alpha)
     next_id: defaultdict[str, int] = defaultdict(int)
     colours: dict[str, tuple[float, float, float]] = {}
     for cuboid, position, quat, size, label_position in zip(
@@ -133,7 +162,7 @@ def cuboids_to_marker_array(
             colour = colours[category] = category_colour(category)
         # Fill in the sub-messages every blank marker already has instead of building new ones.
         cube = new_marker()
-        cube.ns, cube.id, cube.type = CUBOID_NS_PREFIX + category, marker_id, Marker.CUBE
+        cube.ns, cube.id, cube.type = ns_prefix + category, marker_id, Marker.CUBE
         cube.action = Marker.ADD
         stamp_msg, pose, scale, color = cube.header.stamp, cube.pose, cube.scale, cube.color
         stamp_msg.sec, stamp_msg.nanosec, cube.header.frame_id = stamp
@@ -156,7 +185,6 @@ def cuboids_to_marker_array(
             color.a = 1.0
             label.text = f'{category} {cuboid.score:.2f}'
             markers.append(label)
-    return MarkerArray(markers=markers)
 
 
 def _cuboid_quaternions(yaw_rad: np.ndarray, r_frame_box: np.ndarray | None) -> np.ndarray:
@@ -235,7 +263,7 @@ def marker_array_to_cuboids(msg: Any, *, r_frame_box: np.ndarray | None = None) 
             scores[(marker.ns.removeprefix(LABEL_NS_PREFIX), int(marker.id))] = score
     cuboids = []
     for marker in shown:
-        if marker.type != Marker.CUBE:
+        if marker.type != Marker.CUBE or marker.ns.startswith(SUPPORT_NS_PREFIX):
             continue
         category = marker.ns.removeprefix(CUBOID_NS_PREFIX)
         p, s = marker.pose.position, marker.scale

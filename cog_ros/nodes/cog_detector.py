@@ -7,7 +7,9 @@ or fixed angles with ``gravity.use_imu: false``).
 
 Publishes ``cuboids`` (visualization_msgs/MarkerArray: DELETEALL, a CUBE and a TEXT label
 "category score" per box, ns per category) in the colour image's frame, so RViz needs no extra
-transform. Boxes are gravity-aligned: each CUBE's z axis is "up".
+transform. Boxes are gravity-aligned: each CUBE's z axis is "up". With small-object models
+(pillow, lamp, monitor, tv: searched on the support surfaces of the published large boxes) the
+surfaces searched follow as faded flat CUBEs in ns ``supports/<category>``.
 
 One model per category (``<model_dir>/cog_<category>.npz`` + ``.json``, see
 ``cog_ros.core.cog.model_io``), trained with ``cog-ros train cog``; the packaged models were
@@ -18,6 +20,7 @@ rescores the first stage's candidates with the context cascade ``<model_dir>/cog
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +33,7 @@ from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.model_io import load_cog_model
 from cog_ros.core.cog.node_params import CogDetectorNodeParams
 from cog_ros.core.cog.pipeline import detect_rgbd
+from cog_ros.core.cog.support import SupportSurface
 from cog_ros.core.errors import InputError
 from cog_ros.nodes.console import run_node
 from cog_ros.nodes.framework import CogNode
@@ -53,14 +57,18 @@ def load_models(model_dir: str, categories: tuple[str, ...]) -> list[CogModel]:
     return [load_cog_model(folder / f'cog_{category}.npz') for category in categories]
 
 
-def load_cascade(model_dir: str, params: CogDetectorNodeParams) -> CascadeModel | None:
-    """The context cascade ``<model_dir>/cog_context`` when ``detection.stage`` is 'full'."""
+def load_cascade(
+    model_dir: str, params: CogDetectorNodeParams, categories: Sequence[str]
+) -> CascadeModel | None:
+    """The context cascade ``<model_dir>/cog_context`` when ``detection.stage`` is 'full',
+    checked to rescore ``categories`` (the large-object models'; small ones are not
+    rescored)."""
     if params.detection.stage != 'full':
         return None
     folder = Path(model_dir) if model_dir else find_package_dir('models')
     if folder is None:
         raise InputError("model_dir '': no packaged models/ folder")
-    return load_folder_cascade(folder, params.categories, remedy='set detection.stage: first')
+    return load_folder_cascade(folder, categories, remedy='set detection.stage: first')
 
 
 class CogDetectorNode(CogNode):
@@ -68,7 +76,8 @@ class CogDetectorNode(CogNode):
         super().__init__(NODE_NAME, CogDetectorNodeParams, **kwargs)
         params: CogDetectorNodeParams = self.params
         self._models = load_models(params.model_dir, params.categories)
-        self._cascade = load_cascade(params.model_dir, params)
+        large = [m.category for m in self._models if not m.on_supports]
+        self._cascade = load_cascade(params.model_dir, params, large)
         self._gravity = GravityTracker(params.gravity)
         self._pub_cuboids = self.advertise(MarkerArray, 'cuboids')
         self.subscribe_synchronized(
@@ -110,6 +119,7 @@ class CogDetectorNode(CogNode):
             )
         r_world_camera = self._gravity.r_world_camera(header_stamp_ns(color_msg))
         skipped: list[float] = []
+        surfaces: list[SupportSurface] = []
         detections = detect_rgbd(
             rgb,
             depth_m,
@@ -119,6 +129,7 @@ class CogDetectorNode(CogNode):
             params=params.detection,
             cascade=self._cascade,
             skipped_yaws=skipped,
+            surfaces=surfaces,
         )
         if skipped:
             self.note_partial('time_budget')
@@ -129,7 +140,10 @@ class CogDetectorNode(CogNode):
             )
         self._pub_cuboids.publish(
             cuboids_to_marker_array(
-                detections, header=color_msg.header, r_frame_box=r_world_camera.T
+                detections,
+                header=color_msg.header,
+                r_frame_box=r_world_camera.T,
+                supports=[s.slab() for s in surfaces],
             )
         )
 

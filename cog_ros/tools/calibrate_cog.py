@@ -45,12 +45,14 @@ def calibrate_cog_command(
 ) -> dict[str, dict[str, Any]]:
     """Calibrate the models (a file or folder; None = packaged) of ``stage`` (None: the
     node's) on the frames under ``data`` (on ``executor``, default this process; an unreadable
-    frame stops it); write them to ``out`` (None: in place). Returns the fit per category."""
+    frame stops it); write them to ``out`` (None: in place). Returns the fit per category.
+    With the cascade (stage 'full') the large categories' maps go into it (they calibrate its
+    final score); small-object models, which it does not rescore, keep theirs."""
     source = packaged_model_dir() if model is None else Path(model)
     models = load_models(source)
     base = node_detection_params()
     detection = replace(base, min_confidence=0.0, stage=stage or base.stage)
-    cascade = load_stage_cascade(source, detection, [m.category for m in models])
+    cascade = load_stage_cascade(source, detection, models)
     loaders = frame_loaders(data, max_frames)
     with open_executor(executor or ExecutorSpec(workers=1)) as pool:
         detections, truth, _ = run_detection(
@@ -86,8 +88,9 @@ def calibrate_cog_command(
             'fitted_utc': datetime.now(UTC).isoformat(timespec='seconds'),
             'stage': detection.stage,
         }
-        fits[m.category], maps[m.category] = fit, calibration
-        if cascade is not None:
+        fits[m.category] = fit
+        if cascade is not None and not m.on_supports:  # the cascade's map of its final score
+            maps[m.category] = calibration
             continue
         calibrated = replace(
             m, calibration=calibration, metadata={**m.metadata, 'calibration_fit': fit}
@@ -97,7 +100,8 @@ def calibrate_cog_command(
             target = model_paths(source / f'cog_{m.category}' if source.is_dir() else source)[0]
         save_cog_model(target, calibrated)
     if cascade is not None:
-        metadata = {**cascade.metadata, 'calibration_fit': fits}
+        large = {c: fit for c, fit in fits.items() if c in maps}
+        metadata = {**cascade.metadata, 'calibration_fit': large}
         calibrated_cascade = replace(cascade, calibration=maps, metadata=metadata)
         target = (Path(out) if out is not None else source) / CASCADE_STEM
         save_cascade_model(target, calibrated_cascade)

@@ -310,14 +310,28 @@ def main(argv: Sequence[str] | None = None) -> int:
             if not args.categories:
                 raise InputError('train cog: --categories is required (e.g. bed,chair)')
 
+            from cog_ros.core.cog.hypotheses import HypothesisParams
             from cog_ros.core.cog.params import CogParams, feature_set_orientation_bins
+            from cog_ros.core.cog.support import SMALL_OBJECT_CATEGORIES, small_object_params
             from cog_ros.core.cog.training import TrainingParams
+            from cog_ros.core.metrics.sunrgbd import normalize_category
             from cog_ros.tools.train_cog import train_cog_command
 
             training = _training_params(TrainingParams(feature_set=args.features), args)
+            params = CogParams(orientation_bins=feature_set_orientation_bins(args.features))
+            hypothesis_params = HypothesisParams()
+            wanted = [normalize_category(c) for c in _frames(args.categories) or []]
+            small = [c for c in wanted if c in SMALL_OBJECT_CATEGORIES]
+            if small and len(small) < len(wanted):
+                raise InputError(
+                    f'train cog: small-object categories ({", ".join(small)}) search support '
+                    'surfaces with their own cells; train them in a command of their own'
+                )
+            if small:
+                params, hypothesis_params = small_object_params(params, hypothesis_params)
             train_cog_command(
                 args.data,
-                _frames(args.categories) or [],
+                wanted,
                 args.out,
                 work=args.work,
                 resume=args.resume,
@@ -328,7 +342,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 negatives_per_positive=args.negatives_per_positive,
                 templates=args.templates,
                 solver=args.solver,
-                params=CogParams(orientation_bins=feature_set_orientation_bins(args.features)),
+                params=params,
+                hypothesis_params=hypothesis_params,
                 training=training,
                 progress=True,
             )

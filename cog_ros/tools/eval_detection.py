@@ -10,6 +10,7 @@ as empty (every detection there is a false positive); frames with no box annotat
 The JSON report::
 
     {"mAP": 12.3,                    # percent; mean over the models' categories with GT
+     "mAP10": 12.3, "mAP_small": null,  # the same over the SUN RGB-D 10 / the small objects
      "AP": {"bed": 32.7, ...},       # percent per model category; null without GT boxes
      "stage": "full",                # detection.stage: 'full' (with the cascade) or 'first'
      "frames": 6, "seconds_per_frame": 5.6, "iou_threshold": 0.25, "data": ..., "model": ...,
@@ -41,11 +42,13 @@ from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.model_io import load_cog_model
 from cog_ros.core.cog.node_params import CogDetectorNodeParams
 from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
+from cog_ros.core.cog.support import SMALL_OBJECT_CATEGORIES
 from cog_ros.core.config import load_ros_yaml, to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.metrics.sunrgbd import (
+    SUNRGBD_10_CLASSES,
     APResult,
     average_precision,
     cuboid_iou_matrix,
@@ -107,18 +110,19 @@ def load_models(path: Path) -> list[CogModel]:
 
 
 def load_stage_cascade(
-    path: Path, detection: DetectionParams, categories: Sequence[str]
+    path: Path, detection: DetectionParams, models: Sequence[CogModel]
 ) -> CascadeModel | None:
     """The cascade the pipeline needs for ``detection.stage``: None for 'first'; for 'full',
-    ``<folder>/cog_context`` of the model folder ``path``, checked against the first-stage
-    models' ``categories``.
+    ``<folder>/cog_context`` of the model folder ``path``, checked to rescore the categories
+    of the large-object ``models`` (small-object models are not rescored).
 
     Raises:
         DatasetError: stage 'full' with a single model file or a folder without a cascade.
     """
     if detection.stage != 'full':
         return None
-    return load_folder_cascade(Path(path), categories, remedy='use --stage first')
+    large = [m.category for m in models if not m.on_supports]
+    return load_folder_cascade(Path(path), large, remedy='use --stage first')
 
 
 def frame_loaders(
@@ -260,7 +264,7 @@ def eval_cog_command(
     detection = node_detection_params() if detection is None else detection
     model = packaged_model_dir() if model is None else Path(model)
     models = load_models(model)
-    cascade = load_stage_cascade(model, detection, [m.category for m in models])
+    cascade = load_stage_cascade(model, detection, models)
     categories = [normalize_category(m.category) for m in models]
     loaders = frame_loaders(data, max_frames)
     failures = Failures(strict, tqdm.write)
@@ -285,9 +289,10 @@ def eval_cog_command(
     seconds = sum(seconds_per_frame.values())
     unreadable = {f['frame'] for f in failures.failed}
     aps, details, _ = ap_summary(detections, truth, categories, iou_threshold)
-    scored = [ap for ap in aps.values() if ap is not None]
     report = {
-        'mAP': float(np.mean(scored)) if scored else None,
+        'mAP': _mean_ap(aps),
+        'mAP10': _mean_ap(aps, SUNRGBD_10_CLASSES),
+        'mAP_small': _mean_ap(aps, SMALL_OBJECT_CATEGORIES),
         'stage': detection.stage,
         'AP': aps,
         'frames': len(detections),
@@ -308,6 +313,12 @@ def eval_cog_command(
     return report
 
 
+def _mean_ap(aps: dict[str, float | None], among: Sequence[str] | None = None) -> float | None:
+    """Mean of the APs with GT (of the categories ``among``, None: all); None if there are none."""
+    scored = [ap for c, ap in aps.items() if ap is not None and (among is None or c in among)]
+    return float(np.mean(scored)) if scored else None
+
+
 def format_detection_table(report: dict[str, Any]) -> str:
     """The report as a text table: AP (percent), #GT and TP per category, then the mAP."""
     lines = [f'{"category":14s} {"AP@" + str(report["iou_threshold"]):>8s} {"#GT":>5s} {"TP":>4s}']
@@ -317,8 +328,14 @@ def format_detection_table(report: dict[str, Any]) -> str:
         lines.append(f'{category:14s} {text:>8s} {row["num_gt"]:5d} {row["true_positives"]:4d}')
     m_ap = report['mAP']
     seconds = report.get('seconds_per_frame')
+    parts = [
+        f'{name} {report[key]:.1f}'
+        for key, name in (('mAP10', 'SUN RGB-D 10'), ('mAP_small', 'small objects'))
+        if report.get(key) is not None and report[key] != m_ap
+    ]
     lines.append(
         f'mAP {"-" if m_ap is None else f"{m_ap:.1f}"} over {report["frames"]} frames'
         + ('' if seconds is None else f', {seconds:.1f} s per frame')
+        + (f' ({", ".join(parts)})' if parts else '')
     )
     return '\n'.join(lines)

@@ -96,7 +96,7 @@ def frames_from_data(
     detection = node_detection_params() if detection is None else detection
     source = packaged_model_dir() if model is None else Path(model)
     models = load_models(source)
-    cascade = load_stage_cascade(source, detection, [m.category for m in models])
+    cascade = load_stage_cascade(source, detection, models)
     loaders = frame_loaders(data, max_frames)
 
     def frames() -> Iterator[DetectionFrame]:

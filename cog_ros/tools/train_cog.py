@@ -28,13 +28,14 @@ from cog_ros.core.cog.binary_training import BinaryTrainingParams, train_binary_
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, scene_floor_z
 from cog_ros.core.cog.model_io import save_cog_model
-from cog_ros.core.cog.params import CogParams, descriptor_mask
+from cog_ros.core.cog.params import CogParams, descriptor_mask, scene_key
 from cog_ros.core.cog.scene_cache import (
     cached_point_count,
     load_scene_features,
     save_scene_features,
 )
 from cog_ros.core.cog.scene_features import SceneFeatures, prepare_sunrgbd_scene
+from cog_ros.core.cog.support import SUPPORT_CATEGORIES
 from cog_ros.core.cog.training import TrainingFrame, TrainingParams, train_category
 from cog_ros.core.config import to_flat
 from cog_ros.core.errors import DatasetError, InputError
@@ -99,7 +100,7 @@ def prepare_frames(
             doc = json.loads(index_path.read_text())
         except ValueError as exc:
             raise DatasetError(f'{index_path}: not JSON ({exc})') from exc
-        if doc.get('cog_params') == to_flat(params):
+        if doc.get('scene_params') == dict(scene_key(params)):
             index = doc['frames']
     todo = [n for n in names if n not in index or not (folder / index[n]['file']).exists()]
     for name in names:  # caches written before the point count was recorded
@@ -108,7 +109,7 @@ def prepare_frames(
 
     def flush() -> None:
         tmp = index_path.with_name(f'.{_INDEX}.tmp')
-        tmp.write_text(json.dumps({'cog_params': to_flat(params), 'frames': index}))
+        tmp.write_text(json.dumps({'scene_params': dict(scene_key(params)), 'frames': index}))
         os.replace(tmp, index_path)
 
     bar = tqdm(total=len(todo), desc='prepare features', unit='frame', disable=not progress)
@@ -160,7 +161,13 @@ def category_frames(
         load = partial(
             _load_cached, folder / entry['file'], params, hypothesis_params.floor_quantile
         )
-        (positives if truths else negatives).append(TrainingFrame(name, truths, load))
+        supports = ()
+        if hypothesis_params.placement == 'support':
+            supports = tuple(
+                _box(b) for b in entry['boxes'] if b['category'] in SUPPORT_CATEGORIES
+            )
+        frame = TrainingFrame(name, truths, load, supports)
+        (positives if truths else negatives).append(frame)
     count = min(len(negatives), round(negatives_per_positive * len(positives)))
     rng = np.random.default_rng([seed, sum(map(ord, category))])
     chosen = sorted(rng.choice(len(negatives), size=count, replace=False)) if count else []
@@ -194,6 +201,11 @@ def train_cog_command(
     if solver not in ('ssvm', 'binary'):
         raise InputError(f"solver: expected 'ssvm' or 'binary', got {solver!r}")
     descriptor_mask(params, training.feature_set)  # raises unless params suit the feature set
+    if solver == 'binary' and hypothesis_params.placement != 'floor':
+        raise InputError(
+            'solver: the binary baseline mines floor-standing windows only; small-object '
+            "models (placement 'support') train with the S-SVM"
+        )
     if solver == 'binary' and training.feature_set == 'geom':
         raise InputError(
             f'feature_set: the binary solver learns from every descriptor entry, '

@@ -113,6 +113,22 @@ def test_round_trip_to_cuboids():
         np.testing.assert_allclose(b.corners(), a.corners(), atol=1e-6)
 
 
+def test_support_surfaces_are_faded_cubes_that_are_not_read_back():
+    boxes = random_cuboids(np.random.default_rng(4))
+    bed = Cuboid('bed', np.array([0.0, 2.0, -1.0]), np.array([2.0, 1.6, 1.0]), 0.4, 0.9)
+    surface = Cuboid('bed', np.array([0.0, 2.0, -1.1]), np.array([2.0, 1.6, 0.02]), 0.4)
+    msg = cuboids_to_marker_array([*boxes, bed], frame_id='map', supports=[surface])
+    faded = [m for m in msg.markers if m.ns.startswith('supports/')]
+    assert [(m.ns, m.id, m.type) for m in faded] == [('supports/bed', 0, Marker.CUBE)]
+    assert faded[0].color.a == pytest.approx(0.25) and faded[0].scale.z == pytest.approx(0.02)
+    assert faded[0].pose.position.z == pytest.approx(-1.1)
+    assert msg.markers[-1] is faded[0]  # after every box and label
+    back = marker_array_to_cuboids(msg)
+    assert len(back) == len(boxes) + 1 and [b.category for b in back][-1] == 'bed'
+    with pytest.raises(InputError, match='support_alpha'):
+        cuboids_to_marker_array(boxes, frame_id='map', supports=[surface], support_alpha=0)
+
+
 def test_without_text_scores_default_to_one():
     cuboids = [Cuboid('sofa', [0, 0, 0], [1, 1, 1], 0.0, score=0.3)]
     msg = cuboids_to_marker_array(cuboids, frame_id='f', text=False)

@@ -335,15 +335,15 @@ def test_node_loads_the_cascade_only_for_stage_full(tmp_path: Path) -> None:
 
     full = CogDetectorNodeParams(categories=('bed',))
     assert full.detection.stage == 'full'
-    packaged = load_cascade('', full)
+    packaged = load_cascade('', full, full.categories)
     assert packaged is not None and 'bed' in packaged.categories
     with pytest.raises(InputError, match=r'cog_context.*stage: first'):
-        load_cascade(str(tmp_path), full)  # a model folder without a cascade
+        load_cascade(str(tmp_path), full, full.categories)  # a model folder without a cascade
     first = replace(full, detection=DetectionParams(stage='first'))
-    assert load_cascade(str(tmp_path), first) is None
+    assert load_cascade(str(tmp_path), first, first.categories) is None
     save_cascade_model(
         tmp_path / 'cog_context', _model(('bed', 'chair'), np.random.default_rng(0))
     )
     with pytest.raises(InputError, match='sofa'):
-        load_cascade(str(tmp_path), replace(full, categories=('bed', 'sofa')))
-    assert load_cascade(str(tmp_path), full).categories == ('bed', 'chair')
+        load_cascade(str(tmp_path), full, ('bed', 'sofa'))
+    assert load_cascade(str(tmp_path), full, full.categories).categories == ('bed', 'chair')

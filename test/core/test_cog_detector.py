@@ -438,6 +438,7 @@ def test_train_and_eval_commands(tmp_path: Path) -> None:
     assert report['frames'] == 3 and set(report['AP']) == set(report['categories']) == {'bed'}
     assert report['categories']['bed']['num_gt'] >= 2
     assert 0.0 <= report['AP']['bed'] <= 100.0 and report['mAP'] == report['AP']['bed']
+    assert report['mAP10'] == report['mAP'] and report['mAP_small'] is None
     assert json.loads((tmp_path / 'ap.json').read_text())['frames'] == 3
     with pytest.raises(DatasetError, match=r'no .* box'):
         train_cog_command(

@@ -79,8 +79,14 @@ def test_scene_cache_round_trip_is_exact(scenes: list[AnnotatedScene], tmp_path:
         window_grids(back, templates, floor, params=PARAMS, hypothesis_params=HYP),
     ):
         np.testing.assert_array_equal(g1.scores(w, params=PARAMS), g2.scores(w, params=PARAMS))
+    # Cell counts describe hypotheses, not the scene: a 3-cell small-object model shares it.
+    assert load_scene_features(path, params=CogParams(cells_per_axis=3)).num_points == len(
+        scene.points_m
+    )
     with pytest.raises(DatasetError, match='other feature parameters'):
-        load_scene_features(path, params=CogParams(cells_per_axis=5))
+        load_scene_features(path, params=CogParams(max_points=1000))
+    with pytest.raises(DatasetError, match='other feature parameters'):
+        load_scene_features(path, params=CogParams(orientation_bins='image'))
     (tmp_path / 'bad.npz').write_bytes(b'not a zip')
     with pytest.raises(DatasetError, match=r'bad\.npz: not a readable scene-feature cache'):
         load_scene_features(tmp_path / 'bad.npz', params=PARAMS)
@@ -203,6 +209,10 @@ def test_working_sets_reach_the_exact_bcfw_optimum(tmp_path: Path) -> None:
     assert -1e-6 <= gap < 5e-3
     assert solver.primal(hinges) == pytest.approx(ref.primal[-1], abs=5e-3)
     solver.save()
+    with pytest.raises(InputError, match='another training run is using this folder'):
+        WorkingSetSsvm.open(tmp_path)  # the first solver still holds the folder
+    assert len(list((tmp_path / 'examples').glob('*.npy'))) == n  # and nothing was deleted
+    solver.close()
     back = WorkingSetSsvm.open(tmp_path)
     np.testing.assert_array_equal(back.w, solver.w)
     np.testing.assert_array_equal(back.alpha, solver.alpha)
@@ -210,6 +220,7 @@ def test_working_sets_reach_the_exact_bcfw_optimum(tmp_path: Path) -> None:
     back.recompute()
     np.testing.assert_allclose(back.w, w_before, atol=1e-9)
     assert len(list((tmp_path / 'examples').glob('*.npy'))) == n
+    back.close()
 
 
 def test_full_working_set_evicts_only_unweighted_constraints(tmp_path: Path) -> None:
@@ -224,6 +235,7 @@ def test_full_working_set_evicts_only_unweighted_constraints(tmp_path: Path) -> 
     assert solver.count[0] == 3 and weighted <= keys
     solver.save()
     assert len(list((tmp_path / 'examples').glob('*.npy'))) == 1
+    solver.close()
 
 
 def _frames(scenes: list[AnnotatedScene]) -> list[TrainingFrame]:

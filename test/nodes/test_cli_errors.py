@@ -134,3 +134,10 @@ def test_ctrl_c_during_replay_exits_quietly(tmp_path: Path) -> None:
     assert 'Traceback' not in output, output
     assert output.rstrip().endswith('cog-ros: interrupted'), output
     _nothing_written(tmp_path, 'r.mcap')
+
+
+def test_train_cog_refuses_small_and_large_categories_together(tmp_path: Path, capsys) -> None:
+    command = ['train', 'cog', '--data', str(tmp_path), '--categories', 'bed,Pillow']
+    assert main([*command, '-o', str(tmp_path / 'models')]) == 2
+    assert 'small-object categories (pillow)' in _error_line(capsys)
+    assert not (tmp_path / 'models').exists()

@@ -59,7 +59,8 @@ def test_replayed_detections_equal_core(tmp_path: Path) -> None:
     (model,) = load_models('', ('bed',))
     detection = DetectionParams(max_detections=3)
     node_params = CogDetectorNodeParams(categories=('bed',), detection=detection)
-    cascade = load_cascade('', node_params)  # stage 'full' (default): the packaged cascade
+    # stage 'full' (default): the packaged cascade
+    cascade = load_cascade('', node_params, ['bed'])
     assert cascade is not None and 'bed' in cascade.categories
     core = detect_rgbd(
         image_to_rgb(messages['/camera/color/image_raw']),

@@ -61,6 +61,11 @@ class CogModel:
     metadata: dict[str, Any] = field(default_factory=dict)
     calibration: ScoreCalibration = ScoreCalibration()
 
+    @property
+    def on_supports(self) -> bool:
+        """A small-object model: its windows stand on support surfaces, not on the floor."""
+        return self.hypothesis_params.placement == 'support'
+
     def __post_init__(self) -> None:
         w = np.array(self.w, dtype=np.float64).reshape(-1)
         if w.shape != (self.params.descriptor_dim,):

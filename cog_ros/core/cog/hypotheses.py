@@ -33,6 +33,8 @@ from cog_ros.core.config import param
 from cog_ros.core.errors import InputError, check_shape
 from cog_ros.core.scene3d import Cuboid
 
+PLACEMENTS = ('floor', 'support')
+
 
 @dataclass(frozen=True, slots=True)
 class HypothesisParams:
@@ -46,8 +48,21 @@ class HypothesisParams:
         50.0, 'windows with fewer (subsampling-weighted) points are pruned', (0, 1e9)
     )
     pad_cells: int = param(1, 'grid margin beyond the point extent, in cells', (0, 32))
+    placement: str = param(
+        'floor',
+        "'floor': windows stand on the floor (large objects); 'support': on the support "
+        'surfaces of large boxes (small objects, cog_ros.core.cog.support)',
+    )
+    max_supports_per_box: int = param(
+        2, "'support': surfaces per supporting box (the most populated heights)", (1, 16)
+    )
+    support_min_points: float = param(
+        30.0, "'support': weighted up-facing points a surface needs", (0, 1e9)
+    )
 
     def __post_init__(self) -> None:
+        if self.placement not in PLACEMENTS:
+            raise InputError(f'placement: expected one of {PLACEMENTS}, got {self.placement!r}')
         if self.num_yaws < 1:
             raise InputError(f'num_yaws: expected >= 1, got {self.num_yaws}')
         if not 0 <= self.floor_quantile <= 0.5:
@@ -197,10 +212,14 @@ def window_grid(
     params: CogParams = CogParams(),
     hypothesis_params: HypothesisParams = HypothesisParams(),
     points: YawPoints | None = None,
+    footprint: Cuboid | None = None,
 ) -> WindowGrid:
     """The floor-standing windows of one yaw and size (module docstring).
 
     ``points``: ``yaw_points(scene, yaw_rad)``, shared by the sizes of one yaw; None: computed.
+    ``footprint``: only windows whose centre lies over this box's floor rectangle are kept
+    and the cells cover only that rectangle (windows standing on a support surface at
+    ``floor_z_m``, :mod:`cog_ros.core.cog.support`).
     """
     n = params.cells_per_axis
     size = np.asarray(size_m, np.float64).reshape(-1)
@@ -217,6 +236,12 @@ def window_grid(
         points.bins.points_q, float(floor_z_m), float(floor_z_m + size[2])
     )
     pad = hypothesis_params.pad_cells
+    if footprint is not None:  # the rectangle's extent in this yaw's frame bounds the cells
+        corners = footprint_corners_q(footprint, yaw_rad)
+        reach = cell[:2] * (pad + n / 2)  # a window centred on the edge still fits
+        lo_x, lo_y = np.maximum([lo_x, lo_y], corners.min(axis=0) - reach)
+        hi_x, hi_y = np.minimum([hi_x, hi_y], corners.max(axis=0) + reach)
+        count = count if lo_x <= hi_x and lo_y <= hi_y else 0
     if count:
         lower = np.floor(np.array([lo_x, lo_y]) / cell[:2]) - pad
         upper = np.floor(np.array([hi_x, hi_y]) / cell[:2]) + 1 + pad
@@ -233,6 +258,9 @@ def window_grid(
     keep = np.argwhere(counts >= max(hypothesis_params.min_window_points, 1e-9))
     starts = np.column_stack([keep, np.zeros(len(keep), np.int64)]).astype(np.int64)
     centers = volume.window_centers(starts, n)
+    if footprint is not None:
+        over = inside_footprint(footprint, centers[:, :2])
+        keep, starts, centers = keep[over], starts[over], centers[over]
     view = view_to_camera(
         centers, np.full(len(starts), float(yaw_rad)), sigma=params.view_rbf_sigma
     ).astype(np.float32)
@@ -242,6 +270,24 @@ def window_grid(
         volume, template, size, starts, centers, view, counts[keep[:, 0], keep[:, 1]],
         float(yaw_rad),
     )  # fmt: skip
+
+
+def footprint_corners_q(box: Cuboid, yaw_rad: float) -> np.ndarray:
+    """(4, 2) corners of ``box``'s floor rectangle in the (heading, side) frame of ``yaw_rad``."""
+    c, s = math.cos(box.yaw_rad), math.sin(box.yaw_rad)
+    half = np.asarray(box.size_m[:2], np.float64) / 2
+    signs = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], np.float64)
+    corners = box.center_m[:2] + (signs * half) @ np.array([[c, s], [-s, c]])
+    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
+    return corners @ np.array([[cy, -sy], [sy, cy]])
+
+
+def inside_footprint(box: Cuboid, xy_m: np.ndarray) -> np.ndarray:
+    """(N,) whether each upright-frame (N, 2) point lies over ``box``'s floor rectangle."""
+    c, s = math.cos(box.yaw_rad), math.sin(box.yaw_rad)
+    d = np.asarray(xy_m, np.float64).reshape(-1, 2) - box.center_m[:2]
+    along, side = d @ np.array([c, s]), d @ np.array([-s, c])
+    return (np.abs(along) <= box.size_m[0] / 2) & (np.abs(side) <= box.size_m[1] / 2)
 
 
 def window_grids(

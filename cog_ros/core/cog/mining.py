@@ -1,7 +1,9 @@
 """Loss-augmented inference of one frame's training examples over every sliding window.
 
-The label space of an example is the ground truth, every floor-standing window of the
-category's (yaw, size) grids, and the *empty* output (no detection, φ = 0):
+The label space of an example is the ground truth, every window of the category's (yaw, size)
+grids — standing on the floor, or on the support surfaces of the frame's large boxes for a
+small-object category (:mod:`cog_ros.core.cog.support`) — and the *empty* output (no
+detection, φ = 0):
 
 * positive example (one per ground-truth instance ``B_i`` of the category in the frame, as in
   thesis Eq. 3.1): Δ(B_i, window) is Eq. 3.2 and Δ(B_i, empty) = 1, so the ground truth must
@@ -32,9 +34,10 @@ import numpy as np
 
 from cog_ros.core.cog.descriptor import cuboid_features
 from cog_ros.core.cog.fused import box_quad_overlap_areas
-from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates, window_grids
+from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
+from cog_ros.core.cog.support import placed_window_grids
 from cog_ros.core.cog.window_grid import WindowGrid
 from cog_ros.core.errors import InputError
 from cog_ros.core.scene3d import Cuboid
@@ -183,8 +186,12 @@ def mine_frame(
     hypothesis_params: HypothesisParams = HypothesisParams(),
     top_k: int = 4,
     feature_mask: np.ndarray | None = None,
+    supports: Sequence[Cuboid] = (),
 ) -> list[MinedExample]:
     """Loss-augmented inference of the examples of one frame (module docstring).
+
+    The windows are where ``hypothesis_params.placement`` puts them: on the floor, or on the
+    support surfaces of the boxes ``supports`` (:mod:`cog_ros.core.cog.support`).
 
     ``truths``: the frame's boxes of the category (one positive example each), or none (one
     negative example). Returns the examples in the order of ``truths``. ``feature_mask``:
@@ -206,15 +213,20 @@ def mine_frame(
     count = len(phis)
     best_window = np.full(count, -math.inf)  # max over windows of Δ + w·φ
     tops = [_TopK(top_k) for _ in range(count)]
-    grids = window_grids(
-        scene, templates, floor_z_m, params=params, hypothesis_params=hypothesis_params
+    grids = placed_window_grids(
+        scene,
+        templates,
+        floor_z_m,
+        supports=supports,
+        params=params,
+        hypothesis_params=hypothesis_params,
     )
-    for g, grid in enumerate(grids):
+    for g, (base_z, grid) in enumerate(grids):
         if not len(grid):
             continue
         scores = grid.scores(w, params=params)
         if positive:
-            loss, allowed = window_losses(grid, truths, floor_z_m)
+            loss, allowed = window_losses(grid, truths, base_z)
         else:
             loss, allowed = np.ones((len(grid), 1)), np.ones((len(grid), 1), bool)
         value = np.where(allowed, scores[:, None] + loss, -np.inf)

@@ -119,6 +119,23 @@ class CogParams:
         return self.cells * CELL_CHANNELS + len(VIEW_RBF_CENTERS) + 1
 
 
+# The CogParams that change a prepared scene (``prepare_scene``); the rest only change how
+# hypotheses are described, so models that differ only there share one prepared scene.
+SCENE_FIELDS = (
+    'normal_method',
+    'normal_neighbors',
+    'normal_window_px',
+    'max_points',
+    'index_cell_m',
+    'orientation_bins',
+)
+
+
+def scene_key(params: CogParams) -> tuple[tuple[str, object], ...]:
+    """The ``SCENE_FIELDS`` of ``params`` as (name, value) pairs (hashable, JSON-able)."""
+    return tuple((name, getattr(params, name)) for name in SCENE_FIELDS)
+
+
 def check_feature_set(feature_set: str) -> None:
     """Raises InputError unless ``feature_set`` is one of :data:`FEATURE_SETS`."""
     if feature_set not in FEATURE_SETS:

@@ -23,9 +23,21 @@ import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.cascade import CascadeModel, second_stage
-from cog_ros.core.cog.detection import DetectionParams, StageClock, detect_models
+from cog_ros.core.cog.detection import (
+    DetectionParams,
+    StageClock,
+    detect_models,
+    detect_on_supports,
+)
 from cog_ros.core.cog.detector import CogModel
-from cog_ros.core.cog.scene_features import prepare_scene, sunrgbd_rgbd, toolbox_depth_m
+from cog_ros.core.cog.params import scene_key
+from cog_ros.core.cog.scene_features import (
+    SceneFeatures,
+    prepare_scene,
+    sunrgbd_rgbd,
+    toolbox_depth_m,
+)
+from cog_ros.core.cog.support import SupportSurface
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.layout.room_box import estimate_room_box
 from cog_ros.core.scene3d import Cuboid, RoomLayout
@@ -38,6 +50,32 @@ class FrameCandidates:
 
     boxes: list[Cuboid]
     room: RoomLayout | None
+
+
+def prepare_scenes(
+    rgb: np.ndarray,
+    depth_m: np.ndarray,
+    camera: PinholeCamera,
+    r_upright_optical: np.ndarray,
+    models: Sequence[CogModel],
+    *,
+    max_depth_m: float,
+    timings: dict[str, float] | None = None,
+) -> dict[tuple, SceneFeatures]:
+    """One prepared scene per distinct ``scene_key`` of the models' feature parameters (depth
+    clamped to ``max_depth_m`` as the SUN RGB-D toolbox does, fixed subsampling seed)."""
+    depth = toolbox_depth_m(depth_m, max_depth_m=max_depth_m)
+    scenes: dict[tuple, SceneFeatures] = {}
+    for model in models:
+        key = scene_key(model.params)
+        if key not in scenes:
+            clock = StageClock(timings)
+            scenes[key] = prepare_scene(
+                rgb, depth, camera, r_upright_optical, params=model.params,
+                rng=np.random.default_rng(0),
+            )  # fmt: skip
+            clock.stop('prepare')
+    return scenes
 
 
 def first_stage_candidates(
@@ -53,28 +91,27 @@ def first_stage_candidates(
     with_room: bool = False,
     timings: dict[str, float] | None = None,
     skipped_yaws: list[float] | None = None,
+    scenes: dict[tuple, SceneFeatures] | None = None,
 ) -> FrameCandidates:
     """The first stage: at most ``max_detections`` boxes per category whose first-stage
     confidence is at least ``min_confidence``; the room box from the same prepared points when
-    ``with_room``. Other arguments as :func:`detect_rgbd`."""
+    ``with_room``. Small-object models (``on_supports``) are left out. ``scenes``: the
+    :func:`prepare_scenes` of these inputs when the caller has them. Other arguments as
+    :func:`detect_rgbd`."""
     deadline_s = time.monotonic() + params.time_budget_s if params.time_budget_s > 0 else None
-    depth = toolbox_depth_m(depth_m, max_depth_m=params.max_depth_m)
+    models = [m for m in models if not m.on_supports]
+    if scenes is None:
+        scenes = prepare_scenes(
+            rgb, depth_m, camera, r_upright_optical, models, max_depth_m=params.max_depth_m,
+            timings=timings,
+        )  # fmt: skip
     groups: dict[tuple, list[CogModel]] = {}
     for model in models:
         groups.setdefault((model.params, model.hypothesis_params), []).append(model)
     found: dict[str, list[Cuboid]] = {}
     points: np.ndarray | None = None
     for (feature_params, _), members in groups.items():
-        clock = StageClock(timings)
-        scene = prepare_scene(
-            rgb,
-            depth,
-            camera,
-            r_upright_optical,
-            params=feature_params,
-            rng=np.random.default_rng(0),
-        )
-        clock.stop('prepare')
+        scene = scenes[scene_key(feature_params)]
         if scene.num_points == 0:
             continue
         points = scene.points_m if points is None else points
@@ -101,6 +138,48 @@ def first_stage_candidates(
     return FrameCandidates([b for m in models for b in found.pop(m.category, [])], room)
 
 
+def small_object_boxes(
+    scenes: dict[tuple, SceneFeatures],
+    models: Sequence[CogModel],
+    supports: Sequence[Cuboid],
+    *,
+    params: DetectionParams = DetectionParams(),
+    confidence: bool = True,
+    timings: dict[str, float] | None = None,
+    surfaces: list[SupportSurface] | None = None,
+) -> list[Cuboid]:
+    """The small-object models' boxes on the support surfaces of ``supports`` (at most
+    ``max_detections`` per category at ``min_confidence``), scores as :func:`detect_rgbd`;
+    the surfaces searched are appended to ``surfaces`` (per group of models that share
+    feature and window parameters; one group for the packaged models)."""
+    groups: dict[tuple, list[CogModel]] = {}
+    for model in models:
+        groups.setdefault((model.params, model.hypothesis_params), []).append(model)
+    out: list[Cuboid] = []
+    for (feature_params, _), members in groups.items():
+        scene = scenes[scene_key(feature_params)]
+        if scene.num_points == 0 or not supports:
+            continue
+        boxes = detect_on_supports(
+            scene,
+            members,
+            supports,
+            max_detections=params.max_detections,
+            nms_iou=params.nms_iou,
+            score_threshold=[m.calibration.score_at(params.min_confidence) for m in members],
+            pre_nms=params.pre_nms,
+            timings=timings,
+            surfaces_found=surfaces,
+        )
+        calibration = {m.category: m.calibration for m in members}
+        if confidence:
+            boxes = [
+                replace(b, score=float(calibration[b.category].confidence(b.score))) for b in boxes
+            ]
+        out += boxes
+    return out
+
+
 def detect_rgbd(
     rgb: np.ndarray,
     depth_m: np.ndarray,
@@ -113,6 +192,7 @@ def detect_rgbd(
     confidence: bool = True,
     timings: dict[str, float] | None = None,
     skipped_yaws: list[float] | None = None,
+    surfaces: list[SupportSurface] | None = None,
 ) -> list[Cuboid]:
     """The detector pipeline on one registered RGB-D frame (module docstring); box scores are
     confidences in [0, 1] (``confidence`` False: raw scores, S-SVM ``z`` or the cascade's
@@ -123,44 +203,71 @@ def detect_rgbd(
     ``max_detections`` at ``min_confidence`` itself. ``timings``: seconds per stage are
     added to it (``prepare``, :func:`~cog_ros.core.cog.detection.detect_models`' stages,
     ``room``, ``context``). Past ``params.time_budget_s`` the remaining yaws are skipped and
-    listed in ``skipped_yaws``.
+    listed in ``skipped_yaws``. Small-object models (``CogModel.on_supports``) then search the
+    support surfaces of the published large boxes at least ``support_min_confidence``
+    confident (:func:`small_object_boxes`); their boxes come last and the surfaces searched
+    are appended to ``surfaces``.
 
     ``depth_m``: metres, NaN / <= 0 invalid; ``camera``: 0-based; ``r_upright_optical``:
     optical -> gravity-aligned upright frame. Deterministic (fixed subsampling seed).
     """
     full = cascade is not None and params.stage == 'full'
+    large = [m for m in models if not m.on_supports]
+    small = [m for m in models if m.on_supports]
+    scenes = prepare_scenes(
+        rgb, depth_m, camera, r_upright_optical, models, max_depth_m=params.max_depth_m,
+        timings=timings,
+    )  # fmt: skip
     found = first_stage_candidates(
         rgb,
         depth_m,
         camera,
         r_upright_optical,
-        models,
+        large,
         max_detections=params.candidates if full else params.max_detections,
         min_confidence=params.candidate_min_confidence if full else params.min_confidence,
         params=params,
         with_room=full,
         timings=timings,
         skipped_yaws=skipped_yaws,
+        scenes=scenes,
     )
-    calibration = {m.category: m.calibration for m in models}
+    calibration = {m.category: m.calibration for m in large}
     first_confidence = [float(calibration[b.category].confidence(b.score)) for b in found.boxes]
     if not full:
-        if not confidence:
-            return found.boxes
-        return [replace(b, score=p) for b, p in zip(found.boxes, first_confidence)]
-    assert cascade is not None
-    clock = StageClock(timings)
-    out = second_stage(
-        found.boxes,
-        cascade,
-        found.room,
-        max_detections=params.max_detections,
-        min_confidence=params.min_confidence,
+        published = [replace(b, score=p) for b, p in zip(found.boxes, first_confidence)]
+        out = published if confidence else found.boxes
+    else:
+        assert cascade is not None
+        clock = StageClock(timings)
+        floor = np.array(first_confidence) if params.keep_first_stage else None
+
+        def rescored(as_confidence: bool) -> list[Cuboid]:
+            return second_stage(
+                found.boxes,
+                cascade,
+                found.room,
+                max_detections=params.max_detections,
+                min_confidence=params.min_confidence,
+                confidence=as_confidence,
+                floor_confidence=floor,
+            )
+
+        out = rescored(confidence)
+        published = out if confidence or not small else rescored(True)
+        clock.stop('context')
+    if not small:
+        return out
+    supports = [b for b in published if b.score >= params.support_min_confidence]
+    return out + small_object_boxes(
+        scenes,
+        small,
+        supports,
+        params=params,
         confidence=confidence,
-        floor_confidence=np.array(first_confidence) if params.keep_first_stage else None,
+        timings=timings,
+        surfaces=surfaces,
     )
-    clock.stop('context')
-    return out
 
 
 def detect_sunrgbd_frame(

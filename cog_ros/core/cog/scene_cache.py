@@ -3,7 +3,8 @@
 Preparing a frame (normals above all) costs about a second; training visits every frame once
 per mining round and for every category, so :class:`SceneFeatures` are written once and read
 back bit-identical (plain numeric arrays, ``allow_pickle=False``). The file carries a format
-version and the :class:`CogParams` it was prepared with, so a cache built with other feature
+version and the :class:`CogParams` fields that shape a prepared scene (``params.SCENE_FIELDS``:
+models differing only in their cell counts share a cache), so a cache built with other
 settings is never used by mistake.
 """
 
@@ -17,10 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
-from cog_ros.core.cog.params import CogParams
+from cog_ros.core.cog.params import CogParams, scene_key
 from cog_ros.core.cog.point_index import BucketGridIndex
 from cog_ros.core.cog.scene_features import SceneFeatures
-from cog_ros.core.config import to_flat
 from cog_ros.core.errors import DatasetError
 
 SCENE_CACHE_VERSION = 1
@@ -37,7 +37,7 @@ _ARRAYS = (
 
 
 def _params_text(params: CogParams) -> str:
-    return json.dumps(to_flat(params), sort_keys=True)
+    return json.dumps(dict(scene_key(params)), sort_keys=True)
 
 
 def save_scene_features(path: Path, scene: SceneFeatures, *, params: CogParams) -> Path:

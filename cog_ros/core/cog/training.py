@@ -61,12 +61,14 @@ class TrainingParams:
 
 @dataclass(frozen=True, slots=True, eq=False)
 class TrainingFrame:
-    """One training frame: its name, its boxes of the category (none: a negative frame) and a
-    loader of its prepared features and floor height."""
+    """One training frame: its name, its boxes of the category (none: a negative frame), a
+    loader of its prepared features and floor height, and its annotated large boxes (the
+    supports of a small-object category's windows, :mod:`cog_ros.core.cog.support`)."""
 
     name: str
     truths: tuple[Cuboid, ...]
     load: Callable[[], tuple[SceneFeatures, float]]
+    supports: tuple[Cuboid, ...] = ()
 
     def loaded(self) -> tuple[SceneFeatures, float]:
         """``load()``, with a failure naming this frame."""
@@ -112,6 +114,7 @@ def mine_training_frame(
         hypothesis_params=hypothesis_params,
         top_k=top_k,
         feature_mask=feature_mask,
+        supports=frame.supports,
     )
     return mined, time.perf_counter() - t0
 
@@ -153,6 +156,7 @@ def _start(
     if resume and (directory / 'solver.npz').exists():
         solver = WorkingSetSsvm.open(directory)
         if solver.info.get('fingerprint') != fingerprint:
+            solver.close()
             raise InputError(
                 f'{directory}: the checkpoint there was made for other frames, category or '
                 'parameters; use another work folder or start without --resume'
@@ -213,104 +217,112 @@ def train_category(
     n = int(starts[-1])
     fingerprint = _fingerprint(frames, category, templates, params, hypothesis_params, training)
     solver = _start(directory, fingerprint, n, params.descriptor_dim, training, resume)
-    info = solver.info
-    last_pass = info['passes'][-1] if info['passes'] else None
-    if (
-        info['phase'] == 'done'
-        and last_pass is not None
-        and last_pass['round'] + 1 < training.rounds
-        and last_pass['duality_gap'] > training.gap_tolerance
-    ):  # resumed with more rounds: continue as if the run had never stopped there
-        info.update(phase='solve', epoch=0)
-    clock = time.perf_counter()
+    try:
+        info = solver.info
+        last_pass = info['passes'][-1] if info['passes'] else None
+        if (
+            info['phase'] == 'done'
+            and last_pass is not None
+            and last_pass['round'] + 1 < training.rounds
+            and last_pass['duality_gap'] > training.gap_tolerance
+        ):  # resumed with more rounds: continue as if the run had never stopped there
+            info.update(phase='solve', epoch=0)
+        clock = time.perf_counter()
 
-    def checkpoint() -> None:
-        nonlocal clock
-        now = time.perf_counter()
-        info['seconds'] = info['seconds'] + now - clock
-        clock = now
-        solver.save()
+        def checkpoint() -> None:
+            nonlocal clock
+            now = time.perf_counter()
+            info['seconds'] = info['seconds'] + now - clock
+            clock = now
+            solver.save()
 
-    while info['phase'] != 'done':
-        r = info['round']
-        if info['phase'] == 'mine':
-            hinges = np.array(info['hinges'])
-            pass_start = time.perf_counter()
-            mine = partial(
-                mine_training_frame,
-                w=solver.w.copy(),
-                templates=templates,
-                params=params,
-                hypothesis_params=hypothesis_params,
-                top_k=training.top_k,
-                feature_mask=descriptor_mask(params, training.feature_set),
-            )
-            period = training.checkpoint_every_frames
-            for chunk_start in range(info['next_frame'], len(frames), period):
-                chunk = range(chunk_start, min(chunk_start + period, len(frames)))
-                results = parallel_map(mine, [frames[f] for f in chunk])
-                for f, (mined, seconds) in zip(chunk, results, strict=True):
-                    for j, example in enumerate(mined):
-                        i = int(starts[f]) + j
-                        hinges[i] = example.hinge
-                        psi, losses, keys = example.psi, example.losses, example.keys
-                        if example.positive and r == 0:  # the empty output: ψ = φ_true, Δ = 1
-                            psi = np.concatenate([example.phi_true[None], psi])
-                            losses = np.concatenate([[1.0], losses])
-                            keys = np.concatenate([[EMPTY_KEY], keys])
-                        solver.add(i, psi, losses, keys)
-                    if on_frame is not None:
-                        on_frame(r, f, seconds)
-                info['hinges'] = hinges.tolist()
-                info['next_frame'] = chunk[-1] + 1
-                checkpoint()
-            primal, dual = solver.primal(hinges), solver.dual()
-            entry = {
-                'round': r,
-                'primal': primal,
-                'dual': dual,
-                'duality_gap': primal - dual,
-                'constraints': int(solver.count.sum()),
-                'seconds': time.perf_counter() - pass_start,
-            }
-            info['passes'].append(entry)
-            if on_pass is not None:
-                on_pass(entry)
-            last = r + 1 >= training.rounds
-            info['phase'] = 'done' if last or primal - dual <= training.gap_tolerance else 'solve'
-            info['epoch'] = 0
-            checkpoint()
-        else:
-            for e in range(info['epoch'], training.epochs_per_round):
-                t0 = time.perf_counter()
-                block_gap = solver.solve_epoch(
-                    np.random.default_rng([seed, r, e]), steps_per_visit=training.steps_per_visit
+        while info['phase'] != 'done':
+            r = info['round']
+            if info['phase'] == 'mine':
+                hinges = np.array(info['hinges'])
+                pass_start = time.perf_counter()
+                mine = partial(
+                    mine_training_frame,
+                    w=solver.w.copy(),
+                    templates=templates,
+                    params=params,
+                    hypothesis_params=hypothesis_params,
+                    top_k=training.top_k,
+                    feature_mask=descriptor_mask(params, training.feature_set),
                 )
+                period = training.checkpoint_every_frames
+                for chunk_start in range(info['next_frame'], len(frames), period):
+                    chunk = range(chunk_start, min(chunk_start + period, len(frames)))
+                    results = parallel_map(mine, [frames[f] for f in chunk])
+                    for f, (mined, seconds) in zip(chunk, results, strict=True):
+                        for j, example in enumerate(mined):
+                            i = int(starts[f]) + j
+                            hinges[i] = example.hinge
+                            psi, losses, keys = example.psi, example.losses, example.keys
+                            if example.positive and r == 0:  # the empty output: ψ = φ_true, Δ = 1
+                                psi = np.concatenate([example.phi_true[None], psi])
+                                losses = np.concatenate([[1.0], losses])
+                                keys = np.concatenate([[EMPTY_KEY], keys])
+                            solver.add(i, psi, losses, keys)
+                        if on_frame is not None:
+                            on_frame(r, f, seconds)
+                    info['hinges'] = hinges.tolist()
+                    info['next_frame'] = chunk[-1] + 1
+                    checkpoint()
+                primal, dual = solver.primal(hinges), solver.dual()
                 entry = {
                     'round': r,
-                    'epoch': e,
-                    'working_set_gap': block_gap,
-                    'dual': solver.dual(),
-                    'seconds': time.perf_counter() - t0,
+                    'primal': primal,
+                    'dual': dual,
+                    'duality_gap': primal - dual,
+                    'constraints': int(solver.count.sum()),
+                    'seconds': time.perf_counter() - pass_start,
                 }
-                info['epochs'].append(entry)
-                info['epoch'] = e + 1
-                if on_epoch is not None:
-                    on_epoch(entry)
+                info['passes'].append(entry)
+                if on_pass is not None:
+                    on_pass(entry)
+                last = r + 1 >= training.rounds
+                info['phase'] = (
+                    'done' if last or primal - dual <= training.gap_tolerance else 'solve'
+                )
+                info['epoch'] = 0
                 checkpoint()
-            solver.recompute()
-            info.update(round=r + 1, phase='mine', next_frame=0, epoch=0)
-            checkpoint()
-    final = info['passes'][-1]
-    log = {
-        'format_version': TRAINING_LOG_VERSION,
-        'category': category,
-        'frames': len(frames),
-        'positive_frames': int(sum(bool(f.truths) for f in frames)),
-        'examples': n,
-        'passes': info['passes'],
-        'epochs': info['epochs'],
-        'duality_gap': final['duality_gap'],
-        'train_seconds': info['seconds'],
-    }
-    return TrainingOutcome(solver.w.copy(), log, final['duality_gap'] <= training.gap_tolerance)
+            else:
+                for e in range(info['epoch'], training.epochs_per_round):
+                    t0 = time.perf_counter()
+                    block_gap = solver.solve_epoch(
+                        np.random.default_rng([seed, r, e]),
+                        steps_per_visit=training.steps_per_visit,
+                    )
+                    entry = {
+                        'round': r,
+                        'epoch': e,
+                        'working_set_gap': block_gap,
+                        'dual': solver.dual(),
+                        'seconds': time.perf_counter() - t0,
+                    }
+                    info['epochs'].append(entry)
+                    info['epoch'] = e + 1
+                    if on_epoch is not None:
+                        on_epoch(entry)
+                    checkpoint()
+                solver.recompute()
+                info.update(round=r + 1, phase='mine', next_frame=0, epoch=0)
+                checkpoint()
+        final = info['passes'][-1]
+        log = {
+            'format_version': TRAINING_LOG_VERSION,
+            'category': category,
+            'frames': len(frames),
+            'positive_frames': int(sum(bool(f.truths) for f in frames)),
+            'examples': n,
+            'passes': info['passes'],
+            'epochs': info['epochs'],
+            'duality_gap': final['duality_gap'],
+            'train_seconds': info['seconds'],
+        }
+        return TrainingOutcome(
+            solver.w.copy(), log, final['duality_gap'] <= training.gap_tolerance
+        )
+    finally:
+        solver.close()

@@ -17,15 +17,19 @@ cutting-plane way (Joachims et al. 2009) so that memory does not grow with the d
 Because the dual variables are feasible for the full problem, ``dual = ell − lam/2 ||w||²`` is a
 lower bound of the optimum; with the exact hinges of a mining pass, ``primal − dual`` is a true
 duality gap. Checkpoints (:meth:`save`) are atomic and name the generation of every example file,
-so a run killed anywhere resumes from the last checkpoint exactly.
+so a run killed anywhere resumes from the last checkpoint exactly. A solver holds an exclusive
+lock on its directory (``.lock``, released when the solver or its process goes away), so a
+second run pointed at the same folder stops with an error instead of deleting the first one's
+files.
 """
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 
@@ -40,6 +44,21 @@ def atomic_save_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     with open(tmp, 'wb') as f:
         np.savez(f, **arrays)
     os.replace(tmp, path)
+
+
+def _lock_directory(directory: Path) -> IO[bytes]:
+    """An open ``directory/.lock`` holding an exclusive lock (created with the directory)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    handle = open(directory / '.lock', 'wb')  # noqa: SIM115 - held for the solver's life
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        handle.close()
+        raise InputError(
+            f'{directory}: another training run is using this folder (it holds .lock); '
+            'wait for it or use another work folder'
+        ) from exc
+    return handle
 
 
 class WorkingSetSsvm:
@@ -72,6 +91,7 @@ class WorkingSetSsvm:
         self.alpha = np.zeros((num_examples, max_constraints))
         self.info: dict[str, Any] = {}
         self._stale: list[Path] = []
+        self._lock: IO[bytes] | None = None
 
     # --- persistence -------------------------------------------------------------------------
 
@@ -81,26 +101,31 @@ class WorkingSetSsvm:
     ) -> WorkingSetSsvm:
         """A fresh solver in ``directory`` (created; any older state in it is discarded)."""
         directory = Path(directory)
+        lock = _lock_directory(directory)
         (directory / 'examples').mkdir(parents=True, exist_ok=True)
         for old in (directory / 'examples').glob('*.npy'):
             old.unlink()
         (directory / _STATE).unlink(missing_ok=True)
-        return cls(
+        solver = cls(
             directory,
             num_examples=num_examples,
             dim=dim,
             lam=lam,
             max_constraints=max_constraints,
         )
+        solver._lock = lock
+        return solver
 
     @classmethod
     def open(cls, directory: Path) -> WorkingSetSsvm:
         """The solver as of its last checkpoint in ``directory``."""
         path = Path(directory) / _STATE
+        lock = _lock_directory(Path(directory))
         try:
             with np.load(path, allow_pickle=False) as z:
                 data = {k: z[k] for k in z.files}
         except (OSError, ValueError, EOFError) as exc:
+            lock.close()
             raise DatasetError(f'{path}: no readable solver checkpoint ({exc})') from exc
         solver = cls(
             Path(directory),
@@ -114,11 +139,24 @@ class WorkingSetSsvm:
         for name in _TABLES:
             setattr(solver, name, data[name].copy())
         solver.info = json.loads(str(data['info']))
+        solver._lock = lock
         for i in np.flatnonzero(solver.count):
             if not solver._path(int(i)).exists():
                 raise DatasetError(f'{solver._path(int(i))}: working-set file missing')
         solver._remove_unreferenced()
         return solver
+
+    def close(self) -> None:
+        """Release the directory lock (the state stays on disk; :meth:`open` resumes it)."""
+        if self._lock is not None:
+            self._lock.close()
+            self._lock = None
+
+    def __enter__(self) -> WorkingSetSsvm:
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self.close()
 
     def save(self) -> None:
         """Atomic checkpoint; files of older generations are deleted afterwards."""

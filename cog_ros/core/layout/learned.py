@@ -230,6 +230,7 @@ def _layout_solver(
     if resume and (directory / 'solver.npz').exists():
         solver = WorkingSetSsvm.open(directory)
         if solver.info.get('fingerprint') != fingerprint or solver.n != n:
+            solver.close()
             raise InputError(
                 f'{directory}: the checkpoint there was made for other frames or parameters; '
                 'use another work folder or start without --resume'
@@ -320,6 +321,7 @@ def train_layout(
         'mean_target_iou': float(np.mean([e.target_iou for e in examples])),
         'behind_camera_m': behind_camera_prior_m(examples),
     }
+    solver.close()
     return solver.w.copy(), log
 
 
