@@ -3,13 +3,14 @@
 Runs ``detect_rgbd`` (what ``cog_detector`` runs per frame) on a 561×427 synthetic Kinect v1
 frame with every model of ``--models`` (default the packaged ones) and, for ``stage`` 'full',
 the folder's context cascade; prints per stage the median seconds over repeats (wall and
-process CPU), next to two baselines measured in the same process, with the ratios: the first
-stage alone (``stage`` 'first', what the second stage adds) and every yaw binned on its own
-(before a yaw + π was mirrored from its opposite, :func:`cog_ros.core.cog.window_grid.
-mirrored_grid`; first stage).
+process CPU), next to baselines measured in the same process, with the ratios: the pipeline
+without the folder's small-object models (what searching support surfaces adds; only when
+there are such models), the first stage alone (``stage`` 'first', large objects: what the
+second stage adds) and every yaw binned on its own (before a yaw + π was mirrored from its
+opposite, :func:`cog_ros.core.cog.window_grid.mirrored_grid`; first stage).
 
     .venv/bin/python benchmarks/bench_detection.py [--repeats 5] [--models models/]
-        [--min-confidence 0.2] [--refine-iterations 0]
+        [--min-confidence 0.2] [--refine-iterations 0] [--room-type bedroom]
 """
 
 from __future__ import annotations
@@ -34,12 +35,15 @@ from cog_ros.tools.eval_detection import (
     packaged_model_dir,
 )
 
-STAGES = ('prepare', 'yaw_bins', 'grids', 'scores', 'nms', 'refine', 'room', 'context')
+STAGES = (
+    'prepare', 'yaw_bins', 'grids', 'scores', 'nms', 'refine', 'room', 'context', 'supports',
+    'support_windows',
+)  # fmt: skip
 
 
-def _kinect_v1_frame(seed: int = 7):
+def _kinect_v1_frame(seed: int = 7, room_type: str | None = None):
     for index in range(200):
-        frame = synthesize_indoor_frame(seed, index).frame
+        frame = synthesize_indoor_frame(seed, index, room_type=room_type).frame
         if frame.rgb.shape[:2] == (427, 561):
             return frame
     raise RuntimeError('no 561x427 frame among the first 200 synthetic frames')
@@ -80,6 +84,9 @@ def main() -> int:
         '--min-confidence', type=float, default=None, help="default: the node's (0: keep all)"
     )
     parser.add_argument('--refine-iterations', type=int, default=0)
+    parser.add_argument(
+        '--room-type', default=None, help='e.g. bedroom: a frame whose beds hold small objects'
+    )
     args = parser.parse_args()
     node = node_detection_params()
     params = replace(
@@ -92,28 +99,35 @@ def main() -> int:
     full = replace(params, stage='full')
     cascade = load_stage_cascade(folder, full, models)
     first = replace(params, stage='first')
-    frame = _kinect_v1_frame()
+    frame = _kinect_v1_frame(room_type=args.room_type)
     templates = sum(len(m.templates.sizes_m) for m in models)
     print(
         f'{len(models)} categories ({", ".join(m.category for m in models)}), {templates} size '
         f'templates, {models[0].hypothesis_params.num_yaws} yaws, frame {frame.rgb.shape[1]}x'
         f'{frame.rgb.shape[0]}; {params}; median of {args.repeats}'
     )
-    alone = _run(frame, models, args.repeats, first, None)
+    large = [m for m in models if not m.on_supports]
+    alone = _run(frame, large, args.repeats, first, None)
     with _every_yaw_binned():
-        unpaired = _run(frame, models, args.repeats, first, None)
+        unpaired = _run(frame, large, args.repeats, first, None)
     now = _run(frame, models, args.repeats, params, cascade)
-    print(
-        f'{"stage":10s} {"full s":>8s} {"first s":>8s} {"ratio":>6s} '
-        f'{"first, every yaw s":>19s} {"ratio":>6s}'
+    no_small = (
+        now if len(large) == len(models) else _run(frame, large, args.repeats, params, cascade)
     )
+    print(
+        f'{"stage":15s} {"full s":>8s} {"no small s":>10s} {"ratio":>6s} {"first s":>8s} '
+        f'{"ratio":>6s} {"first, every yaw s":>19s} {"ratio":>6s}'
+    )
+
+    def ratio(a: float, b: float) -> float:
+        return a / b if b > 0 else float('nan')
+
     for stage in (*STAGES, 'total', 'cpu'):
-        r1, r2 = (
-            now[stage] / b[stage] if b[stage] > 0 else float('nan') for b in (alone, unpaired)
-        )
         print(
-            f'{stage:10s} {now[stage]:8.3f} {alone[stage]:8.3f} {r1:6.2f} '
-            f'{unpaired[stage]:19.3f} {r2:6.2f}'
+            f'{stage:15s} {now[stage]:8.3f} {no_small[stage]:10.3f} '
+            f'{ratio(now[stage], no_small[stage]):6.2f} {alone[stage]:8.3f} '
+            f'{ratio(now[stage], alone[stage]):6.2f} {unpaired[stage]:19.3f} '
+            f'{ratio(now[stage], unpaired[stage]):6.2f}'
         )
     return 0
 

@@ -16,7 +16,9 @@
       camera_roll_deg: 0.0
       max_imu_age_s: 1.0
     model_dir: ''             # '' = the packaged models/ (trained on synthetic scenes only)
-    categories: [bathtub, bed, bookshelf, chair, desk, dresser, night_stand, sofa, table, toilet]
+    # the 10 large categories, then the small objects searched on their support surfaces
+    categories: [bathtub, bed, bookshelf, chair, desk, dresser, night_stand, sofa, table, toilet,
+                 lamp, monitor, pillow, tv]
     detection:
       max_detections: 5       # per category and frame
       nms_iou: 0.25
@@ -30,4 +32,4 @@
       candidates: 10          # full: first-stage boxes per category the cascade rescores
       candidate_min_confidence: 0.0  # full: first-stage confidence a candidate needs
       keep_first_stage: true  # full: never below the first-stage confidence (no box the first stage publishes is lost)
-      support_min_confidence: 0.3  # small-object models (pillow, lamp, ...) search the surfaces of boxes this confident
+      support_min_confidence: 0.1  # small-object models (pillow, lamp, ...) search the surfaces of boxes this confident

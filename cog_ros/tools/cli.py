@@ -83,6 +83,7 @@ def _eval_detection(args: argparse.Namespace) -> None:
         'min_confidence': args.min_confidence,
         'max_detections': args.max_detections,
         'refine_iterations': args.refine_iterations,
+        'support_min_confidence': args.support_min_confidence,
         'stage': args.stage,
     }
     detection = replace(

@@ -61,6 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
         '--refine-iterations', type=int, help="override the node's detection.refine_iterations"
     )
     detection.add_argument(
+        '--support-min-confidence',
+        type=float,
+        help="override the node's detection.support_min_confidence (small objects)",
+    )
+    detection.add_argument(
         '--stage',
         choices=['full', 'first'],
         help="override the node's detection.stage (first: without the context cascade)",

@@ -14,6 +14,7 @@ The JSON report::
      "AP": {"bed": 32.7, ...},       # percent per model category; null without GT boxes
      "stage": "full",                # detection.stage: 'full' (with the cascade) or 'first'
      "frames": 6, "seconds_per_frame": 5.6, "iou_threshold": 0.25, "data": ..., "model": ...,
+     "frames_over_time_budget": [],  # frames where detection.time_budget_s cut yaws (load!)
      "categories": {"bed": {"num_gt": 4, "detections": 120, "true_positives": 4}, ...},
      "per_frame": [{"frame": "votenet_rgbd/000001", "seconds": 5.1,
                     "categories": {"bed": {"num_gt": 1, "detections": 20, "detected": 1,
@@ -41,7 +42,8 @@ from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.model_io import load_cog_model
 from cog_ros.core.cog.node_params import CogDetectorNodeParams
-from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
+from cog_ros.core.cog.pipeline import detect_rgbd
+from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.cog.support import SMALL_OBJECT_CATEGORIES
 from cog_ros.core.config import load_ros_yaml, to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
@@ -139,16 +141,22 @@ def _detect_one(
     job: tuple[
         Callable[[], SunRgbdFrame], list[CogModel], DetectionParams, bool, CascadeModel | None
     ],
-) -> tuple[list[Cuboid], list[Cuboid], float] | None:
+) -> tuple[list[Cuboid], list[Cuboid], float, int] | None:
     load, models, detection, confidence, cascade = job
     start = time.perf_counter()
     frame = load()
     if not frame.annotated:
         return None
-    found = detect_sunrgbd_frame(
-        frame, models, params=detection, cascade=cascade, confidence=confidence
+    skipped: list[float] = []
+    found = detect_rgbd(
+        *sunrgbd_rgbd(frame),
+        models,
+        params=detection,
+        cascade=cascade,
+        confidence=confidence,
+        skipped_yaws=skipped,
     )
-    return found, list(frame.objects), time.perf_counter() - start
+    return found, list(frame.objects), time.perf_counter() - start, len(skipped)
 
 
 def run_detection(
@@ -161,6 +169,7 @@ def run_detection(
     cascade: CascadeModel | None = None,
     pool: FrameExecutor | None = None,
     failures: Failures | None = None,
+    over_budget: list[str] | None = None,
 ) -> tuple[dict[str, list[Cuboid]], dict[str, list[Cuboid]], dict[str, float]]:
     """The node's pipeline on every annotated frame: detections, ground truth and seconds per
     frame (read + detect), keyed by frame name; ``confidence`` False keeps raw scores
@@ -168,7 +177,9 @@ def run_detection(
     Frames without any box annotation (``SunRgbdFrame.annotated`` False: unlabelled, not
     empty) are left out, since every detection there would wrongly count as false.
     ``pool``: where the frames run (default: here); a frame that cannot be read is left out
-    and recorded in ``failures`` (default: it raises)."""
+    and recorded in ``failures`` (default: it raises). Frames that ran past
+    ``detection.time_budget_s`` (yaws skipped, as the node would: a loaded machine changes the
+    result) are appended to ``over_budget`` and warned about."""
     pool = pool or FrameExecutor(ExecutorSpec(workers=1))
     failures = failures or Failures(strict=True, warn=tqdm.write)
     detections: dict[str, list[Cuboid]] = {}
@@ -182,7 +193,14 @@ def run_detection(
     for (name, _), result in zip(loaders, bar, strict=True):
         if result is None or not failures.ok(name, result):
             continue
-        detections[name], truth[name], seconds[name] = result
+        detections[name], truth[name], seconds[name], skipped = result
+        if skipped:
+            tqdm.write(
+                f'{name}: past detection.time_budget_s={detection.time_budget_s}, {skipped} '
+                'yaw(s) not searched (as the node would; the result depends on the load)'
+            )
+            if over_budget is not None:
+                over_budget.append(name)
     return detections, truth, seconds
 
 
@@ -268,6 +286,7 @@ def eval_cog_command(
     categories = [normalize_category(m.category) for m in models]
     loaders = frame_loaders(data, max_frames)
     failures = Failures(strict, tqdm.write)
+    over_budget: list[str] = []
     with open_executor(executor or ExecutorSpec(workers=1)) as pool:
         detections, truth, seconds_per_frame = run_detection(
             loaders,
@@ -277,6 +296,7 @@ def eval_cog_command(
             cascade=cascade,
             pool=pool,
             failures=failures,
+            over_budget=over_budget,
         )
     per_frame = [
         {
@@ -290,9 +310,9 @@ def eval_cog_command(
     unreadable = {f['frame'] for f in failures.failed}
     aps, details, _ = ap_summary(detections, truth, categories, iou_threshold)
     report = {
-        'mAP': _mean_ap(aps),
-        'mAP10': _mean_ap(aps, SUNRGBD_10_CLASSES),
-        'mAP_small': _mean_ap(aps, SMALL_OBJECT_CATEGORIES),
+        'mAP': mean_ap(aps),
+        'mAP10': mean_ap(aps, SUNRGBD_10_CLASSES),
+        'mAP_small': mean_ap(aps, SMALL_OBJECT_CATEGORIES),
         'stage': detection.stage,
         'AP': aps,
         'frames': len(detections),
@@ -300,6 +320,7 @@ def eval_cog_command(
             name for name, _ in loaders if name not in detections and name not in unreadable
         ],
         'failed_frames': failures.failed,
+        'frames_over_time_budget': over_budget,
         'seconds_per_frame': seconds / max(len(detections), 1),
         'iou_threshold': iou_threshold,
         'data': str(Path(data).resolve()),
@@ -313,7 +334,7 @@ def eval_cog_command(
     return report
 
 
-def _mean_ap(aps: dict[str, float | None], among: Sequence[str] | None = None) -> float | None:
+def mean_ap(aps: dict[str, float | None], among: Sequence[str] | None = None) -> float | None:
     """Mean of the APs with GT (of the categories ``among``, None: all); None if there are none."""
     scored = [ap for c, ap in aps.items() if ap is not None and (among is None or c in among)]
     return float(np.mean(scored)) if scored else None

@@ -28,8 +28,9 @@ from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
 from cog_ros.core.cog.scene_features import sunrgbd_rgbd
+from cog_ros.core.cog.support import SMALL_OBJECT_CATEGORIES
 from cog_ros.core.errors import InputError
-from cog_ros.core.metrics.sunrgbd import normalize_category
+from cog_ros.core.metrics.sunrgbd import SUNRGBD_10_CLASSES, normalize_category
 from cog_ros.core.render import save_png
 from cog_ros.core.render_detection import detection_panel
 from cog_ros.core.render_pr import pr_curve_image
@@ -40,6 +41,7 @@ from cog_ros.tools.eval_detection import (
     frame_loaders,
     load_models,
     load_stage_cascade,
+    mean_ap,
     node_detection_params,
     node_params,
     packaged_model_dir,
@@ -231,9 +233,10 @@ def render_detection_frames(
     aps, details, results = ap_summary(detections, truth, categories, iou_threshold)
     for category, result in results.items():
         save_png(out / f'pr_{category}.png', pr_curve_image(result, iou_threshold=iou_threshold))
-    scored = [ap for ap in aps.values() if ap is not None]
     return {
-        'mAP': float(np.mean(scored)) if scored else None,
+        'mAP': mean_ap(aps),
+        'mAP10': mean_ap(aps, SUNRGBD_10_CLASSES),
+        'mAP_small': mean_ap(aps, SMALL_OBJECT_CATEGORIES),
         'AP': aps,
         'frames': len(detections),
         'skipped_unannotated': sorted(drawn - set(detections)),

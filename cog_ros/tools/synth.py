@@ -20,7 +20,7 @@ INDOOR_DEMO_SEED = 20181207
 INDOOR_DEMO_FRAMES = 6
 INDOOR_DEMO_IMAGE_SCALE = 0.5
 # Cycled, so that every category of the packaged models is in the bag.
-INDOOR_DEMO_ROOMS = ('bedroom', 'office', 'bedroom', 'living_room', 'dining_room', 'bathroom')
+INDOOR_DEMO_ROOMS = ('living_room', 'office', 'bedroom', 'living_room', 'dining_room', 'bathroom')
 
 
 def write_stereo_demo_bag(
@@ -42,7 +42,7 @@ def write_indoor_demo_bag(
     image_scale: float = INDOOR_DEMO_IMAGE_SCALE,
 ) -> list[str]:
     """Synthetic indoor RGB-D frames (``cog-ros synth indoor``'s generator, frame i of dataset
-    ``seed`` as a bedroom for even i and an office for odd i, rendered at ``image_scale``) with
+    ``seed`` as the room type ``INDOOR_DEMO_ROOMS[i]``, rendered at ``image_scale``) with
     exact boxes and layout, in the layout of ``cog-ros convert sunrgbd`` bags (written by the
     same function). Returns the frame names."""
     names = []

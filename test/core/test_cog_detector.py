@@ -9,8 +9,8 @@ import pytest
 
 from cog_ros.core.cog.cell_volume import accumulate_cell_volume, window_features
 from cog_ros.core.cog.detection import (
+    BestWindows,
     DetectionParams,
-    _Best,
     detect_cuboids,
     greedy_nms_arrays,
 )
@@ -319,7 +319,7 @@ def test_greedy_nms_matches_nms_3d() -> None:
     )
     assert greedy_nms_arrays(*arrays, iou_threshold=0.25, limit=1000) == reference
     assert greedy_nms_arrays(*arrays, iou_threshold=0.25, limit=3) == reference[:3]
-    best = _Best(1000)  # the array path detection uses
+    best = BestWindows(1000)  # the array path detection uses
     for b in boxes:
         best.offer(np.array([b.score]), b.center_m[None], b.size_m, b.yaw_rad)
     kept = best.kept('x', iou_threshold=0.25, limit=1000)
@@ -439,6 +439,10 @@ def test_train_and_eval_commands(tmp_path: Path) -> None:
     assert report['categories']['bed']['num_gt'] >= 2
     assert 0.0 <= report['AP']['bed'] <= 100.0 and report['mAP'] == report['AP']['bed']
     assert report['mAP10'] == report['mAP'] and report['mAP_small'] is None
+    assert report['frames_over_time_budget'] == []
+    rushed = replace(first, time_budget_s=1e-9)  # only the first yaw of each frame runs
+    late = eval_cog_command(data, models, detection=rushed)['frames_over_time_budget']
+    assert len(late) == 3
     assert json.loads((tmp_path / 'ap.json').read_text())['frames'] == 3
     with pytest.raises(DatasetError, match=r'no .* box'):
         train_cog_command(

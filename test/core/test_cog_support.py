@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cog_ros.core.cog.detection import DetectionParams, detect_models, detect_on_supports
+from cog_ros.core.cog.detection import DetectionParams, detect_models
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import (
     HypothesisParams,
@@ -23,6 +23,7 @@ from cog_ros.core.cog.model_io import load_cog_model
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
 from cog_ros.core.cog.scene_features import SceneFeatures, prepare_sunrgbd_scene
+from cog_ros.core.cog.small_objects import detect_on_supports
 from cog_ros.core.cog.support import (
     SMALL_OBJECT_CATEGORIES,
     SUPPORT_CATEGORIES,
@@ -131,6 +132,10 @@ def test_a_pillow_model_learns_to_find_pillows_on_beds(bedrooms, tmp_path: Path)
     for frame, (scene, _, _) in zip(frames, bedrooms):
         boxes = detect_on_supports(scene, [model], frame.supports, max_detections=3)
         assert all(b.category == 'pillow' for b in boxes)
+        threaded = detect_on_supports(scene, [model], frame.supports, max_detections=3, threads=2)
+        assert [(b.score, *b.center_m) for b in threaded] == [
+            (b.score, *b.center_m) for b in boxes
+        ]
         if boxes:
             found += int(np.any(cuboid_iou_matrix(list(frame.truths), boxes) >= 0.25))
     assert found >= 4

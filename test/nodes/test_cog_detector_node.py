@@ -25,6 +25,7 @@ from msg_adapters.rgb import image_to_rgb
 
 pytestmark = pytest.mark.ros
 SUN = Path(__file__).resolve().parents[2].parent / 'shared' / 'data' / 'sunrgbd'
+INDOOR_BAG = Path(__file__).resolve().parents[2] / 'bags' / 'demo_indoor.mcap'
 
 
 def test_replayed_detections_equal_core(tmp_path: Path) -> None:
@@ -90,3 +91,57 @@ def test_replayed_detections_equal_core(tmp_path: Path) -> None:
 def _ground_truth(results: Path) -> list:
     (msg,) = [m.decode() for m in read_raw_messages(results, ['/ground_truth/cuboids'])]
     return marker_array_to_cuboids(msg)
+
+
+def test_small_objects_and_support_surfaces_over_dds(tmp_path: Path) -> None:
+    """The bundled synthetic indoor bag with small-object models: every published box and
+    support surface equals the core pipeline's on the same messages."""
+    categories = ['bed', 'night_stand', 'sofa', 'lamp', 'pillow']
+    params = tmp_path / 'params.yaml'
+    params.write_text(
+        yaml.safe_dump({'/**/cog_detector': {'ros__parameters': {'categories': categories}}})
+    )
+    results = tmp_path / 'out.mcap'
+    report = replay_bag(INDOOR_BAG, results, ['cog_detector'], params_file=params, progress=False)
+    assert report.rejected == {'cog_detector': {}}
+    topics = ['/camera/imu', '/camera/cuboids', '/camera/color/image_raw',
+              '/camera/depth/image_raw', '/camera/color/camera_info']  # fmt: skip
+    by_stamp: dict[int, dict] = {}
+    for m in read_raw_messages(results, topics):
+        msg = m.decode()
+        header = msg.markers[0].header if m.topic == '/camera/cuboids' else msg.header
+        stamp = header.stamp.sec * 10**9 + header.stamp.nanosec
+        by_stamp.setdefault(stamp, {})[m.topic] = msg
+    frames = [f for f in by_stamp.values() if '/camera/cuboids' in f]
+    assert len(frames) == 6
+    models = load_models('', tuple(categories))
+    node_params = CogDetectorNodeParams(categories=tuple(categories))
+    cascade = load_cascade('', node_params, ['bed', 'night_stand', 'sofa'])
+    small_seen = surfaces_seen = 0
+    for messages in frames:
+        r_world_camera = imu_to_r_world_camera(messages['/camera/imu'])
+        markers = messages['/camera/cuboids']
+        published = marker_array_to_cuboids(markers, r_frame_box=r_world_camera.T)
+        surfaces: list = []
+        core = detect_rgbd(
+            image_to_rgb(messages['/camera/color/image_raw']),
+            depth_image_to_metres(messages['/camera/depth/image_raw']),
+            camera_info_to_pinhole(messages['/camera/color/camera_info']),
+            r_world_camera,
+            models,
+            params=node_params.detection,
+            cascade=cascade,
+            surfaces=surfaces,
+        )
+        assert [b.category for b in published] == [b.category for b in core]
+        assert [b.score for b in published] == pytest.approx([b.score for b in core], abs=0.0051)
+        for a, b in zip(published, core, strict=True):
+            np.testing.assert_allclose(a.center_m, b.center_m, atol=1e-5)
+        drawn = [m for m in markers.markers if m.ns.startswith('supports/')]
+        assert len(drawn) == len(surfaces)
+        for marker, surface in zip(drawn, surfaces, strict=True):
+            p = np.array([marker.pose.position.x, marker.pose.position.y, marker.pose.position.z])
+            np.testing.assert_allclose(r_world_camera @ p, surface.slab().center_m, atol=1e-5)
+        small_seen += sum(b.category in ('lamp', 'pillow') for b in published)
+        surfaces_seen += len(surfaces)
+    assert surfaces_seen > 0 and small_seen > 0

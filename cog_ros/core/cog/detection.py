@@ -24,7 +24,6 @@ from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import scene_floor_z, window_grid, yaw_points
 from cog_ros.core.cog.refinement import RefinementParams, refine_cuboids
 from cog_ros.core.cog.scene_features import SceneFeatures
-from cog_ros.core.cog.support import SupportSurface, support_surfaces, support_window_grids
 from cog_ros.core.cog.window_grid import mirrored_grid, opposite_yaws
 from cog_ros.core.config import param
 from cog_ros.core.datasets.sunrgbd import TOOLBOX_MAX_DEPTH_M
@@ -85,7 +84,7 @@ class DetectionParams:
         'adds but never drops a box the first stage alone would publish',
     )
     support_min_confidence: float = param(
-        0.3,
+        0.1,
         'small-object models (pillow, lamp, ...) search the support surfaces of the published '
         'large boxes at least this confident',
         (0, 1),
@@ -143,7 +142,7 @@ class StageClock:
             self.last = now
 
 
-class _Best:
+class BestWindows:
     """The ``limit`` best windows of one model seen so far, as arrays (no box objects)."""
 
     def __init__(self, limit: int) -> None:
@@ -181,7 +180,7 @@ class _Best:
         ]
 
 
-def _shared_parameters(models: Sequence[CogModel]) -> CogModel:
+def shared_parameters(models: Sequence[CogModel]) -> CogModel:
     """The first model, once every model is known to share its feature and window parameters
     (one prepared scene and one set of windows serve them all)."""
     first = models[0]
@@ -230,7 +229,7 @@ def detect_models(
         )
     if not models or max_detections == 0:
         return []
-    first = _shared_parameters(models)
+    first = shared_parameters(models)
     params, hyp = first.params, first.hypothesis_params
     if first.on_supports:
         raise InputError(
@@ -239,7 +238,7 @@ def detect_models(
     if floor_z_m is None:
         floor_z_m = scene_floor_z(scene, quantile=hyp.floor_quantile)
     thresholds = np.broadcast_to(np.asarray(score_threshold, np.float64), (len(models),))
-    best = [_Best(pre_nms) for _ in models]
+    best = [BestWindows(pre_nms) for _ in models]
 
     yaws = [float(y) for y in hyp.yaws_rad()]
 
@@ -346,54 +345,3 @@ def _refined(
 def detect_cuboids(scene: SceneFeatures, model: CogModel, **kwargs) -> list[Cuboid]:
     """:func:`detect_models` with one model."""
     return detect_models(scene, [model], **kwargs)
-
-
-def detect_on_supports(
-    scene: SceneFeatures,
-    models: Sequence[CogModel],
-    supports: Sequence[Cuboid],
-    *,
-    max_detections: int = 20,
-    nms_iou: float = 0.25,
-    score_threshold: float | Sequence[float] = -math.inf,
-    pre_nms: int = 500,
-    timings: dict[str, float] | None = None,
-    surfaces_found: list[SupportSurface] | None = None,
-) -> list[Cuboid]:
-    """Detections of small-object models (``placement`` 'support') on the support surfaces of
-    the boxes ``supports`` (:mod:`cog_ros.core.cog.support`), as :func:`detect_models` returns
-    them. The models must share ``params`` and ``hypothesis_params``; the surfaces and the
-    per-yaw point work are shared by all of them. The surfaces searched are appended to
-    ``surfaces_found``."""
-    if max_detections < 0 or pre_nms < 1:
-        raise InputError(
-            f'expected max_detections >= 0, pre_nms >= 1, got {max_detections}, {pre_nms}'
-        )
-    if not models or max_detections == 0:
-        return []
-    for model in models:
-        if not model.on_supports:
-            raise InputError(f'models: {model.category!r} is not a support-placed model')
-    _shared_parameters(models)
-    clock = StageClock(timings)
-    params, hyp = models[0].params, models[0].hypothesis_params
-    surfaces = support_surfaces(scene, supports, hypothesis_params=hyp)
-    if surfaces_found is not None:
-        surfaces_found += surfaces
-    clock.stop('supports')
-    thresholds = np.broadcast_to(np.asarray(score_threshold, np.float64), (len(models),))
-    best = [_Best(pre_nms) for _ in models]
-    grids = support_window_grids(
-        scene, [m.templates for m in models], surfaces, params=params, hypothesis_params=hyp
-    )
-    for t, _, grid in grids:
-        if len(grid):
-            s = grid.scores(models[t].w, params=params)
-            above = s > thresholds[t]
-            best[t].offer(s[above], grid.centers_m[above], grid.size_m, grid.yaw_rad)
-    clock.stop('support_windows')
-    out: list[Cuboid] = []
-    for model, keep in zip(models, best):
-        out += keep.kept(model.category, iou_threshold=nms_iou, limit=max_detections)
-    clock.stop('nms')
-    return out

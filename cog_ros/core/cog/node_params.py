@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from cog_ros.core.cog.detection import DetectionParams
+from cog_ros.core.cog.support import SMALL_OBJECT_CATEGORIES
 from cog_ros.core.config import DiagnosticsParams, SyncParams, param
 from cog_ros.core.errors import InputError
 from cog_ros.core.gravity import GravityParams
@@ -21,6 +22,8 @@ TEN_CATEGORIES = (
     'table',
     'toilet',
 )  # the SUN RGB-D 10-category (mAP(10)) benchmark set; one packaged model each
+# ... then the small objects, searched on the support surfaces of those (one packaged model each).
+DEFAULT_CATEGORIES = TEN_CATEGORIES + SMALL_OBJECT_CATEGORIES
 
 
 @dataclass(frozen=True, slots=True)
@@ -32,8 +35,8 @@ class CogDetectorNodeParams:
         '', "folder of cog_<category>.npz + .json models; '' = the packaged models/"
     )
     categories: tuple[str, ...] = param(
-        TEN_CATEGORIES,
-        'categories to detect, one model file each',
+        DEFAULT_CATEGORIES,
+        'categories to detect, one model file each (small objects: after the large ones)',
     )
     detection: DetectionParams = DetectionParams()
 

@@ -23,12 +23,7 @@ import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.cascade import CascadeModel, second_stage
-from cog_ros.core.cog.detection import (
-    DetectionParams,
-    StageClock,
-    detect_models,
-    detect_on_supports,
-)
+from cog_ros.core.cog.detection import DetectionParams, StageClock, detect_models
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.params import scene_key
 from cog_ros.core.cog.scene_features import (
@@ -37,6 +32,7 @@ from cog_ros.core.cog.scene_features import (
     sunrgbd_rgbd,
     toolbox_depth_m,
 )
+from cog_ros.core.cog.small_objects import detect_on_supports
 from cog_ros.core.cog.support import SupportSurface
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.layout.room_box import estimate_room_box
@@ -168,6 +164,7 @@ def small_object_boxes(
             nms_iou=params.nms_iou,
             score_threshold=[m.calibration.score_at(params.min_confidence) for m in members],
             pre_nms=params.pre_nms,
+            threads=params.threads,
             timings=timings,
             surfaces_found=surfaces,
         )

@@ -141,26 +141,44 @@ def support_window_grids(
     :func:`~cog_ros.core.cog.hypotheses.window_grids`. Order: yaw, surface, template set, size."""
     if not surfaces:
         return
+    for i, opposite in opposite_yaws(hypothesis_params.num_yaws):
+        yield from yaw_support_grids(
+            scene, templates, surfaces, i, opposite, params=params,
+            hypothesis_params=hypothesis_params,
+        )  # fmt: skip
+
+
+def yaw_support_grids(
+    scene: SceneFeatures,
+    templates: Sequence[SizeTemplates],
+    surfaces: Sequence[SupportSurface],
+    yaw_index: int,
+    opposite: int | None,
+    *,
+    params: CogParams,
+    hypothesis_params: HypothesisParams,
+) -> Iterator[tuple[int, float, WindowGrid]]:
+    """The part of :func:`support_window_grids` of one binned yaw (and its mirrored opposite),
+    so that yaws can be scored in parallel."""
     yaws = hypothesis_params.yaws_rad()
-    for i, opposite in opposite_yaws(len(yaws)):
-        points = yaw_points(scene, float(yaws[i]))
-        for surface in surfaces:
-            for t, sizes in enumerate(templates):
-                for k, size in enumerate(sizes.sizes_m):
-                    grid = window_grid(
-                        scene,
-                        float(yaws[i]),
-                        size,
-                        surface.z_m,
-                        template=k,
-                        params=params,
-                        hypothesis_params=hypothesis_params,
-                        points=points,
-                        footprint=surface.box,
-                    )
-                    yield t, surface.z_m, grid
-                    if opposite is not None:
-                        yield t, surface.z_m, mirrored_grid(grid, float(yaws[opposite]))
+    points = yaw_points(scene, float(yaws[yaw_index]))
+    for surface in surfaces:
+        for t, sizes in enumerate(templates):
+            for k, size in enumerate(sizes.sizes_m):
+                grid = window_grid(
+                    scene,
+                    float(yaws[yaw_index]),
+                    size,
+                    surface.z_m,
+                    template=k,
+                    params=params,
+                    hypothesis_params=hypothesis_params,
+                    points=points,
+                    footprint=surface.box,
+                )
+                yield t, surface.z_m, grid
+                if opposite is not None:
+                    yield t, surface.z_m, mirrored_grid(grid, float(yaws[opposite]))
 
 
 def placed_window_grids(
