@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cog_ros.core.cog.cascade_io import load_cascade_model
 from cog_ros.core.cog.detection import DetectionParams, detect_models
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import (
@@ -38,6 +39,7 @@ from cog_ros.core.synthetic.indoor.generate import (
     synthesize_indoor_frame,
     write_synthetic_indoor_frame,
 )
+from cog_ros.tools.calibrate_cog import calibrate_cog_command
 from cog_ros.tools.eval_detection import (
     eval_cog_command,
     node_detection_params,
@@ -222,3 +224,15 @@ def test_train_and_eval_commands_with_a_small_object_model(tmp_path: Path) -> No
     assert set(report['AP']) == {'bed', 'pillow'} and report['categories']['pillow']['num_gt'] >= 4
     assert report['mAP10'] == report['AP']['bed'] and report['mAP_small'] == report['AP']['pillow']
     assert report['categories']['pillow']['detections'] > 0
+    # Calibrated with the cascade (stage full): the cascade takes the large categories' maps,
+    # the small-object model, which it does not rescore, keeps its own.
+    shutil.copy(packaged_model_dir() / 'cog_context.npz', models)
+    shutil.copy(packaged_model_dir() / 'cog_context.json', models)
+    fits = calibrate_cog_command(data, models, stage='full')
+    assert set(fits) == {'bed', 'pillow'}
+    assert load_cog_model(models / 'cog_pillow.npz').calibration.slope == pytest.approx(
+        fits['pillow']['slope']
+    )
+    cascade = load_cascade_model(models / 'cog_context.npz')
+    assert cascade.calibration_of('bed').slope == pytest.approx(fits['bed']['slope'])
+    assert 'pillow' not in cascade.calibration
