@@ -6,9 +6,10 @@ which box every small object rests on and at what height), prints per small-obje
 * ``GT box``: the height error of the nearest surface that
   :func:`~cog_ros.core.cog.support.support_surfaces` finds in the annotated supporting box
   (what training searches), and how often that box yields no surface;
-* ``published``: the same in the large box the node's pipeline published (``--model``, the
-  node's defaults, confidence >= ``detection.support_min_confidence``) that overlaps the
-  supporting box most (IoU >= 0.25), and how often no such box was published (then the object
+* ``published``: the same for the surfaces the node's pipeline searched (``--model`` with its
+  small-object models, the node's defaults: the published large boxes at least
+  ``detection.support_min_confidence`` confident), in the box that overlaps the supporting box
+  most (IoU >= 0.25), and how often no searched surface lies in such a box (then the object
   cannot be found at inference).
 
 Errors in centimetres (median, 90th percentile, share within 5 cm); also the median time of
@@ -30,10 +31,8 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
 import numpy as np
 
-from cog_ros.core.cog.hypotheses import HypothesisParams
-from cog_ros.core.cog.params import CogParams
-from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
-from cog_ros.core.cog.scene_features import prepare_sunrgbd_scene
+from cog_ros.core.cog.pipeline import detect_rgbd
+from cog_ros.core.cog.scene_features import prepare_sunrgbd_scene, sunrgbd_rgbd
 from cog_ros.core.cog.support import (
     SMALL_OBJECT_CATEGORIES,
     support_surfaces,
@@ -74,10 +73,13 @@ def main() -> int:
     if not files:
         raise SystemExit(f'{args.data}: no support.json (synthetic frames) found')
     folder = packaged_model_dir() if args.model is None else args.model
-    models = [m for m in load_models(folder) if not m.on_supports]
+    models = load_models(folder)
+    small_models = [m for m in models if m.on_supports]
+    if not small_models:
+        raise SystemExit(f'{folder}: no small-object model (their surfaces are what is measured)')
     detection = node_detection_params()
     cascade = load_stage_cascade(folder, detection, models)
-    hyp = HypothesisParams(placement='support')
+    params, hyp = small_models[0].params, small_models[0].hypothesis_params
     truth_err = {c: [] for c in SMALL_OBJECT_CATEGORIES}
     found_err = {c: [] for c in SMALL_OBJECT_CATEGORIES}
     no_surface = dict.fromkeys(SMALL_OBJECT_CATEGORIES, 0)
@@ -93,12 +95,12 @@ def main() -> int:
         if not small:
             continue
         frame = read_sunrgbd_frame(path.parent)
-        frame_scene = prepare_sunrgbd_scene(frame, params=CogParams())
-        published = [
-            b
-            for b in detect_sunrgbd_frame(frame, models, params=detection, cascade=cascade)
-            if b.score >= detection.support_min_confidence
-        ]
+        frame_scene = prepare_sunrgbd_scene(frame, params=params)
+        searched: list = []  # the surfaces the pipeline searched, as the node publishes them
+        detect_rgbd(
+            *sunrgbd_rgbd(frame), models, params=detection, cascade=cascade, surfaces=searched
+        )
+        boxes = list({id(s.box): s.box for s in searched}.values())
         for obj in small:
             category, height = obj['category'], float(obj['rests_on_z_m'])
             supporter = _box(obj['supporter_box'])
@@ -109,16 +111,13 @@ def main() -> int:
                 truth_err[category].append(min(abs(s.z_m - height) for s in surfaces))
             else:
                 no_surface[category] += 1
-            overlap = cuboid_iou_matrix([supporter], published)[0] if published else np.zeros(0)
+            overlap = cuboid_iou_matrix([supporter], boxes)[0] if boxes else np.zeros(0)
             if not len(overlap) or overlap.max() < 0.25:
                 not_published[category] += 1
                 continue
-            box = published[int(np.argmax(overlap))]
-            surfaces = support_surfaces(frame_scene, [box], hypothesis_params=hyp)
-            if surfaces:
-                found_err[category].append(min(abs(s.z_m - height) for s in surfaces))
-            else:
-                not_published[category] += 1
+            box = boxes[int(np.argmax(overlap))]
+            found = [s.z_m for s in searched if s.box is box]
+            found_err[category].append(min(abs(z - height) for z in found))
     print(f'{len(files)} frames of {args.data}; heights in cm\n')
     head = f'{"median":>6s} {"p90":>6s} {"<5cm":>6s}'
     print(f'{"":15s} {"GT box":^30s}   {"published box":^30s}')

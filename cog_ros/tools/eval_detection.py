@@ -42,8 +42,7 @@ from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.model_io import load_cog_model
 from cog_ros.core.cog.node_params import CogDetectorNodeParams
-from cog_ros.core.cog.pipeline import detect_rgbd
-from cog_ros.core.cog.scene_features import sunrgbd_rgbd
+from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
 from cog_ros.core.cog.support import SMALL_OBJECT_CATEGORIES
 from cog_ros.core.config import load_ros_yaml, to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
@@ -148,8 +147,8 @@ def _detect_one(
     if not frame.annotated:
         return None
     skipped: list[float] = []
-    found = detect_rgbd(
-        *sunrgbd_rgbd(frame),
+    found = detect_sunrgbd_frame(
+        frame,
         models,
         params=detection,
         cascade=cascade,

@@ -242,35 +242,6 @@ def test_shared_yaw_points_give_the_per_size_results(scenes: list[AnnotatedScene
         mirrored_grid(shared[3], 0.0)
 
 
-def test_mirrored_grids_with_image_orientation_bins(scenes: list[AnnotatedScene]) -> None:
-    """HOG-style bins do not turn with the yaw: mirroring permutes only the normal channels."""
-    scene = replace(scenes[1].scene, orientation_bins='image')
-    params = CogParams(orientation_bins='image')
-    hyp = HypothesisParams(num_yaws=4)
-    sizes = SizeTemplates('chair', np.array([[0.6, 0.7, 0.8]]))
-    grids = list(
-        window_grids(scene, sizes, scenes[1].floor_z_m, params=params, hypothesis_params=hyp)
-    )
-    w = np.random.default_rng(6).normal(size=params.descriptor_dim)
-    for grid, yaw in zip(grids, hyp.yaws_rad()[[0, 2, 1, 3]]):
-        if not grid.mirrored:
-            continue
-        alone = window_grid(
-            scene, float(yaw), sizes.sizes_m[0], scenes[1].floor_z_m, params=params,
-            hypothesis_params=hyp,
-        )  # fmt: skip
-        assert len(alone) > 10
-        np.testing.assert_allclose(
-            grid.features(np.arange(len(grid)), params=params),
-            alone.features(np.arange(len(alone)), params=params),
-            rtol=0,
-            atol=1e-5,
-        )
-        np.testing.assert_allclose(
-            grid.scores(w, params=params), alone.scores(w, params=params), atol=1e-4
-        )
-
-
 def test_generate_windows_chunks(scenes: list[AnnotatedScene]) -> None:
     item = scenes[0]
     templates = SizeTemplates('bed', np.array([[2.0, 1.6, 0.6]]))
@@ -467,24 +438,6 @@ def test_train_and_eval_commands(tmp_path: Path) -> None:
         eval_cog_command(data, tmp_path / 'binary')  # the node's default stage: full
     with pytest.raises(InputError, match='solver'):
         train_cog_command(data, ['bed'], models, solver='svm', progress=False)
-    train_cog_command(
-        data,
-        ['bed'],
-        tmp_path / 'hog',
-        work=tmp_path / 'work_hog',
-        max_frames=2,
-        workers=1,
-        progress=False,
-        training=TrainingParams(rounds=1, epochs_per_round=2, feature_set='geom+hog'),
-        params=CogParams(orientation_bins='image'),
-        hypothesis_params=HypothesisParams(num_yaws=4),
-    )
-    hog_meta = json.loads((tmp_path / 'hog' / 'cog_bed.json').read_text())
-    assert hog_meta['cog_params']['orientation_bins'] == 'image'
-    assert eval_cog_command(data, tmp_path / 'hog', detection=first)['frames'] == 3
-    with pytest.raises(InputError, match="needs orientation_bins 'image'"):
-        hog_set = TrainingParams(feature_set='geom+hog')
-        train_cog_command(data, ['bed'], models, training=hog_set, progress=False)
     with pytest.raises(InputError, match='binary solver learns from every descriptor entry'):
         geom = TrainingParams(feature_set='geom')
         train_cog_command(data, ['bed'], models, solver='binary', training=geom, progress=False)

@@ -48,6 +48,14 @@ class FrameCandidates:
     room: RoomLayout | None
 
 
+def _model_groups(models: Sequence[CogModel]) -> dict[tuple, list[CogModel]]:
+    """The models by (feature, window) parameters: each group is scored together."""
+    groups: dict[tuple, list[CogModel]] = {}
+    for model in models:
+        groups.setdefault((model.params, model.hypothesis_params), []).append(model)
+    return groups
+
+
 def prepare_scenes(
     rgb: np.ndarray,
     depth_m: np.ndarray,
@@ -101,9 +109,7 @@ def first_stage_candidates(
             rgb, depth_m, camera, r_upright_optical, models, max_depth_m=params.max_depth_m,
             timings=timings,
         )  # fmt: skip
-    groups: dict[tuple, list[CogModel]] = {}
-    for model in models:
-        groups.setdefault((model.params, model.hypothesis_params), []).append(model)
+    groups = _model_groups(models)
     found: dict[str, list[Cuboid]] = {}
     points: np.ndarray | None = None
     for (feature_params, _), members in groups.items():
@@ -148,9 +154,7 @@ def small_object_boxes(
     ``max_detections`` per category at ``min_confidence``), scores as :func:`detect_rgbd`;
     the surfaces searched are appended to ``surfaces`` (per group of models that share
     feature and window parameters; one group for the packaged models)."""
-    groups: dict[tuple, list[CogModel]] = {}
-    for model in models:
-        groups.setdefault((model.params, model.hypothesis_params), []).append(model)
+    groups = _model_groups(models)
     out: list[Cuboid] = []
     for (feature_params, _), members in groups.items():
         scene = scenes[scene_key(feature_params)]
@@ -274,9 +278,15 @@ def detect_sunrgbd_frame(
     params: DetectionParams = DetectionParams(),
     cascade: CascadeModel | None = None,
     confidence: bool = True,
+    skipped_yaws: list[float] | None = None,
 ) -> list[Cuboid]:
     """:func:`detect_rgbd` on a SUN RGB-D frame, converted as ``cog-ros convert`` does
     (millimetre depth, 0-based camera, camera rotation from Rtilt)."""
     return detect_rgbd(
-        *sunrgbd_rgbd(frame), models, params=params, cascade=cascade, confidence=confidence
+        *sunrgbd_rgbd(frame),
+        models,
+        params=params,
+        cascade=cascade,
+        confidence=confidence,
+        skipped_yaws=skipped_yaws,
     )

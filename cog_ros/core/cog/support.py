@@ -38,7 +38,6 @@ from cog_ros.core.cog.hypotheses import (
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.cog.window_grid import WindowGrid, mirrored_grid, opposite_yaws
-from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.sunrgbd import SUNRGBD_10_CLASSES
 from cog_ros.core.scene3d import Cuboid
 
@@ -199,8 +198,6 @@ def placed_window_grids(
         ):
             yield floor_z_m, grid
         return
-    if hypothesis_params.placement != 'support':
-        raise InputError(f'placement: unknown {hypothesis_params.placement!r}')
     surfaces = support_surfaces(scene, supports, hypothesis_params=hypothesis_params)
     for _, z, grid in support_window_grids(
         scene, [templates], surfaces, params=params, hypothesis_params=hypothesis_params
