@@ -63,7 +63,8 @@
           margin_px: 30       # the mask grows at most this far beyond the segment's box
           disparity_ratio: 0.2  # refined pixels within +-20 % of the segment's disparity
           crf: true           # then the thesis' CRF (Eqs. 4.1-4.2) on the GrabCut mask
-          crf_weights: [0.9248, 0.5914, 0.4194, 0.548, 0.8006, 2.5344, -0.1321, 1.0623, -0.5221, -0.5402, 0.0359]  # cog-ros train segmentation
+          crf_joint: true     # the second frame's mask inferred with the first (one graph cut over both, thesis 4.3)
+          crf_weights: [1.8571, 1.3856, 0.5221, 1.0099, 0.6043, 2.9474, -0.045, 0.3937, 1.0118, -1.4055, 1.4527]  # cog-ros train segmentation --joint
           crf_distance_scale_px: 5.0  # sigmoid(signed distance to the border / this)
           crf_sigma_img: 30.0         # exp(-|RGB difference| / this)
           crf_sigma_disp_px: 2.0      # exp(-|disparity difference| / this)
@@ -81,6 +82,18 @@
         min_cost_gain: 0.3    # kept only if 30 % below the current flow's photometric cost
         disparity_ratio: 0.2  # the recovered mask: within +-20 % of the region disparity
         mask_margin_px: 20
+      silhouette:             # last pass: motions refitted to the second-frame mask when the flow fit is off (Eq. 4.10)
+        enabled: true
+        alpha: 0.5            # weight of S(M) * C(S2) against C(S(M)) * S2
+        max_cost: 0.5         # chamfer cost (px) above which the motion is refitted (thesis: 0.5)
+        box_margin_px: 10
+        max_points: 20000
+        coarse_step_m: 0.5    # Nelder-Mead: first simplex, then one 10x finer
+        coarse_step_rad: 0.05
+        max_evaluations: 300
+        keep_ratio: 0.5       # the refit is kept if its cost is at most half the flow fit's
+        rotation_prior: 1.0
+        min_photometric_gain: 0.2  # ... and if it explains the appearance 20 % better (grey difference)
       segment_stereo:         # last pass: each object's (or instance's) own stereo CRF, thesis 4.2.2
         enabled: true
         smoothness_per_m: 256.0  # tau, Eq. 4.4: cost per metre of neighbour depth difference

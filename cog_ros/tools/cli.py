@@ -190,6 +190,7 @@ def _train_segmentation(args: argparse.Namespace) -> None:
         seed=args.seed,
         executor=_executor(args),
         strict=args.strict,
+        joint=args.joint,
     )
     print(
         f'{log["segments"]} segments from {log["frames"]} frames; mask IoU '

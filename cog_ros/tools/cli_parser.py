@@ -188,6 +188,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument('--cubical', action='store_true', help='layout: cubical-voxel ablation')
     train.add_argument(
+        '--joint',
+        action='store_true',
+        help="segmentation: learn the joint two-frame CRF (both frames' masks, thesis 4.3)",
+    )
+    train.add_argument(
         '--no-visibility',
         action='store_true',
         help='layout: Manhattan voxels only, without the visibility features (the thesis)',

@@ -8,6 +8,13 @@ refinement (after GrabCut), with the disparity it has then, on KITTI-layout fram
 most (none: all background); its temporal link is the cascade's second-frame segmentation at
 each pixel's flow match (:mod:`cog_ros.core.scene_flow.second_frame`).
 
+With ``--joint`` the CRF is learned as the joint two-frame model of
+:mod:`cog_ros.core.scene_flow.joint_segmentation` (λ shared by both frames, the temporal terms
+pairwise): each segment also stores the second frame's crop, its initial segmentation and
+the links, and its second-frame truth is the true first-frame mask moved by the true flow
+(:func:`moved_truth`); only segments with a second-frame segmentation near their moved box
+take part.
+
 Step 1 runs the cascade on every frame (the CRF itself, the recovery and the per-segment stereo
 off: they come after the refinement and do not change what it sees) and stores each segment's
 crop in ``WORK/examples/<frame>.npz`` (written whole, then renamed), so ``--resume`` skips the
@@ -25,6 +32,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 from tqdm import tqdm
 
@@ -32,6 +40,13 @@ from cog_ros.core.config import from_flat, to_flat
 from cog_ros.core.datasets.kitti import find_kitti_frames, read_kitti_frame
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.scene_flow.cascade import SceneFlowParams, estimate_scene_flow
+from cog_ros.core.scene_flow.joint_segmentation import (
+    JointProblem,
+    joint_problem,
+    second_frame,
+    solve_joint,
+    train_joint_weights,
+)
 from cog_ros.core.scene_flow.masks import mask_box
 from cog_ros.core.scene_flow.second_frame import second_frame_cue
 from cog_ros.core.scene_flow.segment_crf import (
@@ -49,6 +64,9 @@ from cog_ros.tools.reports import write_json_report
 from cog_ros.tools.train_sceneflow import write_scene_flow_params
 
 Job = tuple[Path, str, int, SceneFlowParams, Path]
+JOINT_KEYS = (
+    'image2', 'initial2', 'disparity2', 'truth2', 'linked', 'link_first', 'link_second'
+)  # fmt: skip
 
 
 def collection_params(params: SceneFlowParams) -> SceneFlowParams:
@@ -71,13 +89,16 @@ def collect_frame(job: Job) -> int:
         params=params, rng=np.random.default_rng(frame_stamp_ns(index)),
     )  # fmt: skip
     margin = params.objects.refine.margin_px
+    settings = params.objects.refine.crf_settings
     arrays: dict[str, np.ndarray] = {}
-    cue = None
+    cue, frame_2 = None, None
     if result.moving_next is not None:
+        flow = result.stages[0].flow
         cue = second_frame_cue(
-            result.moving_next, result.stages[0].flow, frame.left_0, frame.left_1,
+            result.moving_next, flow, frame.left_0, frame.left_1,
             sigma_img=params.objects.refine.crf_sigma_img,
         )  # fmt: skip
+        frame_2 = second_frame(frame.left_1, result.disparity_1, result.moving_next, flow, cue)
     for k, obj in enumerate(result.objects):
         ids, counts = np.unique(truth_map[obj.mask], return_counts=True)
         counts[ids == 0] = 0
@@ -90,6 +111,21 @@ def collect_frame(job: Job) -> int:
         if cue is not None:
             arrays[f'second_{k}'] = cue.segmentation[rows, cols]
             arrays[f'cost_{k}'] = cue.match_cost[rows, cols]
+        joint = None if frame_2 is None else joint_problem(
+            frame.left_0, obj.mask, result.disparity_0, frame_2, settings
+        )  # fmt: skip
+        true_flow = frame.ground_truth.get('flow_occ')
+        if joint is not None and true_flow is not None:
+            assert joint.first.rows == rows and joint.first.cols == cols
+            box = (joint.second.rows, joint.second.cols)
+            moved = moved_truth(truth, true_flow)
+            arrays[f'image2_{k}'] = frame.left_1[box]
+            arrays[f'initial2_{k}'] = joint.second.initial
+            arrays[f'disparity2_{k}'] = result.disparity_1[box]
+            arrays[f'truth2_{k}'] = moved[box]
+            arrays[f'linked_{k}'] = joint.first.second_frame
+            arrays[f'link_first_{k}'] = joint.link_first
+            arrays[f'link_second_{k}'] = joint.link_second
     out.parent.mkdir(parents=True, exist_ok=True)
     partial = out.with_name(f'.{out.name}.partial.npz')
     np.savez_compressed(partial, **arrays)
@@ -101,7 +137,7 @@ def load_examples(path: Path) -> list[dict[str, np.ndarray]]:
     """The segments stored by :func:`collect_frame` in ``path``."""
     with np.load(path) as stored:
         count = sum(1 for key in stored.files if key.startswith('mask_'))
-        keys = ('image', 'mask', 'disparity', 'truth', 'second', 'cost')
+        keys = ('image', 'mask', 'disparity', 'truth', 'second', 'cost', *JOINT_KEYS)
         return [
             {key: stored[f'{key}_{k}'] for key in keys if f'{key}_{k}' in stored.files}
             for k in range(count)
@@ -115,6 +151,36 @@ def _problem(example: dict[str, np.ndarray], settings: CrfSettings) -> CrfProble
     return crf_problem(
         example['image'], example['mask'], example['disparity'], settings, second_frame=cue
     )
+
+
+def moved_truth(truth: np.ndarray, true_flow: np.ndarray) -> np.ndarray:
+    """The (H, W) bool second-frame truth of a segment: its true first-frame pixels moved by the
+    true flow (``true_flow``, NaN invalid), gaps of one pixel closed (the generator writes no
+    second-frame object map; an object's own occlusions are ignored)."""
+    h, w = truth.shape
+    rows, cols = np.nonzero(truth)
+    with np.errstate(invalid='ignore'):
+        qx = np.rint(cols + true_flow[rows, cols, 0])
+        qy = np.rint(rows + true_flow[rows, cols, 1])
+        ok = (qx >= 0) & (qx < w) & (qy >= 0) & (qy < h)
+    moved = np.zeros((h, w), np.uint8)
+    moved[qy[ok].astype(int), qx[ok].astype(int)] = 1
+    return cv2.morphologyEx(moved, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)).astype(bool)
+
+
+def _joint_problem(example: dict[str, np.ndarray], settings: CrfSettings) -> JointProblem:
+    first = crf_problem(
+        example['image'], example['mask'], example['disparity'], settings,
+        second_frame=SecondFrameCue(example['linked'], example['cost']),
+    )  # fmt: skip
+    h, w = example['initial2'].shape
+    second = crf_problem(
+        example['image2'], example['initial2'], example['disparity2'], settings,
+        box=(slice(0, h), slice(0, w)),
+    )  # fmt: skip
+    link_first = example['link_first']
+    cost = example['cost'].ravel()[link_first].astype(np.float64)
+    return JointProblem(first, second, link_first, example['link_second'], cost)
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -134,6 +200,7 @@ def train_segmentation_command(
     executor: ExecutorSpec | None = None,
     strict: bool = False,
     progress: bool = True,
+    joint: bool = False,
 ) -> dict[str, Any]:
     """Collect, train, write (module doc); returns the log's contents."""
     work = Path(work) if work is not None else out.with_name(out.name + '.work')
@@ -162,23 +229,41 @@ def train_segmentation_command(
     if not examples:
         raise InputError(f'{", ".join(map(str, data))}: no moving segment to learn from')
     settings = refine.crf_settings
-    problems = [_problem(e, settings) for e in examples]
-    truths = [e['truth'][p.rows, p.cols] for e, p in zip(examples, problems, strict=True)]
+    if joint:
+        examples = [e for e in examples if 'link_first' in e]
+        if not examples:
+            raise InputError('--joint: no segment has a second-frame segmentation to learn from')
     bar = tqdm(total=max_epochs, desc='S-SVM', unit='epoch', disable=not progress)
 
     def on_epoch(epoch: int, gap: float) -> None:
         bar.update(1)
         bar.set_postfix({'gap': f'{gap:.4f}'})
 
-    weights, result = train_crf_weights(
-        list(zip(problems, truths, strict=True)), lam=lam, max_epochs=max_epochs,
-        rng=np.random.default_rng(seed), on_epoch=on_epoch,
-    )  # fmt: skip
+    rng = np.random.default_rng(seed)
+    if joint:
+        problems = [_joint_problem(e, settings) for e in examples]
+        truths = [(e['truth'], e['truth2']) for e in examples]
+        weights, result = train_joint_weights(
+            [(p, t1, t2) for p, (t1, t2) in zip(problems, truths, strict=True)], lam=lam,
+            max_epochs=max_epochs, rng=rng, on_epoch=on_epoch,
+        )  # fmt: skip
+        before = [_iou(p.first.initial, t[0]) for p, t in zip(problems, truths, strict=True)]
+        after = [
+            _iou(solve_joint(p, weights)[0], t[0]) for p, t in zip(problems, truths, strict=True)
+        ]
+    else:
+        problems = [_problem(e, settings) for e in examples]
+        truths = [e['truth'][p.rows, p.cols] for e, p in zip(examples, problems, strict=True)]
+        weights, result = train_crf_weights(
+            list(zip(problems, truths, strict=True)), lam=lam, max_epochs=max_epochs, rng=rng,
+            on_epoch=on_epoch,
+        )  # fmt: skip
+        before = [_iou(p.initial, t) for p, t in zip(problems, truths, strict=True)]
+        after = [_iou(solve_crf(p, weights), t) for p, t in zip(problems, truths, strict=True)]
     bar.close()
-    before = [_iou(p.initial, t) for p, t in zip(problems, truths, strict=True)]
-    after = [_iou(solve_crf(p, weights), t) for p, t in zip(problems, truths, strict=True)]
     values = {
         'objects.refine.crf': True,
+        'objects.refine.crf_joint': joint,
         'objects.refine.crf_weights': [float(w) for w in weights],
     }
     write_scene_flow_params(out, values, 'cog-ros train segmentation: the refinement CRF')
@@ -186,6 +271,7 @@ def train_segmentation_command(
         'data': [str(Path(root).resolve()) for root in data],
         'frames': len(jobs),
         'segments': len(examples),
+        'joint': joint,
         'lam': lam,
         'epochs': result.epochs,
         'duality_gaps': result.duality_gaps.tolist(),

@@ -106,3 +106,13 @@ def test_border_regions_small_regions_and_a_disabled_stage_recover_nothing() -> 
         left_0, left_1, disparity, flow, ~edge, [], STEREO, rng=np.random.default_rng(0)
     )
     assert at_border == []
+
+
+def test_a_crop_without_keypoints_gives_empty_arrays() -> None:
+    """OpenCV returns an empty (0, 128) descriptor array (not None) for a featureless crop; that
+    once stopped the cascade on a frame with a coarse initial flow."""
+    from cog_ros.core.scene_flow.recovery import _keypoints
+
+    flat = np.full(SHAPE, 100, np.uint8)
+    positions, descriptors = _keypoints(cv2.SIFT_create(), flat, BOX, None)
+    assert positions.shape == (0, 2) and descriptors.shape == (0, 128)

@@ -17,10 +17,13 @@ per-object rigid motions.
 4. Objects (:mod:`cog_ros.core.scene_flow.object_motion`): one rigid motion per large moving
    segment, or, given an instance map (a segmenter's, or ground truth), per moving instance;
    the object's pixels take its motion flow and second-frame disparity. In the last pass the
-   segments' masks are refined on the image (GrabCut, then the thesis' S-SVM-learned CRF with
-   its temporal terms linked to the second frame's own motion segmentation, §4.2.1 and §4.3:
-   :mod:`cog_ros.core.scene_flow.segment_refinement`, :mod:`cog_ros.core.scene_flow.
-   second_frame`; a segmenter's instances only on request), objects the optical flow lost get
+   segments' masks are refined on the image (GrabCut, then the thesis' S-SVM-learned CRF,
+   §4.2.1, inferred jointly with the segment's second-frame mask through its temporal terms,
+   §4.3: :mod:`cog_ros.core.scene_flow.segment_refinement`, :mod:`cog_ros.core.scene_flow.
+   joint_segmentation`, the second frame's own motion segmentation from :mod:`cog_ros.core.
+   scene_flow.second_frame`; a segmenter's instances only on request), motions whose
+   projected shape disagrees with that second-frame mask are refitted to it (Eq. 4.10,
+   :mod:`cog_ros.core.scene_flow.silhouette`), objects the optical flow lost get
    their motions from keypoint matches (:mod:`cog_ros.core.scene_flow.recovery`, thesis §4.3)
    and every object (or instance) has its disparity re-estimated by its own stereo CRF with
    the temporal term of Eq. 4.9 (:mod:`cog_ros.core.scene_flow.segment_stereo`, §4.2.2).
@@ -30,8 +33,7 @@ per-object rigid motions.
    initial flows are reused).
 
 The result carries the estimate after each stage (``SceneFlow.stages``) for per-stage
-evaluation. Still to come (issue 9): the flow CRF (§4.2.4), the silhouette cost (Eq. 4.10),
-joint two-frame segmentation inference.
+evaluation. Still to come (issue 9): the flow CRF (§4.2.4).
 """
 
 from __future__ import annotations
@@ -76,6 +78,7 @@ from cog_ros.core.scene_flow.result import SceneFlow, StageEstimate
 from cog_ros.core.scene_flow.segment_stereo import (
     SegmentStereoParams,
 )
+from cog_ros.core.scene_flow.silhouette import SilhouetteParams
 from cog_ros.core.scene_flow.temporal import TemporalParams, fill_holes_from_second_pair
 
 METHODS = ('baseline', 'ego_motion', 'cascade')
@@ -95,6 +98,7 @@ class SceneFlowParams:
     fusion: FusionParams = FusionParams()
     objects: ObjectMotionParams = ObjectMotionParams()
     recovery: RecoveryParams = RecoveryParams()
+    silhouette: SilhouetteParams = SilhouetteParams()
     segment_stereo: SegmentStereoParams = SegmentStereoParams()
     iterations: int = param(
         2,

@@ -9,6 +9,8 @@ may swap, which for the CRFs here (unaries of order 1) is far below what matters
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy import sparse
 from scipy.sparse.csgraph import breadth_first_order, maximum_flow
@@ -31,6 +33,101 @@ def edge_pairs(shape: tuple[int, int], offset: tuple[int, int]) -> tuple[slice, 
     return rows_i, cols_i, rows_j, cols_j
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class NodeGraph:
+    """A binary energy over ``n`` nodes: Σ_p U_p(s_p) + Σ_e c_e [s_tail = 1, s_head = 0].
+
+    ``unary_0`` / ``unary_1``: (n,) costs; ``tails``, ``heads``, ``caps``: the directed edges
+    (a cost c >= 0 paid when the tail is labelled 1 and the head 0; a Potts edge w [s_i ≠ s_j]
+    is the two edges i → j and j → i)."""
+
+    unary_0: np.ndarray
+    unary_1: np.ndarray
+    tails: np.ndarray
+    heads: np.ndarray
+    caps: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return self.unary_0.size
+
+
+def grid_graph(
+    unary_0: np.ndarray,
+    unary_1: np.ndarray,
+    edge_weights: dict[tuple[int, int], np.ndarray],
+    *,
+    fixed: np.ndarray | None = None,
+    fixed_labels: np.ndarray | None = None,
+) -> tuple[NodeGraph, np.ndarray, np.ndarray]:
+    """The pixel-grid energy of :func:`minimum_cut_labels` as a :class:`NodeGraph` over its free
+    pixels, with the (H, W) node index of every pixel (−1: fixed) and the labels of the fixed
+    pixels ((H, W) bool; the free pixels' entries are meaningless)."""
+    check_shape('unary_1', unary_1, unary_0.shape)
+    h, w = unary_0.shape
+    unary_0, unary_1 = unary_0.astype(np.float64), unary_1.astype(np.float64)
+    if fixed is None:
+        fixed, fixed_labels = np.zeros((h, w), bool), np.zeros((h, w), bool)
+    elif fixed_labels is None:
+        raise InputError('fixed_labels: expected the labels of the fixed pixels, got None')
+    check_shape('fixed', fixed, (h, w))
+    check_shape('fixed_labels', fixed_labels, (h, w))
+    free = ~fixed
+    n = int(np.count_nonzero(free))
+    index = np.full((h, w), -1, np.int64)
+    index[free] = np.arange(n)
+    tails, heads, caps = [], [], []
+    for offset, weights in edge_weights.items():
+        rows_i, cols_i, rows_j, cols_j = edge_pairs((h, w), offset)
+        check_shape(f'edge_weights[{offset}]', weights, index[rows_i, cols_i].shape)
+        weight = np.maximum(weights, 0.0)
+        for a, b in (((rows_i, cols_i), (rows_j, cols_j)), ((rows_j, cols_j), (rows_i, cols_i))):
+            # A free pixel beside a fixed one pays the edge for the other label.
+            lone = free[a] & fixed[b]
+            other = fixed_labels[b]
+            unary_0[a] += np.where(lone & other, weight, 0.0)
+            unary_1[a] += np.where(lone & ~other, weight, 0.0)
+        both = free[rows_i, cols_i] & free[rows_j, cols_j]
+        i, j, cut = index[rows_i, cols_i][both], index[rows_j, cols_j][both], weight[both]
+        tails += [i, j]
+        heads += [j, i]
+        caps += [cut, cut]
+    graph = NodeGraph(
+        unary_0[free],
+        unary_1[free],
+        np.concatenate(tails) if tails else np.zeros(0, np.int64),
+        np.concatenate(heads) if heads else np.zeros(0, np.int64),
+        np.concatenate(caps) if caps else np.zeros(0),
+    )
+    return graph, index, fixed_labels.astype(bool)
+
+
+def minimum_cut_nodes(graph: NodeGraph, *, resolution: float = 1000.0) -> np.ndarray:
+    """The (n,) bool labeling (True = 1, the source side) of least energy; negative edge costs
+    are not submodular and are clipped to 0."""
+    n = graph.n
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    source, sink = n, n + 1
+    gain = graph.unary_0 - graph.unary_1  # > 0: label 1 is cheaper, paid when cut off the source
+    to_sink = gain < 0
+    nodes = np.arange(n)
+    tails = [np.full(np.count_nonzero(~to_sink), source), nodes[to_sink], graph.tails]
+    heads = [nodes[~to_sink], np.full(np.count_nonzero(to_sink), sink), graph.heads]
+    caps = [gain[~to_sink], -gain[to_sink], np.maximum(graph.caps, 0.0)]
+    cap = np.rint(np.concatenate(caps) * resolution).astype(np.int32)
+    tail, head = np.concatenate(tails), np.concatenate(heads)
+    matrix = sparse.csr_array((cap, (tail, head)), shape=(n + 2, n + 2))
+    matrix.sum_duplicates()
+    flow = maximum_flow(matrix, source, sink).flow
+    residual = (matrix - flow).tocsr()  # >= 0 everywhere: c - f forward, c + f backward
+    residual.eliminate_zeros()
+    reached = breadth_first_order(residual, source, directed=True, return_predecessors=False)
+    side = np.zeros(n + 2, dtype=bool)
+    side[reached] = True
+    return side[:n]
+
+
 def minimum_cut_labels(
     unary_0: np.ndarray,
     unary_1: np.ndarray,
@@ -49,55 +146,9 @@ def minimum_cut_labels(
     (the minimum over the others is exact; the graph only holds the free pixels, which is
     what makes a narrow band around a border cheap).
     """
-    check_shape('unary_1', unary_1, unary_0.shape)
-    h, w = unary_0.shape
-    unary_0, unary_1 = unary_0.astype(np.float64), unary_1.astype(np.float64)
-    if fixed is None:
-        fixed, fixed_labels = np.zeros((h, w), bool), np.zeros((h, w), bool)
-    elif fixed_labels is None:
-        raise InputError('fixed_labels: expected the labels of the fixed pixels, got None')
-    check_shape('fixed', fixed, (h, w))
-    check_shape('fixed_labels', fixed_labels, (h, w))
-    free = ~fixed
-    n = int(np.count_nonzero(free))
-    index = np.full((h, w), -1, np.int64)
-    index[free] = np.arange(n)
-    source, sink = n, n + 1
-    pairs = []
-    for offset, weights in edge_weights.items():
-        rows_i, cols_i, rows_j, cols_j = edge_pairs((h, w), offset)
-        check_shape(f'edge_weights[{offset}]', weights, index[rows_i, cols_i].shape)
-        weight = np.maximum(weights, 0.0)
-        for a, b in (((rows_i, cols_i), (rows_j, cols_j)), ((rows_j, cols_j), (rows_i, cols_i))):
-            # A free pixel beside a fixed one pays the edge for the other label.
-            lone = free[a] & fixed[b]
-            other = fixed_labels[b]
-            unary_0[a] += np.where(lone & other, weight, 0.0)
-            unary_1[a] += np.where(lone & ~other, weight, 0.0)
-        both = free[rows_i, cols_i] & free[rows_j, cols_j]
-        pairs.append((index[rows_i, cols_i][both], index[rows_j, cols_j][both], weight[both]))
-    labels = fixed_labels.astype(bool)  # a copy; the free pixels are overwritten below
-    if n == 0:
-        return labels
-    gain = (unary_0 - unary_1)[free]  # > 0: label 1 is cheaper, paid when cut off the source
-    to_sink = gain < 0
-    nodes = np.arange(n)
-    heads = [np.full(np.count_nonzero(~to_sink), source), nodes[to_sink]]
-    tails = [nodes[~to_sink], np.full(np.count_nonzero(to_sink), sink)]
-    caps = [gain[~to_sink], -gain[to_sink]]
-    for i, j, weight in pairs:
-        heads += [i, j]
-        tails += [j, i]
-        caps += [weight, weight]
-    cap = np.rint(np.concatenate(caps) * resolution).astype(np.int32)
-    head, tail = np.concatenate(heads), np.concatenate(tails)
-    graph = sparse.csr_array((cap, (head, tail)), shape=(n + 2, n + 2))
-    graph.sum_duplicates()
-    flow = maximum_flow(graph, source, sink).flow
-    residual = (graph - flow).tocsr()  # >= 0 everywhere: c - f forward, c + f backward
-    residual.eliminate_zeros()
-    reached = breadth_first_order(residual, source, directed=True, return_predecessors=False)
-    side = np.zeros(n + 2, dtype=bool)
-    side[reached] = True
-    labels[free] = side[:n]
+    graph, index, labels = grid_graph(
+        unary_0, unary_1, edge_weights, fixed=fixed, fixed_labels=fixed_labels
+    )
+    free = index >= 0
+    labels[free] = minimum_cut_nodes(graph, resolution=resolution)
     return labels

@@ -27,8 +27,11 @@ from scipy.optimize import least_squares
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
 from cog_ros.core.scene_flow.ego_motion import EgoMotion, pnp_ransac, points_at, project_points
-from cog_ros.core.scene_flow.segment_crf import SecondFrameCue
-from cog_ros.core.scene_flow.segment_refinement import SegmentRefinementParams, refine_segment
+from cog_ros.core.scene_flow.joint_segmentation import SecondFrame
+from cog_ros.core.scene_flow.segment_refinement import (
+    SegmentRefinementParams,
+    refine_segment_pair,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,7 +66,8 @@ class ObjectMotion:
     """One object: X_1 = r @ X_0 + t for its points; ``mask`` its (grown) pixels;
     ``centre_m`` the mean of its fitted points at t (left camera frame at t); ``instance_id``
     its id in the segmentation output (the input instance's id when an instance map was given,
-    else 1, 2, ... in the order found)."""
+    else 1, 2, ... in the order found); ``mask_next`` its pixels in the second frame when the
+    refinement inferred them (thesis 4.3), else None."""
 
     r: np.ndarray
     t: np.ndarray
@@ -72,6 +76,7 @@ class ObjectMotion:
     points: int
     centre_m: np.ndarray
     instance_id: int
+    mask_next: np.ndarray | None = None
 
 
 def _charbonnier_fit(
@@ -176,7 +181,7 @@ def estimate_object_motions(
     params: ObjectMotionParams,
     rng: np.random.Generator,
     image: np.ndarray | None = None,
-    second_frame: SecondFrameCue | None = None,
+    second_frame: SecondFrame | None = None,
 ) -> list[ObjectMotion]:
     """The rigid motion of every large moving segment.
 
@@ -212,11 +217,14 @@ def estimate_object_motions(
                 close = np.abs(near) <= params.grow_disparity_ratio * median
             mask = segment.copy()
             mask[box] |= band & close & ~explained[box]
+        mask_next = None
         if image is not None:
-            mask = refine_segment(
+            mask, mask_next = refine_segment_pair(
                 image, mask, filled_disparity_0, params=params.refine, second_frame=second_frame
             )
-        objects.append(replace(found, mask=mask, instance_id=len(objects) + 1))
+        objects.append(
+            replace(found, mask=mask, instance_id=len(objects) + 1, mask_next=mask_next)
+        )
     return objects
 
 

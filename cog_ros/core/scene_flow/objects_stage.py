@@ -9,8 +9,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from cog_ros.core.camera import StereoCamera
-from cog_ros.core.scene_flow.baseline import BaselineSceneFlow
+from cog_ros.core.scene_flow.baseline import BaselineSceneFlow, to_grey
 from cog_ros.core.scene_flow.ego_motion import project_points
+from cog_ros.core.scene_flow.joint_segmentation import second_frame
 from cog_ros.core.scene_flow.object_motion import (
     ObjectMotion,
     apply_object_motions,
@@ -22,6 +23,7 @@ from cog_ros.core.scene_flow.result import SceneFlow
 from cog_ros.core.scene_flow.second_frame import second_frame_cue, second_frame_moving
 from cog_ros.core.scene_flow.segment_refinement import refine_instance_map
 from cog_ros.core.scene_flow.segment_stereo import refine_segment_disparities
+from cog_ros.core.scene_flow.silhouette import fit_to_silhouette
 
 if TYPE_CHECKING:  # the cascade's params; a runtime import would be circular
     from cog_ros.core.scene_flow.cascade import SceneFlowParams
@@ -65,15 +67,21 @@ def with_objects(
                 initial.disparity_1, last.backward_flow, initial.flow, fused.ego_motion,
                 last.floor, stereo, fusion=params.fusion, ground=params.ground,
             )  # fmt: skip
-            cue = second_frame_cue(
-                moving_next, initial.flow, last.left_0, last.left_1,
-                sigma_img=params.objects.refine.crf_sigma_img,
+            cue = second_frame(
+                last.left_1, initial.disparity_1, moving_next, initial.flow,
+                second_frame_cue(
+                    moving_next, initial.flow, last.left_0, last.left_1,
+                    sigma_img=params.objects.refine.crf_sigma_img,
+                ),
             )  # fmt: skip
         objects = estimate_object_motions(
             moving, explained, disparity_0, filled, initial.flow, trusted, stereo,
             params=params.objects, rng=rng, image=None if last is None else last.left_0,
             second_frame=cue,
         )  # fmt: skip
+        if last is not None:
+            greys = (to_grey(last.left_0), to_grey(last.left_1))
+            objects = [_silhouette_checked(o, filled, greys, stereo, params) for o in objects]
     else:
         if last is not None and params.objects.refine.instances:
             instances = refine_instance_map(
@@ -142,3 +150,21 @@ def _rigid_where_static(
     flow[target] = moved[ok]
     disparity_1_ref[target] = moved_d1[ok]
     return flow, disparity_1_ref
+
+
+def _silhouette_checked(
+    obj: ObjectMotion,
+    filled: np.ndarray,
+    greys: tuple[np.ndarray, np.ndarray],
+    stereo: StereoCamera,
+    params: SceneFlowParams,
+) -> ObjectMotion:
+    """``obj`` with its motion refitted to its second-frame mask when the silhouette cost says
+    the flow fit is wrong (thesis Eq. 4.10, :mod:`silhouette`); unchanged without that mask."""
+    if obj.mask_next is None or not params.silhouette.enabled:
+        return obj
+    fit = fit_to_silhouette(
+        obj.mask, filled, obj.mask_next, obj.r, obj.t, stereo, greys=greys,
+        params=params.silhouette,
+    )  # fmt: skip
+    return replace(obj, r=fit.r, t=fit.t) if fit.refitted else obj

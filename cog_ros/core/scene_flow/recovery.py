@@ -38,7 +38,7 @@ from cog_ros.core.scene_flow.object_motion import (
     fit_object_motion,
 )
 
-_GREY_TRUNCATION = 40.0  # grey levels: one mismatched pixel counts at most this much
+GREY_TRUNCATION = 40.0  # grey levels: one mismatched pixel counts at most this much
 _COST_SMOOTHING_PX = 7
 _CROP_PADDING_PX = 8
 
@@ -224,23 +224,24 @@ def _keypoints(
     keypoints, descriptors = sift.detectAndCompute(
         crop, None if mask is None else mask.astype(np.uint8)
     )
-    if descriptors is None:
+    if descriptors is None or not keypoints:  # OpenCV returns (0, 128) for none found
         return np.zeros((0, 2)), np.zeros((0, 128), np.float32)
     offset = np.array([box[1].start, box[0].start], dtype=np.float64)
     return np.array([k.pt for k in keypoints]) + offset, descriptors
 
 
-def _pixel_costs(mask: np.ndarray, flow: np.ndarray, frames: _Frames) -> np.ndarray:
-    """Truncated |I_0(p) - I_1(p + flow)| of the ``mask`` pixels given their (N, 2) flow."""
+def pixel_costs(
+    mask: np.ndarray, flow: np.ndarray, grey_0: np.ndarray, grey_1: np.ndarray
+) -> np.ndarray:
+    """Truncated |I_0(p) - I_1(p + flow)| of the ``mask`` pixels given their (N, 2) flow (a
+    match without a flow or off the image costs the truncation)."""
     ys, xs = np.nonzero(mask)
     lost = ~np.isfinite(flow).all(axis=1)  # no disparity or behind the camera: off the image
     qx = np.where(lost, -1e4, xs + flow[:, 0]).astype(np.float32)[None]
     qy = np.where(lost, -1e4, ys + flow[:, 1]).astype(np.float32)[None]
-    seen = cv2.remap(
-        frames.grey_1.astype(np.float32), qx, qy, cv2.INTER_LINEAR, borderValue=np.nan
-    )[0]
-    diff = np.abs(frames.grey_0[ys, xs].astype(np.float32) - seen)
-    return np.where(np.isfinite(diff), np.minimum(diff, _GREY_TRUNCATION), _GREY_TRUNCATION)
+    seen = cv2.remap(grey_1.astype(np.float32), qx, qy, cv2.INTER_LINEAR, borderValue=np.nan)[0]
+    diff = np.abs(grey_0[ys, xs].astype(np.float32) - seen)
+    return np.where(np.isfinite(diff), np.minimum(diff, GREY_TRUNCATION), GREY_TRUNCATION)
 
 
 def _cost_maps(
@@ -249,10 +250,10 @@ def _cost_maps(
     """(H, W) photometric costs of ``area``'s pixels under ``motion`` and under the current
     flow (truncation elsewhere)."""
     moved, _ = project_points(frames.disparity, frames.stereo, motion, area)
-    recovered = np.full(area.shape, _GREY_TRUNCATION, np.float32)
+    recovered = np.full(area.shape, GREY_TRUNCATION, np.float32)
     current = recovered.copy()
-    recovered[area] = _pixel_costs(area, moved, frames)
-    current[area] = _pixel_costs(area, frames.flow[area], frames)
+    recovered[area] = pixel_costs(area, moved, frames.grey_0, frames.grey_1)
+    current[area] = pixel_costs(area, frames.flow[area], frames.grey_0, frames.grey_1)
     return recovered, current
 
 

@@ -16,9 +16,9 @@ the learned λ make flipping cheap, so the colour and disparity edges place the 
 from it ŝ holds. The last line is the thesis' temporal segmentation consistency (§4.3,
 E_seg^time): q = P_f(i) is pixel i's optical-flow match in the second frame, s⁽²⁾ the second
 frame's own segmentation (:class:`SecondFrameCue`; pixels without a match have no such term)
-and c_i the cost of the match. The thesis infers s⁽¹⁾ and s⁽²⁾ jointly; here s⁽²⁾ is the
-current estimate and only s⁽¹⁾ is relabelled (each cascade stage improves one variable given
-the others), which makes the terms unaries.
+and c_i the cost of the match. Here s⁽²⁾ is a fixed estimate and only s⁽¹⁾ is relabelled,
+which makes the terms unaries; the thesis infers s⁽¹⁾ and s⁽²⁾ jointly, which
+:mod:`joint_segmentation` does with the same energy (the cascade's default, ``crf_joint``).
 
 The thesis infers with tree-reweighted BP; with non-negative edge weights the energy is
 submodular and one minimum cut gives the exact minimum (:mod:`graph_cut`), so that is used
@@ -113,6 +113,7 @@ def crf_problem(
     settings: CrfSettings,
     *,
     second_frame: SecondFrameCue | None = None,
+    box: tuple[slice, slice] | None = None,
 ) -> CrfProblem:
     """The CRF of ``mask`` (a non-empty (H, W) bool ŝ) on ``image_rgb`` (H, W, 3) or grey and the
     (H, W) ``disparity`` (NaN = unknown: such edges count as similar), in the box of ŝ grown by
@@ -124,12 +125,13 @@ def crf_problem(
     With the packaged weights, labelling the whole box instead changes 0.8 % of the pixels on
     41 of 142 training segments and gives a lower mask IoU (training 0.959 -> 0.957, held out
     0.942 -> 0.932) at twice the time. Without ``second_frame`` the temporal terms are absent
-    (as for pixels without a match).
+    (as for pixels without a match). ``box``: (rows, cols) of the image to label instead of
+    ŝ's box grown by the margin.
     """
     check_shape('disparity', disparity, mask.shape)
     if not mask.any():
         raise InputError('mask: expected at least one object pixel, got none')
-    rows, cols = mask_box(mask, settings.margin_px)
+    rows, cols = mask_box(mask, settings.margin_px) if box is None else box
     crop = mask[rows, cols]
     distance = signed_distance_px(crop)
     feature = 1.0 / (1.0 + np.exp(-distance / settings.distance_scale_px))
@@ -182,11 +184,12 @@ def energy_features(problem: CrfProblem, labels: np.ndarray) -> np.ndarray:
     return features
 
 
-def solve_crf(
+def crf_terms(
     problem: CrfProblem, weights: np.ndarray, *, loss_target: np.ndarray | None = None
-) -> np.ndarray:
-    """The (h, w) bool labeling of least energy under ``weights`` (λ1..λ11); with
-    ``loss_target`` (the true labels) the loss-augmented one, argmin E(s) − Σ_i [s_i ≠ y_i]."""
+) -> tuple[np.ndarray, np.ndarray, dict[tuple[int, int], np.ndarray]]:
+    """The (h, w) unaries of labels 0 and 1 and the 8-neighbour edge weights of ``problem``'s
+    energy under ``weights`` (λ1..λ11); with ``loss_target`` (the true labels) shifted by the
+    Hamming loss, for loss-augmented inference."""
     lam = np.asarray(weights, np.float64)
     if lam.shape != (CRF_WEIGHTS,):
         raise InputError(f'weights: expected {CRF_WEIGHTS} values, got shape {lam.shape}')
@@ -203,6 +206,15 @@ def solve_crf(
         offset: lam[4] + lam[5] * problem.rho_img[offset] + lam[6] * problem.rho_disp[offset]
         for offset in problem.rho_img
     }
+    return unary_0, unary_1, edges
+
+
+def solve_crf(
+    problem: CrfProblem, weights: np.ndarray, *, loss_target: np.ndarray | None = None
+) -> np.ndarray:
+    """The (h, w) bool labeling of least energy under ``weights`` (λ1..λ11); with
+    ``loss_target`` (the true labels) the loss-augmented one, argmin E(s) − Σ_i [s_i ≠ y_i]."""
+    unary_0, unary_1, edges = crf_terms(problem, weights, loss_target=loss_target)
     return minimum_cut_labels(
         unary_0, unary_1, edges, fixed=problem.fixed, fixed_labels=problem.initial
     )

@@ -31,19 +31,16 @@ import numpy as np
 
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError
+from cog_ros.core.scene_flow.joint_segmentation import SecondFrame, refine_jointly
 from cog_ros.core.scene_flow.masks import mask_box
-from cog_ros.core.scene_flow.segment_crf import (
-    CRF_WEIGHTS,
-    CrfSettings,
-    SecondFrameCue,
-    refine_with_crf,
-)
+from cog_ros.core.scene_flow.segment_crf import CRF_WEIGHTS, CrfSettings, refine_with_crf
 
-# Learned on 142 segments of 80 synthetic road scenes (seeds 5, 31, 77, 404; README: the command).
+# Learned jointly over both frames (thesis 4.3) on 141 segments of 80 synthetic road scenes
+# (seeds 5, 31, 77, 404; README: the command, `cog-ros train segmentation --joint`).
 # fmt: off
 CRF_DEFAULT_WEIGHTS = (
-    0.9248, 0.5914, 0.4194, 0.548, 0.8006, 2.5344, -0.1321,  # lambda 1-7, Eqs. 4.1-4.2
-    1.0623, -0.5221, -0.5402, 0.0359,  # lambda 8-11, the temporal terms
+    1.8571, 1.3856, 0.5221, 1.0099, 0.6043, 2.9474, -0.045,  # lambda 1-7, Eqs. 4.1-4.2
+    0.3937, 1.0118, -1.4055, 1.4527,  # lambda 8-11, the temporal terms
 )
 # fmt: on
 _CORE_ERODE_PX = 5  # the segment's pixels this far inside are certain object
@@ -65,6 +62,11 @@ class SegmentRefinementParams:
         False,
         "also refine a segmenter's instance masks (left/segmentation; without the temporal "
         'terms, which were learned on moving segments); off: instances are used as given',
+    )
+    crf_joint: bool = param(
+        True,
+        "infer the segment's second-frame mask together with its first-frame one (thesis 4.3: "
+        'one graph cut over both frames); false: the second frame is a fixed estimate',
     )
     crf_weights: tuple[float, ...] = param(
         CRF_DEFAULT_WEIGHTS,
@@ -107,23 +109,47 @@ def refine_segment(
     filled_disparity: np.ndarray,
     *,
     params: SegmentRefinementParams = SegmentRefinementParams(),
-    second_frame: SecondFrameCue | None = None,
+    second_frame: SecondFrame | None = None,
 ) -> np.ndarray:
     """The refined (H, W) bool mask of one segment (see the module doc); the input mask itself
     when refinement is off or has nothing to work with (an empty mask; a crop so thin that its
     certain-background border covers the segment). ``second_frame``: the CRF's temporal link
     (:mod:`second_frame`), None without one."""
+    return refine_segment_pair(
+        image_rgb, mask, filled_disparity, params=params, second_frame=second_frame
+    )[0]
+
+
+def refine_segment_pair(
+    image_rgb: np.ndarray,
+    mask: np.ndarray,
+    filled_disparity: np.ndarray,
+    *,
+    params: SegmentRefinementParams = SegmentRefinementParams(),
+    second_frame: SecondFrame | None = None,
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`refine_segment`'s mask and, when the CRF inferred it jointly (``crf_joint``,
+    :mod:`joint_segmentation`), the segment's (H, W) bool mask in the second frame (else None)."""
     refined = _grabcut(image_rgb, mask, filled_disparity, params)
     if not params.crf or not refined.any():
-        return refined
-    crf = refine_with_crf(
-        image_rgb, refined, filled_disparity, params.crf_weights, params.crf_settings,
-        second_frame=second_frame,
-    )  # fmt: skip
+        return refined, None
+    pair = None
+    if second_frame is not None and params.crf_joint:
+        pair = refine_jointly(
+            image_rgb, refined, filled_disparity, second_frame, params.crf_weights,
+            params.crf_settings,
+        )  # fmt: skip
+    if pair is None:
+        cue = None if second_frame is None else second_frame.cue
+        crf = refine_with_crf(
+            image_rgb, refined, filled_disparity, params.crf_weights, params.crf_settings,
+            second_frame=cue,
+        )  # fmt: skip
+        pair = crf, None
     rows, cols = mask_box(mask, params.margin_px)  # the CRF's box is around the GrabCut mask
-    within = np.zeros_like(crf)
-    within[rows, cols] = crf[rows, cols]
-    return within
+    within = np.zeros_like(pair[0])
+    within[rows, cols] = pair[0][rows, cols]
+    return within, pair[1]
 
 
 def refine_instance_map(
