@@ -109,3 +109,28 @@ def test_the_second_pair_fixes_a_segment_that_the_first_pair_cannot_match() -> N
     assert np.median(np.abs(refined(on, [forward], holes) - truth)) < 0.5
     with pytest.raises(InputError, match='one per segment'):
         refined(on, [forward, forward], second)
+
+
+def test_the_slanted_plane_fills_a_textureless_patch() -> None:
+    """A flat grey patch (independent sensor noise in each image, so census matches noise) inside
+    the slanted surface: the plane fitted to the textured rest of the segment fills it."""
+    rng = np.random.default_rng(23)
+    left, right, truth = _pair(rng)
+    patch = (slice(80, 130), slice(300, 350))
+    seen = (slice(80, 130), slice(300 - 28, 350 - 20))  # where the patch lands in the right image
+    for image, where in ((left, patch), (right, seen)):
+        region = image[where]
+        noise = rng.normal(128.0, 1.0, region.shape[:2])[..., None]
+        image[where] = np.clip(noise, 0, 255).astype(np.uint8)
+    segment = np.zeros(SHAPE, bool)
+    segment[BOX] = True
+    guess = truth + rng.normal(0.0, 0.3, SHAPE).astype(np.float32)
+    guess[patch] = rng.uniform(15.0, 33.0, guess[patch].shape)  # what a matcher says there
+
+    def patch_error(plane_per_px: float) -> float:
+        params = SegmentStereoParams(plane_per_px=plane_per_px, temporal_per_m=0.0)
+        refined = refine_segment_disparities(left, right, guess, [segment], STEREO, params=params)
+        return float(np.median(np.abs(refined - truth)[patch]))
+
+    without, with_plane = patch_error(0.0), patch_error(8.0)
+    assert with_plane < 0.3 and with_plane < 0.5 * without

@@ -14,6 +14,13 @@ Z₂ the second pair's depth where it lands (the point's projection, not the opt
 flow is least reliable exactly where the first pair fails; no cost where it lands in a hole or
 off the image).
 
+Slanted-plane fill for textureless regions: where a pixel's 5×5 grey standard deviation is
+below ``plane_texture_grey`` its data term says little (census codes of a flat patch are
+noise), so it also pays ``plane_per_px`` per pixel of disparity between the label and a plane
+d = a x + b y + c fitted to the segment's textured pixels (least squares, refitted once
+without the residuals above 2 px): a textureless part of a car is filled by its textured
+surroundings' slanted plane rather than left to the smoothness alone.
+
 Inference: the thesis runs coarse-to-fine belief propagation with distance transforms; here
 semi-global aggregation along 8 directions restricted to the segment, where the message along a
 path is the same L1 distance transform (two sweeps over the labels, exact for an L1 penalty on
@@ -27,6 +34,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import cv2
 import numba as nb
 import numpy as np
 
@@ -38,6 +46,7 @@ from cog_ros.core.scene_flow.baseline import to_grey
 _MAX_LABELS = 64
 _CENSUS_RADIUS = 3  # 7x7 windows, 48 bits
 _NO_MATCH_COST = 1.0e3  # a label whose match falls off the right image
+_PLANE_INLIER_PX = 2.0  # the slanted plane is refitted to the pixels this close to the first fit
 _DIRECTIONS = np.array([(0, 1), (0, -1), (1, 0), (-1, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)])
 
 
@@ -68,6 +77,15 @@ class SegmentStereoParams:
     )
     temporal_truncation_m: float = param(
         2.0, 'the temporal depth difference is truncated here (occlusions, holes)', (0.0, 1e3)
+    )
+    plane_per_px: float = param(
+        0.0,
+        "slanted-plane fill: a textureless pixel's label pays this per px of disparity from the "
+        "plane fitted to the segment's textured pixels; 0 = off",
+        (0.0, 1e4),
+    )
+    plane_texture_grey: float = param(
+        4.0, 'textureless: grey standard deviation of the 5x5 window below this', (0.0, 255.0)
     )
 
 
@@ -129,10 +147,42 @@ def refine_segment_disparities(
                 np.asarray(t, np.float64), second, intrinsics,
                 np.float32(params.temporal_per_m), np.float32(params.temporal_truncation_m),
             )  # fmt: skip
+        if params.plane_per_px > 0:
+            costs += _plane_costs(grey_l[box], disparity[box], inside, labels, params)
         depths = (focal_baseline / labels).astype(np.float32)
         total = _aggregate(costs, inside, depths, np.float32(params.smoothness_per_m), _DIRECTIONS)
         refined = _winner(total, labels)
         out[box][inside] = refined[inside]
+    return out
+
+
+def _plane_costs(
+    grey: np.ndarray,
+    disparity: np.ndarray,
+    inside: np.ndarray,
+    labels: np.ndarray,
+    params: SegmentStereoParams,
+) -> np.ndarray:
+    """(h, w, K) slanted-plane costs of the box (module doc): zero at textured pixels and
+    wherever no plane can be fitted (fewer than 3 textured pixels with a disparity)."""
+    mean = cv2.blur(grey, (5, 5))
+    spread = np.sqrt(np.maximum(cv2.blur(grey * grey, (5, 5)) - mean * mean, 0.0))
+    flat = inside & (spread < params.plane_texture_grey)
+    out = np.zeros((*inside.shape, labels.size), np.float32)
+    with np.errstate(invalid='ignore'):
+        fit = inside & ~flat & np.isfinite(disparity) & (disparity > 0)
+    if not flat.any() or np.count_nonzero(fit) < 3:
+        return out
+    ys, xs = np.nonzero(fit)
+    design = np.stack([xs, ys, np.ones_like(xs)], axis=-1).astype(np.float64)
+    values = disparity[fit].astype(np.float64)
+    plane = np.linalg.lstsq(design, values, rcond=None)[0]
+    close = np.abs(design @ plane - values) <= _PLANE_INLIER_PX
+    if np.count_nonzero(close) >= 3:
+        plane = np.linalg.lstsq(design[close], values[close], rcond=None)[0]
+    fy, fx = np.nonzero(flat)
+    planar = plane[0] * fx + plane[1] * fy + plane[2]
+    out[fy, fx] = params.plane_per_px * np.abs(labels[None, :] - planar[:, None])
     return out
 
 
