@@ -1,0 +1,530 @@
+"""Optical flow refined around the motion flow, and out-of-frame flow fusion (thesis §4.2.4,
+Eqs. 4.6-4.8).
+
+The cascade's final flow is a *motion flow*: each object's pixels take the flow of its rigid
+3D motion, every other pixel the camera motion's, both computed from the estimated disparity,
+so its errors come mostly from imperfect disparity. Three steps correct it:
+
+1. Flow CRF (Eqs. 4.6-4.7) on a grid of every ``downsample``-th pixel: the labels of a node are
+   the integer offsets (full-resolution pixels) within ±``radius_px`` of its motion flow; the
+   data term is a CSAD-like matching cost between I(i) and J(i + f) (the census transform's
+   Hamming distance plus ``grey_weight`` × the truncated absolute grey difference, bilinear in
+   J; census of the nearest pixel) plus η₁·(|u−x|+|v−y|); the smoothness term is
+   η₂·(|u_i−u_j|+|v_i−v_j|) on the *absolute* flows of 4-neighbours of one segment (no edge
+   between segments, so one CRF over the grid is a CRF per segment). Inference: min-sum loopy
+   belief propagation (red-black schedule). Neighbours have different motion flows, so the
+   message from i to j is the L1 distance transform of i's label costs (separable over the
+   label box) sampled at j's labels shifted by b_j − b_i (bilinear between labels; outside the
+   box the transform grows as DT(clamped) + η₂·excess, exact for L1).
+2. Back to full resolution: each pixel's correction (the chosen offset) is interpolated
+   bilinearly from the surrounding nodes *of its own segment* (normalized by their weights; no
+   node of its segment around: no correction, the motion flow stays). The thesis uses EpicFlow;
+   OpenCV's ``cv2.ximgproc`` EdgeAwareInterpolator returned an all-zero flow here (OpenCV 5.1)
+   and it and the RIC interpolator cost 0.3-0.6 s at 1242×375, more than all of this.
+3. Flow fusion (Eq. 4.8): per pixel a binary choice between the refined flow and the motion
+   flow. A candidate whose match lands inside the image pays its matching cost (the per-pixel
+   CSAD averaged over a ``fusion_window_px`` box of inside matches); one whose match leaves the
+   image pays ω₁·|U − motion flow|₁ (so such pixels keep the motion flow); neighbours of one
+   segment pay ω₂·|U_i − U_j|₁. Inference: binary min-sum loopy BP (red-black schedule; the
+   thesis uses TRW, which a binary grid with these few iterations does not need).
+
+Costs are in census bits (a 7×7 census has 48). All of it is applied to every segment, the
+background included.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numba as nb
+import numpy as np
+
+from cog_ros.core.config import param
+from cog_ros.core.errors import InputError, check_dtype, check_shape
+from cog_ros.core.scene_flow.baseline import to_grey
+
+_NEIGHBOURS = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], np.int64)  # above, below, left, right
+_OPPOSITE = np.array([1, 0, 3, 2], np.int64)
+
+
+@dataclass(frozen=True, slots=True)
+class FlowRefinementParams:
+    """The flow CRF and the out-of-frame flow fusion of thesis §4.2.4 (module doc)."""
+
+    enabled: bool = param(True, 'refine the final motion flow (flow CRF, then fusion)')
+    downsample: int = param(4, 'the flow CRF runs on every n-th pixel in x and y', (1, 16))
+    radius_px: int = param(
+        3, 'flow CRF labels: integer offsets within +-this of the motion flow', (1, 8)
+    )
+    census_radius_px: int = param(3, 'census window radius (3: 7x7, 48 bits)', (1, 3))
+    grey_weight: float = param(
+        0.1, 'matching cost: census Hamming + this x truncated grey difference', (0.0, 100.0)
+    )
+    grey_truncation: float = param(30.0, 'grey difference truncation (levels)', (0.0, 255.0))
+    eta_1_per_px: float = param(
+        2.0, 'eta_1 of Eq. 4.6: cost per px of L1 distance from the motion flow', (0.0, 1e4)
+    )
+    eta_2_per_px: float = param(
+        4.0, 'eta_2 of Eq. 4.7: cost per px of L1 flow difference of grid neighbours', (0.0, 1e4)
+    )
+    bp_iterations: int = param(5, 'flow CRF belief propagation iterations', (1, 100))
+    occlusion_disparity_px: float = param(
+        1.0,
+        'a pixel is occluded in the second image when a point this much nearer (disparity) '
+        'lands on its motion-flow match; occluded pixels keep the motion flow; 0 = no check',
+        (0.0, 1000.0),
+    )
+    fusion: bool = param(True, 'then choose refined or motion flow per pixel (Eq. 4.8)')
+    omega_1_per_px: float = param(
+        4.0, 'omega_1 of Eq. 4.8: out-of-frame cost per px from the motion flow', (0.0, 1e4)
+    )
+    omega_2_per_px: float = param(
+        1.0, 'omega_2 of Eq. 4.8: cost per px of L1 flow difference of neighbours', (0.0, 1e4)
+    )
+    fusion_window_px: int = param(
+        5, 'fusion matching costs are averaged over this box (odd)', (1, 31)
+    )
+    fusion_iterations: int = param(5, 'fusion belief propagation iterations', (1, 100))
+
+    def __post_init__(self) -> None:
+        if self.fusion_window_px % 2 == 0:
+            raise InputError(f'fusion_window_px must be odd, got {self.fusion_window_px}')
+
+
+def segment_labels(shape: tuple[int, int], masks: Sequence[np.ndarray]) -> np.ndarray:
+    """(H, W) int32 segment ids: 0 the background, k the k-th mask's pixels (later masks win
+    where they overlap, as :func:`apply_object_motions` does)."""
+    labels = np.zeros(shape, np.int32)
+    for k, mask in enumerate(masks, start=1):
+        check_shape('mask', mask, shape)
+        labels[mask] = k
+    return labels
+
+
+def refine_flow(
+    image_0: np.ndarray,
+    image_1: np.ndarray,
+    motion_flow: np.ndarray,
+    segments: np.ndarray,
+    *,
+    disparity: np.ndarray | None = None,
+    params: FlowRefinementParams = FlowRefinementParams(),
+) -> np.ndarray:
+    """The (H, W, 2) float32 flow from ``image_0`` to ``image_1`` refined around
+    ``motion_flow`` ((H, W, 2), px; NaN pixels stay NaN) by the flow CRF, interpolation and
+    fusion of the module doc; ``segments``: (H, W) integer segment ids (no smoothness across
+    them, e.g. :func:`segment_labels`); ``disparity``: the (H, W) first-frame disparity (px, NaN
+    holes) the motion flow was computed from, for the occlusion check (None: no check). Images:
+    (H, W) or (H, W, 3) uint8."""
+    grey_0, grey_1 = _check(image_0, image_1, motion_flow, segments)
+    motion = np.ascontiguousarray(motion_flow, dtype=np.float32)
+    if not params.enabled:
+        return motion.copy()
+    seg = np.ascontiguousarray(segments, dtype=np.int32)
+    occluded = np.zeros(seg.shape, bool)
+    if disparity is not None and params.occlusion_disparity_px > 0:
+        check_shape('disparity', disparity, seg.shape)
+        occluded = occluded_pixels(motion, disparity, params.occlusion_disparity_px)
+    radius = params.census_radius_px
+    census_0, census_1 = census_transform(grey_0, radius), census_transform(grey_1, radius)
+    step = params.downsample
+    ys = np.arange(step // 2, grey_0.shape[0], step)
+    xs = np.arange(step // 2, grey_0.shape[1], step)
+    base = np.ascontiguousarray(motion[ys][:, xs])
+    node_seg = np.ascontiguousarray(seg[ys][:, xs])
+    valid = np.isfinite(base).all(axis=-1)
+    blind = np.ascontiguousarray(occluded[ys][:, xs])
+    costs = _grid_costs(
+        census_0, census_1, grey_0, grey_1, ys, xs, base, valid, blind, params.radius_px,
+        np.float32(params.grey_weight), np.float32(params.grey_truncation),
+        np.float32(params.eta_1_per_px),
+    )  # fmt: skip
+    offsets = _flow_bp(
+        costs, base, node_seg, valid, params.radius_px, np.float32(params.eta_2_per_px),
+        params.bp_iterations,
+    )  # fmt: skip
+    refined = motion + _upsample(offsets, node_seg, valid, seg, step)
+    if not params.fusion:
+        return refined
+    return _fuse(census_0, census_1, grey_0, grey_1, refined, motion, seg, occluded, params)
+
+
+def fuse_flows(
+    image_0: np.ndarray,
+    image_1: np.ndarray,
+    optical_flow: np.ndarray,
+    motion_flow: np.ndarray,
+    segments: np.ndarray,
+    *,
+    params: FlowRefinementParams = FlowRefinementParams(),
+) -> np.ndarray:
+    """Eq. 4.8 alone: per pixel ``optical_flow`` or ``motion_flow`` (both (H, W, 2) px), the
+    binary CRF of the module doc's step 3. Returns (H, W, 2) float32."""
+    grey_0, grey_1 = _check(image_0, image_1, motion_flow, segments)
+    check_shape('optical_flow', optical_flow, motion_flow.shape)
+    radius = params.census_radius_px
+    census_0, census_1 = census_transform(grey_0, radius), census_transform(grey_1, radius)
+    return _fuse(
+        census_0, census_1, grey_0, grey_1, np.ascontiguousarray(optical_flow, np.float32),
+        np.ascontiguousarray(motion_flow, np.float32),
+        np.ascontiguousarray(segments, dtype=np.int32), np.zeros(segments.shape, bool), params,
+    )  # fmt: skip
+
+
+def _check(
+    image_0: np.ndarray, image_1: np.ndarray, motion_flow: np.ndarray, segments: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """InputError on bad inputs; the two (H, W) float32 grey images."""
+    for name, image in (('image_0', image_0), ('image_1', image_1)):
+        check_dtype(name, image, [np.uint8])
+        if image.ndim not in (2, 3) or (image.ndim == 3 and image.shape[2] != 3):
+            raise InputError(f'{name}: expected shape (H, W) or (H, W, 3), got {image.shape}')
+    if image_0.shape != image_1.shape:
+        raise InputError(f'image_1: expected shape {image_0.shape}, got {image_1.shape}')
+    shape = image_0.shape[:2]
+    check_shape('motion_flow', motion_flow, (*shape, 2))
+    check_shape('segments', segments, shape)
+    if segments.dtype.kind not in 'iu':
+        raise InputError(f'segments: expected integer ids, got {segments.dtype}')
+    return tuple(np.ascontiguousarray(to_grey(i), dtype=np.float32) for i in (image_0, image_1))
+
+
+def _fuse(census_0, census_1, grey_0, grey_1, optical, motion, seg, occluded, params):
+    """Step 3 of the module doc on precomputed census codes and grey images; ``occluded``
+    pixels are treated as out of frame."""
+    candidates = np.stack([optical, motion])  # (2, H, W, 2)
+    weight, truncation = np.float32(params.grey_weight), np.float32(params.grey_truncation)
+    data = np.empty((*seg.shape, 2), np.float32)
+    for c in range(2):
+        cost, inside = _pixel_costs(census_0, census_1, grey_0, grey_1, candidates[c],
+                                    weight, truncation)  # fmt: skip
+        size = (params.fusion_window_px, params.fusion_window_px)
+        summed = cv2.blur(cost * inside, size, borderType=cv2.BORDER_REPLICATE)
+        count = cv2.blur(inside.astype(np.float32), size, borderType=cv2.BORDER_REPLICATE)
+        boxed = summed / np.maximum(count, 1e-6)
+        with np.errstate(invalid='ignore'):
+            away = np.abs(candidates[c] - motion).sum(axis=-1)
+        data[..., c] = np.where((inside > 0) & ~occluded, boxed, params.omega_1_per_px * away)
+    valid = np.isfinite(candidates).all(axis=(0, -1))
+    data[~valid] = 0.0
+    choice = _fusion_bp(
+        data, np.where(valid[None, ..., None], candidates, 0.0).astype(np.float32), seg, valid,
+        np.float32(params.omega_2_per_px), params.fusion_iterations,
+    )  # fmt: skip
+    fused = np.where(choice[..., None] == 0, optical, motion)
+    return np.ascontiguousarray(fused, dtype=np.float32)
+
+
+@nb.njit(cache=True)
+def occluded_pixels(flow, disparity, margin_px):
+    """(H, W) bool: pixels whose match p + flow(p) in the second image is also the match of a
+    point nearer by more than ``margin_px`` of disparity (z-buffer of the forward-splatted
+    disparities, each splatted to the (up to 2x2) pixels around its match)."""
+    h, w = disparity.shape
+    nearest = np.full((h, w), -np.inf, np.float32)
+    for y in range(h):
+        for x in range(w):
+            d = disparity[y, x]
+            tx, ty = x + flow[y, x, 0], y + flow[y, x, 1]
+            if not (np.isfinite(d) and tx > -1.0 and tx < w and ty > -1.0 and ty < h):
+                continue
+            x0, y0 = int(np.floor(tx)), int(np.floor(ty))
+            x1, y1 = int(np.ceil(tx)), int(np.ceil(ty))
+            for yy in range(max(y0, 0), min(y1 + 1, h)):
+                for xx in range(max(x0, 0), min(x1 + 1, w)):
+                    nearest[yy, xx] = max(nearest[yy, xx], d)
+    out = np.zeros((h, w), np.bool_)
+    for y in range(h):
+        for x in range(w):
+            d = disparity[y, x]
+            tx, ty = x + flow[y, x, 0], y + flow[y, x, 1]
+            if not (np.isfinite(d) and tx >= 0.0 and tx <= w - 1 and ty >= 0.0 and ty <= h - 1):
+                continue
+            out[y, x] = nearest[int(ty + 0.5), int(tx + 0.5)] > d + margin_px
+    return out
+
+
+@nb.njit(cache=True)
+def census_transform(grey: np.ndarray, radius: int) -> np.ndarray:
+    """(H, W) uint64 census codes: one bit per window neighbour darker than the centre
+    (borders replicated); ``radius`` <= 3 (48 bits)."""
+    h, w = grey.shape
+    out = np.zeros((h, w), np.uint64)
+    for y in range(h):
+        for x in range(w):
+            centre = grey[y, x]
+            code = np.uint64(0)
+            for dy in range(-radius, radius + 1):
+                yy = min(max(y + dy, 0), h - 1)
+                for dx in range(-radius, radius + 1):
+                    if dy != 0 or dx != 0:
+                        xx = min(max(x + dx, 0), w - 1)
+                        code = (code << np.uint64(1)) | np.uint64(grey[yy, xx] < centre)
+            out[y, x] = code
+    return out
+
+
+@nb.njit(cache=True)
+def _bits(v):
+    """Number of set bits of a uint64."""
+    v = v - ((v >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    v = (v & np.uint64(0x3333333333333333)) + ((v >> np.uint64(2)) & np.uint64(0x3333333333333333))
+    v = (v + (v >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return (v * np.uint64(0x0101010101010101)) >> np.uint64(56)
+
+
+@nb.njit(cache=True)
+def _match_cost(census_0, census_1, grey_0, grey_1, y, x, tx, ty, weight, truncation):
+    """Matching cost of pixel (y, x) with the point (tx, ty) of the second image; -1 when that
+    point is outside it."""
+    h, w = grey_1.shape
+    if not (tx >= 0.0 and tx <= w - 1 and ty >= 0.0 and ty <= h - 1):
+        return np.float32(-1.0)
+    x0, y0 = min(int(tx), w - 2), min(int(ty), h - 2)
+    ax, ay = tx - x0, ty - y0
+    seen = (1 - ay) * ((1 - ax) * grey_1[y0, x0] + ax * grey_1[y0, x0 + 1]) + ay * (
+        (1 - ax) * grey_1[y0 + 1, x0] + ax * grey_1[y0 + 1, x0 + 1]
+    )
+    code = census_1[int(ty + 0.5), int(tx + 0.5)]
+    hamming = np.float32(_bits(census_0[y, x] ^ code))
+    return hamming + weight * min(abs(grey_0[y, x] - seen), truncation)
+
+
+@nb.njit(cache=True)
+def _pixel_costs(census_0, census_1, grey_0, grey_1, flow, weight, truncation):
+    """(H, W) matching cost of every pixel's match along ``flow`` and (H, W) float32 1 where
+    that match is inside the second image (0 outside or NaN flow)."""
+    h, w = grey_0.shape
+    cost = np.zeros((h, w), np.float32)
+    inside = np.zeros((h, w), np.float32)
+    for y in range(h):
+        for x in range(w):
+            c = _match_cost(census_0, census_1, grey_0, grey_1, y, x, x + flow[y, x, 0],
+                            y + flow[y, x, 1], weight, truncation)  # fmt: skip
+            if c >= 0.0:
+                cost[y, x] = c
+                inside[y, x] = 1.0
+    return cost, inside
+
+
+@nb.njit(cache=True)
+def _grid_costs(census_0, census_1, grey_0, grey_1, ys, xs, base, valid, blind, radius,
+                weight, truncation, eta_1):  # fmt: skip
+    """(h, w, K) Eq. 4.6 costs of the grid nodes, label k = (oy + R)(2R + 1) + ox + R; labels
+    whose match leaves the image cost the mean of the node's other labels (no evidence), and
+    ``blind`` (occluded) nodes have the prior alone."""
+    gh, gw = valid.shape
+    side = 2 * radius + 1
+    out = np.zeros((gh, gw, side * side), np.float32)
+    for i in range(gh):
+        y = ys[i]
+        for j in range(gw):
+            if not valid[i, j]:
+                continue
+            if blind[i, j]:
+                for k in range(side * side):
+                    out[i, j, k] = eta_1 * (abs(k // side - radius) + abs(k % side - radius))
+                continue
+            x = xs[j]
+            total, count = 0.0, 0
+            for k in range(side * side):
+                oy, ox = k // side - radius, k % side - radius
+                c = _match_cost(census_0, census_1, grey_0, grey_1, y, x,
+                                x + base[i, j, 0] + ox, y + base[i, j, 1] + oy,
+                                weight, truncation)  # fmt: skip
+                out[i, j, k] = c
+                if c >= 0.0:
+                    total += c
+                    count += 1
+            fill = total / count if count else 0.0
+            for k in range(side * side):
+                oy, ox = k // side - radius, k % side - radius
+                if out[i, j, k] < 0.0:
+                    out[i, j, k] = fill
+                out[i, j, k] += eta_1 * (abs(oy) + abs(ox))
+    return out
+
+
+@nb.njit(cache=True)
+def _distance_transform(h, side, eta):
+    """In place: the L1 distance transform (cost eta per label step) of the (side x side)
+    label costs ``h`` (flattened), separable: rows, then columns."""
+    for r in range(side):
+        for c in range(1, side):
+            h[r * side + c] = min(h[r * side + c], h[r * side + c - 1] + eta)
+        for c in range(side - 2, -1, -1):
+            h[r * side + c] = min(h[r * side + c], h[r * side + c + 1] + eta)
+    for c in range(side):
+        for r in range(1, side):
+            h[r * side + c] = min(h[r * side + c], h[(r - 1) * side + c] + eta)
+        for r in range(side - 2, -1, -1):
+            h[r * side + c] = min(h[r * side + c], h[(r + 1) * side + c] + eta)
+
+
+@nb.njit(cache=True)
+def _lerp_weights(shift, side, radius, eta, index, frac, extra):
+    """Per target label position p (0..side-1) the linear interpolation of a 1D function of
+    the labels at p - radius + ``shift``: from ``index``[p] and ``index``[p] + 1 with weight
+    ``frac``[p]; outside the label range the clamped value + eta x ``extra``[p]."""
+    for p in range(side):
+        s = p - radius + shift
+        c = min(max(s, -radius), radius)
+        extra[p] = eta * abs(s - c)
+        f = c + radius
+        index[p] = min(int(f), side - 2)
+        frac[p] = f - index[p]
+
+
+@nb.njit(cache=True)
+def _shift(dt, out, tmp, side, ix, fx, ex, iy, fy, ey):
+    """``out`` = the distance transform ``dt`` (side x side, flattened) sampled at the label
+    grid shifted by the weights of :func:`_lerp_weights`, separably: columns, then rows."""
+    for r in range(side):
+        row = r * side
+        for c in range(side):
+            a = fx[c]
+            tmp[row + c] = (1 - a) * dt[row + ix[c]] + a * dt[row + ix[c] + 1] + ex[c]
+    for r in range(side):
+        a = fy[r]
+        top, bottom = iy[r] * side, (iy[r] + 1) * side
+        for c in range(side):
+            out[r * side + c] = (1 - a) * tmp[top + c] + a * tmp[bottom + c] + ey[r]
+
+
+@nb.njit(cache=True, fastmath=True)
+def _flow_bp(costs, base, seg, valid, radius, eta_2, iterations):
+    """(h, w, 2) float32 offsets (x, y) minimizing Eqs. 4.6-4.7 on the grid, by min-sum loopy
+    BP, red-black schedule; ``msg[d, i, j]`` is the message into node (i, j) from its
+    neighbour ``_NEIGHBOURS[d]``."""
+    gh, gw, n_labels = costs.shape
+    side = 2 * radius + 1
+    msg = np.zeros((4, gh, gw, n_labels), np.float32)
+    total = np.empty(n_labels, np.float32)
+    h = np.empty(n_labels, np.float32)
+    tmp = np.empty(n_labels, np.float32)
+    m = np.empty(n_labels, np.float32)
+    ix, iy = np.empty(side, np.int64), np.empty(side, np.int64)
+    fx, fy = np.empty(side, np.float32), np.empty(side, np.float32)
+    ex, ey = np.empty(side, np.float32), np.empty(side, np.float32)
+    for _ in range(iterations):
+        for parity in range(2):
+            for i in range(gh):
+                for j in range((i + parity) % 2, gw, 2):
+                    if not valid[i, j]:
+                        continue
+                    for k in range(n_labels):
+                        total[k] = (costs[i, j, k] + msg[0, i, j, k] + msg[1, i, j, k]
+                                    + msg[2, i, j, k] + msg[3, i, j, k])  # fmt: skip
+                    for d in range(4):
+                        qi, qj = i + _NEIGHBOURS[d, 0], j + _NEIGHBOURS[d, 1]
+                        if qi < 0 or qi >= gh or qj < 0 or qj >= gw:
+                            continue
+                        if not valid[qi, qj] or seg[qi, qj] != seg[i, j]:
+                            continue
+                        for k in range(n_labels):
+                            h[k] = total[k] - msg[d, i, j, k]
+                        _distance_transform(h, side, eta_2)
+                        _lerp_weights(base[qi, qj, 0] - base[i, j, 0], side, radius, eta_2,
+                                      ix, fx, ex)  # fmt: skip
+                        _lerp_weights(base[qi, qj, 1] - base[i, j, 1], side, radius, eta_2,
+                                      iy, fy, ey)  # fmt: skip
+                        _shift(h, m, tmp, side, ix, fx, ex, iy, fy, ey)
+                        lowest = m.min()
+                        into = _OPPOSITE[d]
+                        for k in range(n_labels):
+                            msg[into, qi, qj, k] = m[k] - lowest
+    out = np.zeros((gh, gw, 2), np.float32)
+    for i in range(gh):
+        for j in range(gw):
+            if not valid[i, j]:
+                continue
+            best, best_k = np.inf, 0
+            for k in range(n_labels):
+                b = costs[i, j, k] + msg[0, i, j, k] + msg[1, i, j, k] + msg[2, i, j, k]
+                b += msg[3, i, j, k]
+                if b < best:
+                    best, best_k = b, k
+            out[i, j, 0] = best_k % side - radius
+            out[i, j, 1] = best_k // side - radius
+    return out
+
+
+@nb.njit(cache=True)
+def _upsample(offsets, node_seg, valid, seg, step):
+    """(H, W, 2) float32 full-resolution corrections: per pixel the bilinear mean of the
+    surrounding grid nodes of its own segment (0 without one)."""
+    h, w = seg.shape
+    gh, gw = valid.shape
+    out = np.zeros((h, w, 2), np.float32)
+    half = step // 2
+    for y in range(h):
+        fy = min(max((y - half) / step, 0.0), gh - 1.0)
+        i0 = min(int(fy), max(gh - 2, 0))
+        ay = fy - i0
+        for x in range(w):
+            fx = min(max((x - half) / step, 0.0), gw - 1.0)
+            j0 = min(int(fx), max(gw - 2, 0))
+            ax = fx - j0
+            total, su, sv = 0.0, 0.0, 0.0
+            for di in range(2):
+                i = min(i0 + di, gh - 1)
+                wy = ay if di else 1.0 - ay
+                for dj in range(2):
+                    j = min(j0 + dj, gw - 1)
+                    wx = ax if dj else 1.0 - ax
+                    if valid[i, j] and node_seg[i, j] == seg[y, x] and wy * wx > 0.0:
+                        total += wy * wx
+                        su += wy * wx * offsets[i, j, 0]
+                        sv += wy * wx * offsets[i, j, 1]
+            if total > 1e-6:
+                out[y, x, 0] = su / total
+                out[y, x, 1] = sv / total
+    return out
+
+
+@nb.njit(cache=True)
+def _fusion_bp(data, candidates, seg, valid, omega_2, iterations):
+    """(H, W) uint8 choice (0: ``candidates[0]``, 1: ``candidates[1]``) minimizing Eq. 4.8 by
+    binary min-sum loopy BP, red-black schedule (messages as in :func:`_flow_bp`)."""
+    h, w = seg.shape
+    msg = np.zeros((4, h, w, 2), np.float32)
+    m = np.empty(2, np.float32)
+    for _ in range(iterations):
+        for parity in range(2):
+            for y in range(h):
+                for x in range((y + parity) % 2, w, 2):
+                    if not valid[y, x]:
+                        continue
+                    for d in range(4):
+                        qy, qx = y + _NEIGHBOURS[d, 0], x + _NEIGHBOURS[d, 1]
+                        if qy < 0 or qy >= h or qx < 0 or qx >= w:
+                            continue
+                        if not valid[qy, qx] or seg[qy, qx] != seg[y, x]:
+                            continue
+                        h0, h1 = data[y, x, 0], data[y, x, 1]
+                        for e in range(4):
+                            if e != d:
+                                h0 += msg[e, y, x, 0]
+                                h1 += msg[e, y, x, 1]
+                        into = _OPPOSITE[d]
+                        for b in range(2):
+                            best = np.float32(np.inf)
+                            for a in range(2):
+                                pair = abs(candidates[a, y, x, 0] - candidates[b, qy, qx, 0])
+                                pair += abs(candidates[a, y, x, 1] - candidates[b, qy, qx, 1])
+                                best = min(best, (h0 if a == 0 else h1) + omega_2 * pair)
+                            m[b] = best
+                        low = min(m[0], m[1])
+                        msg[into, qy, qx, 0] = m[0] - low
+                        msg[into, qy, qx, 1] = m[1] - low
+    choice = np.zeros((h, w), np.uint8)
+    for y in range(h):
+        for x in range(w):
+            b0 = data[y, x, 0] + msg[0, y, x, 0] + msg[1, y, x, 0] + msg[2, y, x, 0]
+            b1 = data[y, x, 1] + msg[0, y, x, 1] + msg[1, y, x, 1] + msg[2, y, x, 1]
+            b0 += msg[3, y, x, 0]
+            b1 += msg[3, y, x, 1]
+            choice[y, x] = 1 if b1 < b0 else 0
+    return choice
