@@ -24,14 +24,16 @@ per-object rigid motions.
    their motions from keypoint matches (:mod:`cog_ros.core.scene_flow.recovery`, thesis §4.3)
    and every object (or instance) has its disparity re-estimated by its own stereo CRF with
    the temporal term of Eq. 4.9 (:mod:`cog_ros.core.scene_flow.segment_stereo`, §4.2.2).
+   Last of all, the motion flow is refined per segment by the flow CRF and out-of-frame fusion
+   (:mod:`cog_ros.core.scene_flow.flow_crf`, §4.2.4; ``flow_refinement``).
 5. Further passes (``iterations`` 2-3, thesis §4.3): the first-frame stereo holes are filled
    from the second pair through the optical flow and the previous pass's motions
    (:mod:`cog_ros.core.scene_flow.temporal`), then stages 2-4 run again on that disparity (the
    initial flows are reused).
 
 The result carries the estimate after each stage (``SceneFlow.stages``) for per-stage
-evaluation. Still to come (issue 9): the flow CRF (§4.2.4), the silhouette cost (Eq. 4.10),
-joint two-frame segmentation inference.
+evaluation. Still to come (issue 9): the silhouette cost (Eq. 4.10), joint two-frame
+segmentation inference.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ from cog_ros.core.scene_flow.ego_motion import (
     estimate_ego_motion,
     rigid_flow,
 )
+from cog_ros.core.scene_flow.flow_crf import FlowRefinementParams
 from cog_ros.core.scene_flow.fusion import (
     FusionParams,
     forward_backward_error,
@@ -103,6 +106,7 @@ class SceneFlowParams:
         (1, MAX_ITERATIONS),
     )
     temporal: TemporalParams = TemporalParams()
+    flow_refinement: FlowRefinementParams = FlowRefinementParams()
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:

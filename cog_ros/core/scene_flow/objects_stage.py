@@ -11,6 +11,7 @@ import numpy as np
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.scene_flow.baseline import BaselineSceneFlow
 from cog_ros.core.scene_flow.ego_motion import project_points
+from cog_ros.core.scene_flow.flow_crf import refine_flow, segment_labels
 from cog_ros.core.scene_flow.object_motion import (
     ObjectMotion,
     apply_object_motions,
@@ -107,6 +108,11 @@ def with_objects(
             fused, filled, segments, objects, stereo
         )  # fmt: skip
     flow, disparity_1_ref = apply_object_motions(objects, filled, stereo, flow, disparity_1_ref)
+    if last is not None and params.flow_refinement.enabled:  # thesis 4.2.4, every segment
+        labels = segment_labels(filled.shape, [*segments, *(o.mask for o in objects)])
+        flow = refine_flow(
+            last.left_0, last.left_1, flow, labels, disparity=filled, params=params.flow_refinement
+        )
     return replace(
         fused,
         disparity_0=filled,
