@@ -89,18 +89,22 @@ def test_disabled_returns_the_motion_flow() -> None:
 
 
 def test_no_smoothness_across_segments() -> None:
-    """A segment whose motion flow is right keeps it next to one whose motion flow is off:
-    with a smoothness edge between them and a strong eta_2 the error would leak across."""
-    first, second = _pair(7)
+    """A thin segment (a pole, 8 px wide) that moves unlike the background keeps its right
+    motion flow under a strong eta_2: with smoothness edges to the background around it, the
+    CRF would bend its flow towards the background's (2 jumps of 3 px cost more than the
+    strip's matching costs)."""
+    texture = _texture(7)
+    first = np.ascontiguousarray(texture[PAD : PAD + H, PAD : PAD + W])
+    second = np.ascontiguousarray(texture[PAD - 1 : PAD - 1 + H, PAD - 3 : PAD - 3 + W])
+    strip = (slice(None), slice(40, 48))
+    second[1:, 40:48] = first[:-1, 40:48]  # the strip moves (0, 1), the background (3, 1)
     truth = _flow(*TRUE_FLOW)
-    motion = truth.copy()
-    motion[:, W // 2 :] += np.float32([2.0, 2.0])
+    truth[strip] = np.float32([0.0, 1.0])
     segments = np.zeros((H, W), np.int32)
-    segments[:, W // 2 :] = 1
+    segments[strip] = 1
     strong = replace(FlowRefinementParams(), eta_2_per_px=30.0, fusion=False)
-    refined = refine_flow(first, second, motion, segments, params=strong)
-    assert _epe(refined, truth)[:, : W // 2].max() < 1e-6
-    assert _epe(refined, truth)[:, W // 2 + 4 :].mean() < 0.5
+    refined = refine_flow(first, second, truth, segments, params=strong)
+    assert _epe(refined, truth)[4:-4, 40:48].max() < 1e-6
 
 
 def test_fusion_keeps_motion_flow_out_of_frame() -> None:

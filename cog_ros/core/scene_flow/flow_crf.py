@@ -21,15 +21,16 @@ so its errors come mostly from imperfect disparity. Three steps correct it:
    node of its segment around: no correction, the motion flow stays). The thesis uses EpicFlow;
    OpenCV's ``cv2.ximgproc`` EdgeAwareInterpolator returned an all-zero flow here (OpenCV 5.1)
    and it and the RIC interpolator cost 0.3-0.6 s at 1242×375, more than all of this.
-3. Flow fusion (Eq. 4.8): per pixel a binary choice between the refined flow and the motion
-   flow. A candidate whose match lands inside the image pays its matching cost (the per-pixel
-   CSAD averaged over a ``fusion_window_px`` box of inside matches); one whose match leaves the
-   image pays ω₁·|U − motion flow|₁ (so such pixels keep the motion flow); neighbours of one
-   segment pay ω₂·|U_i − U_j|₁. Inference: binary min-sum loopy BP (red-black schedule; the
-   thesis uses TRW, which a binary grid with these few iterations does not need).
+3. Flow fusion (Eq. 4.8, :mod:`cog_ros.core.scene_flow.flow_fusion`): per pixel a binary choice
+   between the refined flow and the motion flow; a match out of the image pays ω₁ per px away
+   from the motion flow (so such pixels keep it), one inside its matching cost.
 
-Costs are in census bits (a 7×7 census has 48). All of it is applied to every segment, the
-background included.
+With the disparity the motion flow came from, pixels whose motion-flow match is hidden by a
+nearer point (z-buffer, :func:`cog_ros.core.scene_flow.flow_matching.occluded_pixels`) have no
+data term in the flow CRF and count as out of frame in the fusion: they keep the motion flow
+(without this check the CRF moved background pixels beside moving objects onto spurious
+matches). Costs are in census bits (a 7×7 census has 48). All of it is applied to every
+segment, the background included.
 """
 
 from __future__ import annotations
@@ -37,16 +38,20 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import cv2
 import numba as nb
 import numpy as np
 
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError, check_dtype, check_shape
 from cog_ros.core.scene_flow.baseline import to_grey
-
-_NEIGHBOURS = np.array([(-1, 0), (1, 0), (0, -1), (0, 1)], np.int64)  # above, below, left, right
-_OPPOSITE = np.array([1, 0, 3, 2], np.int64)
+from cog_ros.core.scene_flow.flow_fusion import fuse_candidates
+from cog_ros.core.scene_flow.flow_matching import (
+    NEIGHBOURS,
+    OPPOSITE,
+    census_transform,
+    match_cost,
+    occluded_pixels,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -151,6 +156,16 @@ def refine_flow(
     return _fuse(census_0, census_1, grey_0, grey_1, refined, motion, seg, occluded, params)
 
 
+def _fuse(census_0, census_1, grey_0, grey_1, optical, motion, seg, occluded, params):
+    """:func:`fuse_candidates` with ``params``."""
+    return fuse_candidates(
+        census_0, census_1, grey_0, grey_1, optical, motion, seg, occluded,
+        grey_weight=params.grey_weight, grey_truncation=params.grey_truncation,
+        omega_1_per_px=params.omega_1_per_px, omega_2_per_px=params.omega_2_per_px,
+        window_px=params.fusion_window_px, iterations=params.fusion_iterations,
+    )  # fmt: skip
+
+
 def fuse_flows(
     image_0: np.ndarray,
     image_1: np.ndarray,
@@ -191,124 +206,6 @@ def _check(
     return tuple(np.ascontiguousarray(to_grey(i), dtype=np.float32) for i in (image_0, image_1))
 
 
-def _fuse(census_0, census_1, grey_0, grey_1, optical, motion, seg, occluded, params):
-    """Step 3 of the module doc on precomputed census codes and grey images; ``occluded``
-    pixels are treated as out of frame."""
-    candidates = np.stack([optical, motion])  # (2, H, W, 2)
-    weight, truncation = np.float32(params.grey_weight), np.float32(params.grey_truncation)
-    data = np.empty((*seg.shape, 2), np.float32)
-    for c in range(2):
-        cost, inside = _pixel_costs(census_0, census_1, grey_0, grey_1, candidates[c],
-                                    weight, truncation)  # fmt: skip
-        size = (params.fusion_window_px, params.fusion_window_px)
-        summed = cv2.blur(cost * inside, size, borderType=cv2.BORDER_REPLICATE)
-        count = cv2.blur(inside.astype(np.float32), size, borderType=cv2.BORDER_REPLICATE)
-        boxed = summed / np.maximum(count, 1e-6)
-        with np.errstate(invalid='ignore'):
-            away = np.abs(candidates[c] - motion).sum(axis=-1)
-        data[..., c] = np.where((inside > 0) & ~occluded, boxed, params.omega_1_per_px * away)
-    valid = np.isfinite(candidates).all(axis=(0, -1))
-    data[~valid] = 0.0
-    choice = _fusion_bp(
-        data, np.where(valid[None, ..., None], candidates, 0.0).astype(np.float32), seg, valid,
-        np.float32(params.omega_2_per_px), params.fusion_iterations,
-    )  # fmt: skip
-    fused = np.where(choice[..., None] == 0, optical, motion)
-    return np.ascontiguousarray(fused, dtype=np.float32)
-
-
-@nb.njit(cache=True)
-def occluded_pixels(flow, disparity, margin_px):
-    """(H, W) bool: pixels whose match p + flow(p) in the second image is also the match of a
-    point nearer by more than ``margin_px`` of disparity (z-buffer of the forward-splatted
-    disparities, each splatted to the (up to 2x2) pixels around its match)."""
-    h, w = disparity.shape
-    nearest = np.full((h, w), -np.inf, np.float32)
-    for y in range(h):
-        for x in range(w):
-            d = disparity[y, x]
-            tx, ty = x + flow[y, x, 0], y + flow[y, x, 1]
-            if not (np.isfinite(d) and tx > -1.0 and tx < w and ty > -1.0 and ty < h):
-                continue
-            x0, y0 = int(np.floor(tx)), int(np.floor(ty))
-            x1, y1 = int(np.ceil(tx)), int(np.ceil(ty))
-            for yy in range(max(y0, 0), min(y1 + 1, h)):
-                for xx in range(max(x0, 0), min(x1 + 1, w)):
-                    nearest[yy, xx] = max(nearest[yy, xx], d)
-    out = np.zeros((h, w), np.bool_)
-    for y in range(h):
-        for x in range(w):
-            d = disparity[y, x]
-            tx, ty = x + flow[y, x, 0], y + flow[y, x, 1]
-            if not (np.isfinite(d) and tx >= 0.0 and tx <= w - 1 and ty >= 0.0 and ty <= h - 1):
-                continue
-            out[y, x] = nearest[int(ty + 0.5), int(tx + 0.5)] > d + margin_px
-    return out
-
-
-@nb.njit(cache=True)
-def census_transform(grey: np.ndarray, radius: int) -> np.ndarray:
-    """(H, W) uint64 census codes: one bit per window neighbour darker than the centre
-    (borders replicated); ``radius`` <= 3 (48 bits)."""
-    h, w = grey.shape
-    out = np.zeros((h, w), np.uint64)
-    for y in range(h):
-        for x in range(w):
-            centre = grey[y, x]
-            code = np.uint64(0)
-            for dy in range(-radius, radius + 1):
-                yy = min(max(y + dy, 0), h - 1)
-                for dx in range(-radius, radius + 1):
-                    if dy != 0 or dx != 0:
-                        xx = min(max(x + dx, 0), w - 1)
-                        code = (code << np.uint64(1)) | np.uint64(grey[yy, xx] < centre)
-            out[y, x] = code
-    return out
-
-
-@nb.njit(cache=True)
-def _bits(v):
-    """Number of set bits of a uint64."""
-    v = v - ((v >> np.uint64(1)) & np.uint64(0x5555555555555555))
-    v = (v & np.uint64(0x3333333333333333)) + ((v >> np.uint64(2)) & np.uint64(0x3333333333333333))
-    v = (v + (v >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
-    return (v * np.uint64(0x0101010101010101)) >> np.uint64(56)
-
-
-@nb.njit(cache=True)
-def _match_cost(census_0, census_1, grey_0, grey_1, y, x, tx, ty, weight, truncation):
-    """Matching cost of pixel (y, x) with the point (tx, ty) of the second image; -1 when that
-    point is outside it."""
-    h, w = grey_1.shape
-    if not (tx >= 0.0 and tx <= w - 1 and ty >= 0.0 and ty <= h - 1):
-        return np.float32(-1.0)
-    x0, y0 = min(int(tx), w - 2), min(int(ty), h - 2)
-    ax, ay = tx - x0, ty - y0
-    seen = (1 - ay) * ((1 - ax) * grey_1[y0, x0] + ax * grey_1[y0, x0 + 1]) + ay * (
-        (1 - ax) * grey_1[y0 + 1, x0] + ax * grey_1[y0 + 1, x0 + 1]
-    )
-    code = census_1[int(ty + 0.5), int(tx + 0.5)]
-    hamming = np.float32(_bits(census_0[y, x] ^ code))
-    return hamming + weight * min(abs(grey_0[y, x] - seen), truncation)
-
-
-@nb.njit(cache=True)
-def _pixel_costs(census_0, census_1, grey_0, grey_1, flow, weight, truncation):
-    """(H, W) matching cost of every pixel's match along ``flow`` and (H, W) float32 1 where
-    that match is inside the second image (0 outside or NaN flow)."""
-    h, w = grey_0.shape
-    cost = np.zeros((h, w), np.float32)
-    inside = np.zeros((h, w), np.float32)
-    for y in range(h):
-        for x in range(w):
-            c = _match_cost(census_0, census_1, grey_0, grey_1, y, x, x + flow[y, x, 0],
-                            y + flow[y, x, 1], weight, truncation)  # fmt: skip
-            if c >= 0.0:
-                cost[y, x] = c
-                inside[y, x] = 1.0
-    return cost, inside
-
-
 @nb.njit(cache=True)
 def _grid_costs(census_0, census_1, grey_0, grey_1, ys, xs, base, valid, blind, radius,
                 weight, truncation, eta_1):  # fmt: skip
@@ -331,7 +228,7 @@ def _grid_costs(census_0, census_1, grey_0, grey_1, ys, xs, base, valid, blind, 
             total, count = 0.0, 0
             for k in range(side * side):
                 oy, ox = k // side - radius, k % side - radius
-                c = _match_cost(census_0, census_1, grey_0, grey_1, y, x,
+                c = match_cost(census_0, census_1, grey_0, grey_1, y, x,
                                 x + base[i, j, 0] + ox, y + base[i, j, 1] + oy,
                                 weight, truncation)  # fmt: skip
                 out[i, j, k] = c
@@ -347,7 +244,7 @@ def _grid_costs(census_0, census_1, grey_0, grey_1, ys, xs, base, valid, blind, 
     return out
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=True)
 def _distance_transform(h, side, eta):
     """In place: the L1 distance transform (cost eta per label step) of the (side x side)
     label costs ``h`` (flattened), separable: rows, then columns."""
@@ -363,7 +260,7 @@ def _distance_transform(h, side, eta):
             h[r * side + c] = min(h[r * side + c], h[(r + 1) * side + c] + eta)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=True)
 def _lerp_weights(shift, side, radius, eta, index, frac, extra):
     """Per target label position p (0..side-1) the linear interpolation of a 1D function of
     the labels at p - radius + ``shift``: from ``index``[p] and ``index``[p] + 1 with weight
@@ -377,7 +274,7 @@ def _lerp_weights(shift, side, radius, eta, index, frac, extra):
         frac[p] = f - index[p]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath=True)
 def _shift(dt, out, tmp, side, ix, fx, ex, iy, fy, ey):
     """``out`` = the distance transform ``dt`` (side x side, flattened) sampled at the label
     grid shifted by the weights of :func:`_lerp_weights`, separably: columns, then rows."""
@@ -397,7 +294,7 @@ def _shift(dt, out, tmp, side, ix, fx, ex, iy, fy, ey):
 def _flow_bp(costs, base, seg, valid, radius, eta_2, iterations):
     """(h, w, 2) float32 offsets (x, y) minimizing Eqs. 4.6-4.7 on the grid, by min-sum loopy
     BP, red-black schedule; ``msg[d, i, j]`` is the message into node (i, j) from its
-    neighbour ``_NEIGHBOURS[d]``."""
+    neighbour ``NEIGHBOURS[d]``."""
     gh, gw, n_labels = costs.shape
     side = 2 * radius + 1
     msg = np.zeros((4, gh, gw, n_labels), np.float32)
@@ -418,7 +315,7 @@ def _flow_bp(costs, base, seg, valid, radius, eta_2, iterations):
                         total[k] = (costs[i, j, k] + msg[0, i, j, k] + msg[1, i, j, k]
                                     + msg[2, i, j, k] + msg[3, i, j, k])  # fmt: skip
                     for d in range(4):
-                        qi, qj = i + _NEIGHBOURS[d, 0], j + _NEIGHBOURS[d, 1]
+                        qi, qj = i + NEIGHBOURS[d, 0], j + NEIGHBOURS[d, 1]
                         if qi < 0 or qi >= gh or qj < 0 or qj >= gw:
                             continue
                         if not valid[qi, qj] or seg[qi, qj] != seg[i, j]:
@@ -432,7 +329,7 @@ def _flow_bp(costs, base, seg, valid, radius, eta_2, iterations):
                                       iy, fy, ey)  # fmt: skip
                         _shift(h, m, tmp, side, ix, fx, ex, iy, fy, ey)
                         lowest = m.min()
-                        into = _OPPOSITE[d]
+                        into = OPPOSITE[d]
                         for k in range(n_labels):
                             msg[into, qi, qj, k] = m[k] - lowest
     out = np.zeros((gh, gw, 2), np.float32)
@@ -482,49 +379,3 @@ def _upsample(offsets, node_seg, valid, seg, step):
                 out[y, x, 0] = su / total
                 out[y, x, 1] = sv / total
     return out
-
-
-@nb.njit(cache=True)
-def _fusion_bp(data, candidates, seg, valid, omega_2, iterations):
-    """(H, W) uint8 choice (0: ``candidates[0]``, 1: ``candidates[1]``) minimizing Eq. 4.8 by
-    binary min-sum loopy BP, red-black schedule (messages as in :func:`_flow_bp`)."""
-    h, w = seg.shape
-    msg = np.zeros((4, h, w, 2), np.float32)
-    m = np.empty(2, np.float32)
-    for _ in range(iterations):
-        for parity in range(2):
-            for y in range(h):
-                for x in range((y + parity) % 2, w, 2):
-                    if not valid[y, x]:
-                        continue
-                    for d in range(4):
-                        qy, qx = y + _NEIGHBOURS[d, 0], x + _NEIGHBOURS[d, 1]
-                        if qy < 0 or qy >= h or qx < 0 or qx >= w:
-                            continue
-                        if not valid[qy, qx] or seg[qy, qx] != seg[y, x]:
-                            continue
-                        h0, h1 = data[y, x, 0], data[y, x, 1]
-                        for e in range(4):
-                            if e != d:
-                                h0 += msg[e, y, x, 0]
-                                h1 += msg[e, y, x, 1]
-                        into = _OPPOSITE[d]
-                        for b in range(2):
-                            best = np.float32(np.inf)
-                            for a in range(2):
-                                pair = abs(candidates[a, y, x, 0] - candidates[b, qy, qx, 0])
-                                pair += abs(candidates[a, y, x, 1] - candidates[b, qy, qx, 1])
-                                best = min(best, (h0 if a == 0 else h1) + omega_2 * pair)
-                            m[b] = best
-                        low = min(m[0], m[1])
-                        msg[into, qy, qx, 0] = m[0] - low
-                        msg[into, qy, qx, 1] = m[1] - low
-    choice = np.zeros((h, w), np.uint8)
-    for y in range(h):
-        for x in range(w):
-            b0 = data[y, x, 0] + msg[0, y, x, 0] + msg[1, y, x, 0] + msg[2, y, x, 0]
-            b1 = data[y, x, 1] + msg[0, y, x, 1] + msg[1, y, x, 1] + msg[2, y, x, 1]
-            b0 += msg[3, y, x, 0]
-            b1 += msg[3, y, x, 1]
-            choice[y, x] = 1 if b1 < b0 else 0
-    return choice
