@@ -11,6 +11,7 @@ import pytest
 from cog_ros.core.errors import InputError
 from cog_ros.core.scene_flow.flow_crf import (
     FlowRefinementParams,
+    _flow_bp,
     fuse_flows,
     occluded_pixels,
     refine_flow,
@@ -92,7 +93,8 @@ def test_no_smoothness_across_segments() -> None:
     """A thin segment (a pole, 8 px wide) that moves unlike the background keeps its right
     motion flow under a strong eta_2: with smoothness edges to the background around it, the
     CRF would bend its flow towards the background's (2 jumps of 3 px cost more than the
-    strip's matching costs)."""
+    strip's matching costs), and interpolating across segments would blend in the background's
+    correction."""
     texture = _texture(7)
     first = np.ascontiguousarray(texture[PAD : PAD + H, PAD : PAD + W])
     second = np.ascontiguousarray(texture[PAD - 1 : PAD - 1 + H, PAD - 3 : PAD - 3 + W])
@@ -102,9 +104,26 @@ def test_no_smoothness_across_segments() -> None:
     truth[strip] = np.float32([0.0, 1.0])
     segments = np.zeros((H, W), np.int32)
     segments[strip] = 1
+    motion = truth.copy()
+    motion[segments == 0] += np.float32([2.0, 0.0])  # the background's is off: corrected
     strong = replace(FlowRefinementParams(), eta_2_per_px=30.0, fusion=False)
-    refined = refine_flow(first, second, truth, segments, params=strong)
-    assert _epe(refined, truth)[4:-4, 40:48].max() < 1e-6
+    refined = refine_flow(first, second, motion, segments, params=strong)
+    assert _epe(refined, truth)[4:-4, 40:48].max() < 1e-6  # no correction leaks in either
+    assert _epe(refined, truth)[4:-8, 8:32].max() < 1e-6
+
+
+def test_messages_compare_absolute_flows() -> None:
+    """Two grid nodes whose motion flows differ by 2 px: the one without evidence takes the
+    *absolute* flow of the other (offset -1 from its own motion flow, not +1 or +3)."""
+    radius = 2
+    side = 2 * radius + 1
+    costs = np.zeros((1, 2, side * side), np.float32)
+    costs[0, 0] = 10.0
+    costs[0, 0, radius * side + radius + 1] = 0.0  # node 0 prefers offset (+1, 0)
+    base = np.float32([[[0.0, 0.0], [2.0, 0.0]]])
+    same = np.zeros((1, 2), np.int32)
+    offsets = _flow_bp(costs, base, same, np.ones((1, 2), bool), radius, np.float32(1.0), 3)
+    assert offsets.tolist() == [[[1.0, 0.0], [-1.0, 0.0]]]
 
 
 def test_fusion_keeps_motion_flow_out_of_frame() -> None:
@@ -149,6 +168,27 @@ def test_occluded_pixels_keep_motion_flow() -> None:
     hidden = occluded_pixels(motion, disparity, 1.0)
     assert hidden[24:28, :90].all()
     assert np.array_equal(refined[hidden], motion[hidden])
+
+
+def test_occluded_pixels_have_no_data_term() -> None:
+    """Background pixels hidden in the second image by a nearer strip (its motion flow lands
+    on their matches) see the strip's content there, which here matches 2 px off: the flow CRF
+    gives them no data term, so they keep their (right) motion flow."""
+    first, second = _pair(11)
+    block = (slice(25, 41), slice(33, 64))
+    second[block] = second[25:41, 31:62].copy()  # what the hidden pixels see: 2 px off
+    truth = _flow(*TRUE_FLOW)
+    motion = truth.copy()
+    motion[0:16, :, 1] = 25.0  # the near strip lands on rows 25-40, where the block is
+    segments = np.zeros((H, W), np.int32)
+    segments[0:16] = 1
+    disparity = np.full((H, W), 10.0, np.float32)
+    disparity[0:16] = 50.0
+    crf_only = replace(FlowRefinementParams(), fusion=False)
+    refined = refine_flow(first, second, motion, segments, disparity=disparity, params=crf_only)
+    assert _epe(refined, truth)[28:36, 36:54].max() < 1e-6
+    blind = refine_flow(first, second, motion, segments, params=crf_only)  # no disparity
+    assert _epe(blind, truth)[28:36, 36:54].mean() > 1.5
 
 
 def test_segment_labels() -> None:
