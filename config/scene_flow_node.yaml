@@ -94,21 +94,21 @@
       iterations: 2           # cascade passes (1-3); later ones fill stereo holes from the second pair
       temporal:
         round_trip_px: 0.5    # ... when the point, moved back by its motion, lands this close
-      flow_refinement:        # last pass: flow CRF around the motion flow + out-of-frame fusion, thesis 4.2.4
+      flow_refinement:        # last pass: flow CRF around the final motion flow, thesis 4.2.4 (Fl-all 3.92 -> 3.87 KITTI dev)
         enabled: true
         downsample: 4         # the flow CRF runs on every 4th pixel in x and y
-        radius_px: 3          # labels: integer offsets within +-3 px of the motion flow
+        radius_px: 2          # labels: integer offsets within +-2 px of the motion flow
         census_radius_px: 3   # matching cost: 7x7 census Hamming + grey_weight x truncated grey difference
         grey_weight: 0.1
         grey_truncation: 30.0
-        eta_1_per_px: 2.0     # Eq. 4.6: per px of offset from the motion flow (costs in census bits)
+        eta_1_per_px: 4.0     # Eq. 4.6: per px of offset from the motion flow (costs in census bits); tuned on road seeds 2018, 77
         eta_2_per_px: 4.0     # Eq. 4.7: per px of flow difference between grid neighbours of one segment
-        bp_iterations: 5
-        occlusion_disparity_px: 1.0  # a match also hit by a point 1 px nearer is occluded: keeps the motion flow
-        fusion: true          # then refined or motion flow per pixel (Eq. 4.8)
-        omega_1_per_px: 4.0   # out-of-frame matches: per px from the motion flow
-        omega_2_per_px: 1.0   # per px of flow difference between neighbours of one segment
-        fusion_window_px: 5   # matching costs averaged over a 5x5 box
+        bp_iterations: 2      # 2-5: same accuracy on the road scenes; each ~0.04 s at 1242x375
+        occlusion_disparity_px: 1.0  # a match also hit by a point 1 px nearer is occluded: no data term
+        fusion: false         # Eq. 4.8, refined or motion flow per pixel: off, it undid right refinements out of frame
+        omega_1_per_px: 4.0   # fusion: out-of-frame matches pay this per px from the motion flow
+        omega_2_per_px: 1.0   # fusion: per px of flow difference between neighbours of one segment
+        fusion_window_px: 5   # fusion matching costs averaged over a 5x5 box
         fusion_iterations: 5
     max_frame_gap_s: 0.5      # no flow across gaps longer than this (dropouts, bag jumps)
     publish_color: true

@@ -57,17 +57,17 @@ def test_smoke() -> None:
 
 @pytest.mark.parametrize('seed', [3, 4])
 def test_recovers_known_motion(seed: int) -> None:
-    """A motion flow 3.2 px off in one region (its disparity was wrong) is corrected there
+    """A motion flow 2.2 px off in one region (its disparity was wrong) is corrected there
     and left alone elsewhere."""
     first, second = _pair(seed)
     truth = _flow(*TRUE_FLOW)
     motion = truth.copy()
     region = (slice(16, 48), slice(24, 72))
-    motion[region] += np.float32([2.5, -2.0])
+    motion[region] += np.float32([2.0, -1.0])
     refined = refine_flow(first, second, motion, np.zeros((H, W), np.int32))
     before, after = _epe(motion, truth), _epe(refined, truth)
-    assert before[region].mean() > 3.0
-    assert after[region].mean() < 1.0
+    assert before[region].mean() > 2.0
+    assert after[region].mean() < 0.5
     outside = np.ones((H, W), bool)
     outside[12:52, 20:76] = False  # the region and a band around it
     assert after[outside].mean() < 0.05
@@ -156,7 +156,8 @@ def test_occluded_pixels() -> None:
 
 
 def test_occluded_pixels_keep_motion_flow() -> None:
-    """With the disparity given, pixels the occlusion check hides keep the motion flow."""
+    """With the disparity given, pixels the occlusion check hides keep the motion flow after
+    the fusion (they count as out of frame)."""
     first, second = _pair(9)
     truth = _flow(*TRUE_FLOW)
     motion = truth.copy()
@@ -164,7 +165,10 @@ def test_occluded_pixels_keep_motion_flow() -> None:
     disparity = np.full((H, W), 10.0, np.float32)
     disparity[0:8, :] = 50.0  # a near strip ...
     motion[0:8, :, 1] += 20.0  # ... lands on the region (and hides it)
-    refined = refine_flow(first, second, motion, np.zeros((H, W), np.int32), disparity=disparity)
+    fused = replace(FlowRefinementParams(), fusion=True)
+    refined = refine_flow(
+        first, second, motion, np.zeros((H, W), np.int32), disparity=disparity, params=fused
+    )
     hidden = occluded_pixels(motion, disparity, 1.0)
     assert hidden[24:28, :90].all()
     assert np.array_equal(refined[hidden], motion[hidden])
@@ -220,3 +224,7 @@ def test_exception() -> None:
         fuse_flows(first, second, np.zeros((H, W)), _flow(0, 0), segments)
     with pytest.raises(InputError, match='fusion_window_px'):
         FlowRefinementParams(fusion_window_px=4)
+    with pytest.raises(InputError, match='census_radius_px'):
+        FlowRefinementParams(census_radius_px=4)
+    with pytest.raises(InputError, match='downsample'):
+        FlowRefinementParams(downsample=0)

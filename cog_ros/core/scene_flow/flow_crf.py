@@ -48,6 +48,7 @@ from cog_ros.core.scene_flow.flow_fusion import fuse_candidates
 from cog_ros.core.scene_flow.flow_matching import (
     NEIGHBOURS,
     OPPOSITE,
+    census_code,
     census_transform,
     match_cost,
     occluded_pixels,
@@ -56,12 +57,20 @@ from cog_ros.core.scene_flow.flow_matching import (
 
 @dataclass(frozen=True, slots=True)
 class FlowRefinementParams:
-    """The flow CRF and the out-of-frame flow fusion of thesis §4.2.4 (module doc)."""
+    """The flow CRF and the out-of-frame flow fusion of thesis §4.2.4 (module doc).
+
+    Defaults chosen on the synthetic road scenes (``cog-ros synth road``, seeds 2018 and 77;
+    ``cog-ros eval sceneflow``): Fl-all 0.35 -> 0.32 and 0.64 -> 0.63 %, SF-all 0.544 ->
+    0.538 and 0.762 -> 0.758 %; checked on the KITTI dev frames: Fl-all 3.92 -> 3.87 %, SF-all
+    7.41 -> 7.43 % (the pixels it corrects mostly have a wrong disparity too). The fusion is
+    off: it put the motion flow back out of frame, where the refined flow (corrections carried
+    in from inside) was right (synthetic SF-all 0.538 -> 0.544 with it). +0.1-0.2 s a frame.
+    """
 
     enabled: bool = param(True, 'refine the final motion flow (flow CRF, then fusion)')
     downsample: int = param(4, 'the flow CRF runs on every n-th pixel in x and y', (1, 16))
     radius_px: int = param(
-        3, 'flow CRF labels: integer offsets within +-this of the motion flow', (1, 8)
+        2, 'flow CRF labels: integer offsets within +-this of the motion flow', (1, 8)
     )
     census_radius_px: int = param(3, 'census window radius (3: 7x7, 48 bits)', (1, 3))
     grey_weight: float = param(
@@ -69,19 +78,23 @@ class FlowRefinementParams:
     )
     grey_truncation: float = param(30.0, 'grey difference truncation (levels)', (0.0, 255.0))
     eta_1_per_px: float = param(
-        2.0, 'eta_1 of Eq. 4.6: cost per px of L1 distance from the motion flow', (0.0, 1e4)
+        4.0, 'eta_1 of Eq. 4.6: cost per px of L1 distance from the motion flow', (0.0, 1e4)
     )
     eta_2_per_px: float = param(
         4.0, 'eta_2 of Eq. 4.7: cost per px of L1 flow difference of grid neighbours', (0.0, 1e4)
     )
-    bp_iterations: int = param(5, 'flow CRF belief propagation iterations', (1, 100))
+    bp_iterations: int = param(2, 'flow CRF belief propagation iterations', (1, 100))
     occlusion_disparity_px: float = param(
         1.0,
         'a pixel is occluded in the second image when a point this much nearer (disparity) '
         'lands on its motion-flow match; occluded pixels keep the motion flow; 0 = no check',
         (0.0, 1000.0),
     )
-    fusion: bool = param(True, 'then choose refined or motion flow per pixel (Eq. 4.8)')
+    fusion: bool = param(
+        False,
+        'then choose refined or motion flow per pixel (Eq. 4.8); off: it put the motion flow '
+        'back where the refined one was right, out of frame most of all',
+    )
     omega_1_per_px: float = param(
         4.0, 'omega_1 of Eq. 4.8: out-of-frame cost per px from the motion flow', (0.0, 1e4)
     )
@@ -96,6 +109,11 @@ class FlowRefinementParams:
     def __post_init__(self) -> None:
         if self.fusion_window_px % 2 == 0:
             raise InputError(f'fusion_window_px must be odd, got {self.fusion_window_px}')
+        if not 1 <= self.census_radius_px <= 3:  # (2r + 1)^2 - 1 bits in a uint64
+            raise InputError(f'census_radius_px must be 1..3, got {self.census_radius_px}')
+        for name in ('downsample', 'radius_px', 'bp_iterations', 'fusion_iterations'):
+            if getattr(self, name) < 1:
+                raise InputError(f'{name} must be >= 1, got {getattr(self, name)}')
 
 
 def segment_labels(shape: tuple[int, int], masks: Sequence[np.ndarray]) -> np.ndarray:
@@ -133,7 +151,7 @@ def refine_flow(
         check_shape('disparity', disparity, seg.shape)
         occluded = occluded_pixels(motion, disparity, params.occlusion_disparity_px)
     radius = params.census_radius_px
-    census_0, census_1 = census_transform(grey_0, radius), census_transform(grey_1, radius)
+    census_1 = census_transform(grey_1, radius)
     step = params.downsample
     ys = np.arange(step // 2, grey_0.shape[0], step)
     xs = np.arange(step // 2, grey_0.shape[1], step)
@@ -142,7 +160,7 @@ def refine_flow(
     valid = np.isfinite(base).all(axis=-1)
     blind = np.ascontiguousarray(occluded[ys][:, xs])
     costs = _grid_costs(
-        census_0, census_1, grey_0, grey_1, ys, xs, base, valid, blind, params.radius_px,
+        grey_0, census_1, grey_1, ys, xs, base, valid, blind, params.radius_px, radius,
         np.float32(params.grey_weight), np.float32(params.grey_truncation),
         np.float32(params.eta_1_per_px),
     )  # fmt: skip
@@ -153,6 +171,7 @@ def refine_flow(
     refined = motion + _upsample(offsets, node_seg, valid, seg, step)
     if not params.fusion:
         return refined
+    census_0 = census_transform(grey_0, radius)
     return _fuse(census_0, census_1, grey_0, grey_1, refined, motion, seg, occluded, params)
 
 
@@ -207,7 +226,7 @@ def _check(
 
 
 @nb.njit(cache=True)
-def _grid_costs(census_0, census_1, grey_0, grey_1, ys, xs, base, valid, blind, radius,
+def _grid_costs(grey_0, census_1, grey_1, ys, xs, base, valid, blind, radius, census_radius,
                 weight, truncation, eta_1):  # fmt: skip
     """(h, w, K) Eq. 4.6 costs of the grid nodes, label k = (oy + R)(2R + 1) + ox + R; labels
     whose match leaves the image cost the mean of the node's other labels (no evidence), and
@@ -225,12 +244,12 @@ def _grid_costs(census_0, census_1, grey_0, grey_1, ys, xs, base, valid, blind, 
                     out[i, j, k] = eta_1 * (abs(k // side - radius) + abs(k % side - radius))
                 continue
             x = xs[j]
+            code_0, value_0 = census_code(grey_0, y, x, census_radius), grey_0[y, x]
             total, count = 0.0, 0
             for k in range(side * side):
                 oy, ox = k // side - radius, k % side - radius
-                c = match_cost(census_0, census_1, grey_0, grey_1, y, x,
-                                x + base[i, j, 0] + ox, y + base[i, j, 1] + oy,
-                                weight, truncation)  # fmt: skip
+                c = match_cost(code_0, value_0, census_1, grey_1, x + base[i, j, 0] + ox,
+                               y + base[i, j, 1] + oy, weight, truncation)  # fmt: skip
                 out[i, j, k] = c
                 if c >= 0.0:
                     total += c

@@ -42,22 +42,29 @@ def occluded_pixels(flow, disparity, margin_px):
 
 
 @nb.njit(cache=True)
-def census_transform(grey: np.ndarray, radius: int) -> np.ndarray:
-    """(H, W) uint64 census codes: one bit per window neighbour darker than the centre
+def census_code(grey, y, x, radius):
+    """The census code of pixel (y, x): one bit per window neighbour darker than the centre
     (borders replicated); ``radius`` <= 3 (48 bits)."""
+    h, w = grey.shape
+    centre = grey[y, x]
+    code = np.uint64(0)
+    for dy in range(-radius, radius + 1):
+        yy = min(max(y + dy, 0), h - 1)
+        for dx in range(-radius, radius + 1):
+            if dy != 0 or dx != 0:
+                xx = min(max(x + dx, 0), w - 1)
+                code = (code << np.uint64(1)) | np.uint64(grey[yy, xx] < centre)
+    return code
+
+
+@nb.njit(cache=True)
+def census_transform(grey, radius):
+    """(H, W) uint64 :func:`census_code` of every pixel."""
     h, w = grey.shape
     out = np.zeros((h, w), np.uint64)
     for y in range(h):
         for x in range(w):
-            centre = grey[y, x]
-            code = np.uint64(0)
-            for dy in range(-radius, radius + 1):
-                yy = min(max(y + dy, 0), h - 1)
-                for dx in range(-radius, radius + 1):
-                    if dy != 0 or dx != 0:
-                        xx = min(max(x + dx, 0), w - 1)
-                        code = (code << np.uint64(1)) | np.uint64(grey[yy, xx] < centre)
-            out[y, x] = code
+            out[y, x] = census_code(grey, y, x, radius)
     return out
 
 
@@ -71,9 +78,9 @@ def popcount(v):
 
 
 @nb.njit(cache=True)
-def match_cost(census_0, census_1, grey_0, grey_1, y, x, tx, ty, weight, truncation):
-    """Matching cost of pixel (y, x) with the point (tx, ty) of the second image; -1 when that
-    point is outside it."""
+def match_cost(code_0, grey_0, census_1, grey_1, tx, ty, weight, truncation):
+    """Matching cost of a first-image pixel (census ``code_0``, grey ``grey_0``) with the point
+    (tx, ty) of the second image; -1 when that point is outside it."""
     h, w = grey_1.shape
     if not (tx >= 0.0 and tx <= w - 1 and ty >= 0.0 and ty <= h - 1):
         return np.float32(-1.0)
@@ -83,8 +90,8 @@ def match_cost(census_0, census_1, grey_0, grey_1, y, x, tx, ty, weight, truncat
         (1 - ax) * grey_1[y0 + 1, x0] + ax * grey_1[y0 + 1, x0 + 1]
     )
     code = census_1[int(ty + 0.5), int(tx + 0.5)]
-    hamming = np.float32(popcount(census_0[y, x] ^ code))
-    return hamming + weight * min(abs(grey_0[y, x] - seen), truncation)
+    hamming = np.float32(popcount(code_0 ^ code))
+    return hamming + weight * min(abs(grey_0 - seen), truncation)
 
 
 @nb.njit(cache=True)
@@ -96,8 +103,8 @@ def pixel_costs(census_0, census_1, grey_0, grey_1, flow, weight, truncation):
     inside = np.zeros((h, w), np.float32)
     for y in range(h):
         for x in range(w):
-            c = match_cost(census_0, census_1, grey_0, grey_1, y, x, x + flow[y, x, 0],
-                            y + flow[y, x, 1], weight, truncation)  # fmt: skip
+            c = match_cost(census_0[y, x], grey_0[y, x], census_1, grey_1, x + flow[y, x, 0],
+                           y + flow[y, x, 1], weight, truncation)  # fmt: skip
             if c >= 0.0:
                 cost[y, x] = c
                 inside[y, x] = 1.0
