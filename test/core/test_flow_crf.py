@@ -73,6 +73,17 @@ def test_recovers_known_motion(seed: int) -> None:
     assert after[outside].mean() < 0.05
 
 
+@pytest.mark.parametrize('shape', [(1, 30), (2, 2), (5, 3)])
+def test_tiny_images(shape: tuple[int, int]) -> None:
+    image = _texture(12, shape)
+    motion = np.ones((*shape, 2), np.float32)
+    segments = np.zeros(shape, np.int32)
+    assert refine_flow(image, image, motion, segments).shape == (*shape, 2)
+    fused = fuse_flows(image, image, motion + 1, motion, segments)
+    assert fused.shape == (*shape, 2)
+    assert np.isfinite(fused).all()
+
+
 def test_static_scene_is_zero() -> None:
     image = _texture(5, (H, W))
     zero = np.zeros((H, W, 2), np.float32)

@@ -23,7 +23,11 @@ so its errors come mostly from imperfect disparity. Three steps correct it:
    and it and the RIC interpolator cost 0.3-0.6 s at 1242×375, more than all of this.
 3. Flow fusion (Eq. 4.8, :mod:`cog_ros.core.scene_flow.flow_fusion`): per pixel a binary choice
    between the refined flow and the motion flow; a match out of the image pays ω₁ per px away
-   from the motion flow (so such pixels keep it), one inside its matching cost.
+   from the motion flow (so such pixels keep it), one inside its matching cost. Off by
+   default (``fusion``): the thesis needs it against EpicFlow's errors out of frame, but here
+   the refined flow there is the motion flow plus corrections carried in from inside the
+   image, and the fusion mostly put the wrong motion flow back (numbers:
+   :class:`FlowRefinementParams`).
 
 With the disparity the motion flow came from, pixels whose motion-flow match is hidden by a
 nearer point (z-buffer, :func:`cog_ros.core.scene_flow.flow_matching.occluded_pixels`) have no
@@ -143,7 +147,7 @@ def refine_flow(
     (H, W) or (H, W, 3) uint8."""
     grey_0, grey_1 = _check(image_0, image_1, motion_flow, segments)
     motion = np.ascontiguousarray(motion_flow, dtype=np.float32)
-    if not params.enabled:
+    if not params.enabled or min(grey_0.shape) < 2:  # a single row or column: nothing to match
         return motion.copy()
     seg = np.ascontiguousarray(segments, dtype=np.int32)
     occluded = np.zeros(seg.shape, bool)
@@ -198,6 +202,8 @@ def fuse_flows(
     binary CRF of the module doc's step 3. Returns (H, W, 2) float32."""
     grey_0, grey_1 = _check(image_0, image_1, motion_flow, segments)
     check_shape('optical_flow', optical_flow, motion_flow.shape)
+    if min(grey_0.shape) < 2:
+        return np.array(motion_flow, dtype=np.float32)
     radius = params.census_radius_px
     census_0, census_1 = census_transform(grey_0, radius), census_transform(grey_1, radius)
     return _fuse(
