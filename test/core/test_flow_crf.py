@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from cog_ros.core.errors import InputError
+from cog_ros.core.scene_flow.flow_bp import grid_offsets
 from cog_ros.core.scene_flow.flow_crf import (
     FlowRefinementParams,
-    _flow_bp,
     fuse_flows,
     occluded_pixels,
     refine_flow,
@@ -133,7 +133,7 @@ def test_messages_compare_absolute_flows() -> None:
     costs[0, 0, radius * side + radius + 1] = 0.0  # node 0 prefers offset (+1, 0)
     base = np.float32([[[0.0, 0.0], [2.0, 0.0]]])
     same = np.zeros((1, 2), np.int32)
-    offsets = _flow_bp(costs, base, same, np.ones((1, 2), bool), radius, np.float32(1.0), 3)
+    offsets = grid_offsets(costs, base, same, np.ones((1, 2), bool), radius, np.float32(1.0), 3)
     assert offsets.tolist() == [[[1.0, 0.0], [-1.0, 0.0]]]
 
 

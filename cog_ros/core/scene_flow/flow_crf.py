@@ -12,10 +12,9 @@ so its errors come mostly from imperfect disparity. Three steps correct it:
    J; census of the nearest pixel) plus η₁·(|u−x|+|v−y|); the smoothness term is
    η₂·(|u_i−u_j|+|v_i−v_j|) on the *absolute* flows of 4-neighbours of one segment (no edge
    between segments, so one CRF over the grid is a CRF per segment). Inference: min-sum loopy
-   belief propagation (red-black schedule). Neighbours have different motion flows, so the
-   message from i to j is the L1 distance transform of i's label costs (separable over the
-   label box) sampled at j's labels shifted by b_j − b_i (bilinear between labels; outside the
-   box the transform grows as DT(clamped) + η₂·excess, exact for L1).
+   belief propagation, red-black schedule; neighbours have different motion flows, so a
+   message is an L1 distance transform sampled at shifted labels
+   (:mod:`cog_ros.core.scene_flow.flow_bp`).
 2. Back to full resolution: each pixel's correction (the chosen offset) is interpolated
    bilinearly from the surrounding nodes *of its own segment* (normalized by their weights; no
    node of its segment around: no correction, the motion flow stays). The thesis uses EpicFlow;
@@ -48,10 +47,9 @@ import numpy as np
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError, check_dtype, check_shape
 from cog_ros.core.scene_flow.baseline import to_grey
+from cog_ros.core.scene_flow.flow_bp import grid_offsets
 from cog_ros.core.scene_flow.flow_fusion import fuse_candidates
 from cog_ros.core.scene_flow.flow_matching import (
-    NEIGHBOURS,
-    OPPOSITE,
     census_code,
     census_transform,
     match_cost,
@@ -168,7 +166,7 @@ def refine_flow(
         np.float32(params.grey_weight), np.float32(params.grey_truncation),
         np.float32(params.eta_1_per_px),
     )  # fmt: skip
-    offsets = _flow_bp(
+    offsets = grid_offsets(
         costs, base, node_seg, valid, params.radius_px, np.float32(params.eta_2_per_px),
         params.bp_iterations,
     )  # fmt: skip
@@ -266,110 +264,6 @@ def _grid_costs(grey_0, census_1, grey_1, ys, xs, base, valid, blind, radius, ce
                 if out[i, j, k] < 0.0:
                     out[i, j, k] = fill
                 out[i, j, k] += eta_1 * (abs(oy) + abs(ox))
-    return out
-
-
-@nb.njit(cache=True, fastmath=True)
-def _distance_transform(h, side, eta):
-    """In place: the L1 distance transform (cost eta per label step) of the (side x side)
-    label costs ``h`` (flattened), separable: rows, then columns."""
-    for r in range(side):
-        for c in range(1, side):
-            h[r * side + c] = min(h[r * side + c], h[r * side + c - 1] + eta)
-        for c in range(side - 2, -1, -1):
-            h[r * side + c] = min(h[r * side + c], h[r * side + c + 1] + eta)
-    for c in range(side):
-        for r in range(1, side):
-            h[r * side + c] = min(h[r * side + c], h[(r - 1) * side + c] + eta)
-        for r in range(side - 2, -1, -1):
-            h[r * side + c] = min(h[r * side + c], h[(r + 1) * side + c] + eta)
-
-
-@nb.njit(cache=True, fastmath=True)
-def _lerp_weights(shift, side, radius, eta, index, frac, extra):
-    """Per target label position p (0..side-1) the linear interpolation of a 1D function of
-    the labels at p - radius + ``shift``: from ``index``[p] and ``index``[p] + 1 with weight
-    ``frac``[p]; outside the label range the clamped value + eta x ``extra``[p]."""
-    for p in range(side):
-        s = p - radius + shift
-        c = min(max(s, -radius), radius)
-        extra[p] = eta * abs(s - c)
-        f = c + radius
-        index[p] = min(int(f), side - 2)
-        frac[p] = f - index[p]
-
-
-@nb.njit(cache=True, fastmath=True)
-def _shift(dt, out, tmp, side, ix, fx, ex, iy, fy, ey):
-    """``out`` = the distance transform ``dt`` (side x side, flattened) sampled at the label
-    grid shifted by the weights of :func:`_lerp_weights`, separably: columns, then rows."""
-    for r in range(side):
-        row = r * side
-        for c in range(side):
-            a = fx[c]
-            tmp[row + c] = (1 - a) * dt[row + ix[c]] + a * dt[row + ix[c] + 1] + ex[c]
-    for r in range(side):
-        a = fy[r]
-        top, bottom = iy[r] * side, (iy[r] + 1) * side
-        for c in range(side):
-            out[r * side + c] = (1 - a) * tmp[top + c] + a * tmp[bottom + c] + ey[r]
-
-
-@nb.njit(cache=True, fastmath=True)
-def _flow_bp(costs, base, seg, valid, radius, eta_2, iterations):
-    """(h, w, 2) float32 offsets (x, y) minimizing Eqs. 4.6-4.7 on the grid, by min-sum loopy
-    BP, red-black schedule; ``msg[d, i, j]`` is the message into node (i, j) from its
-    neighbour ``NEIGHBOURS[d]``."""
-    gh, gw, n_labels = costs.shape
-    side = 2 * radius + 1
-    msg = np.zeros((4, gh, gw, n_labels), np.float32)
-    total = np.empty(n_labels, np.float32)
-    h = np.empty(n_labels, np.float32)
-    tmp = np.empty(n_labels, np.float32)
-    m = np.empty(n_labels, np.float32)
-    ix, iy = np.empty(side, np.int64), np.empty(side, np.int64)
-    fx, fy = np.empty(side, np.float32), np.empty(side, np.float32)
-    ex, ey = np.empty(side, np.float32), np.empty(side, np.float32)
-    for _ in range(iterations):
-        for parity in range(2):
-            for i in range(gh):
-                for j in range((i + parity) % 2, gw, 2):
-                    if not valid[i, j]:
-                        continue
-                    for k in range(n_labels):
-                        total[k] = (costs[i, j, k] + msg[0, i, j, k] + msg[1, i, j, k]
-                                    + msg[2, i, j, k] + msg[3, i, j, k])  # fmt: skip
-                    for d in range(4):
-                        qi, qj = i + NEIGHBOURS[d, 0], j + NEIGHBOURS[d, 1]
-                        if qi < 0 or qi >= gh or qj < 0 or qj >= gw:
-                            continue
-                        if not valid[qi, qj] or seg[qi, qj] != seg[i, j]:
-                            continue
-                        for k in range(n_labels):
-                            h[k] = total[k] - msg[d, i, j, k]
-                        _distance_transform(h, side, eta_2)
-                        _lerp_weights(base[qi, qj, 0] - base[i, j, 0], side, radius, eta_2,
-                                      ix, fx, ex)  # fmt: skip
-                        _lerp_weights(base[qi, qj, 1] - base[i, j, 1], side, radius, eta_2,
-                                      iy, fy, ey)  # fmt: skip
-                        _shift(h, m, tmp, side, ix, fx, ex, iy, fy, ey)
-                        lowest = m.min()
-                        into = OPPOSITE[d]
-                        for k in range(n_labels):
-                            msg[into, qi, qj, k] = m[k] - lowest
-    out = np.zeros((gh, gw, 2), np.float32)
-    for i in range(gh):
-        for j in range(gw):
-            if not valid[i, j]:
-                continue
-            best, best_k = np.inf, 0
-            for k in range(n_labels):
-                b = costs[i, j, k] + msg[0, i, j, k] + msg[1, i, j, k] + msg[2, i, j, k]
-                b += msg[3, i, j, k]
-                if b < best:
-                    best, best_k = b, k
-            out[i, j, 0] = best_k % side - radius
-            out[i, j, 1] = best_k // side - radius
     return out
 
 
