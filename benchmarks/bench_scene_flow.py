@@ -113,6 +113,11 @@ def _without_mask_crf(params: SceneFlowParams) -> SceneFlowParams:
     return replace(params, objects=replace(params.objects, refine=refine))
 
 
+def _one_frame_crf(params: SceneFlowParams) -> SceneFlowParams:
+    refine = replace(params.objects.refine, crf_joint=False)
+    return replace(params, objects=replace(params.objects, refine=refine))
+
+
 def method_table(frames, repeats: int) -> None:
     print(f'\n{"method (one frame pair)":32s} {"s":>7s} {"ratio":>6s}  D1 / D2 / Fl / SF-all %')
     base = None
@@ -122,6 +127,14 @@ def method_table(frames, repeats: int) -> None:
         'cascade, 1 pass': SceneFlowParams(iterations=1),
         'cascade, 2 passes (default)': SceneFlowParams(iterations=2),
         'cascade, 2 passes, no mask CRF': _without_mask_crf(SceneFlowParams(iterations=2)),
+        'cascade, 2 passes, one-frame mask CRF': _one_frame_crf(SceneFlowParams(iterations=2)),
+        'cascade, 2 passes, no silhouette check': replace(
+            SceneFlowParams(), silhouette=replace(SceneFlowParams().silhouette, enabled=False)
+        ),
+        'cascade, 2 passes, no flow CRF': replace(
+            SceneFlowParams(),
+            flow_refinement=replace(SceneFlowParams().flow_refinement, enabled=False),
+        ),
         'cascade, 3 passes': SceneFlowParams(iterations=3),
     }
     for method, params in variants.items():
