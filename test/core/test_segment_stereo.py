@@ -8,9 +8,9 @@ import pytest
 
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.errors import InputError, ShapeError
+from cog_ros.core.scene_flow.flow_matching import census_transform
 from cog_ros.core.scene_flow.segment_stereo import (
     SegmentStereoParams,
-    _census,
     _census_of,
     refine_segment_disparities,
 )
@@ -75,7 +75,7 @@ def test_small_segments_disabled_stage_and_bad_shapes() -> None:
 
 def test_census_of_a_box_equals_the_whole_image_census_there() -> None:
     grey = _texture(np.random.default_rng(23)).astype(np.float32)
-    whole = _census(grey, 3)
+    whole = census_transform(grey, 3)
     for box in ((slice(0, 40), slice(0, 50)), (slice(100, 190), slice(500, 620)), BOX):
         np.testing.assert_array_equal(_census_of(grey, box), whole[box])
 

@@ -42,6 +42,7 @@ from cog_ros.core.camera import StereoCamera
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError, check_shape
 from cog_ros.core.scene_flow.baseline import to_grey
+from cog_ros.core.scene_flow.flow_matching import census_transform, popcount
 
 _MAX_LABELS = 64
 _CENSUS_RADIUS = 3  # 7x7 windows, 48 bits
@@ -193,7 +194,7 @@ def _census_of(grey: np.ndarray, box: tuple[slice, slice]) -> np.ndarray:
     r = _CENSUS_RADIUS
     rows = slice(max(box[0].start - r, 0), min(box[0].stop + r, h))
     cols = slice(max(box[1].start - r, 0), min(box[1].stop + r, w))
-    codes = _census(np.ascontiguousarray(grey[rows, cols]), r)
+    codes = census_transform(np.ascontiguousarray(grey[rows, cols]), r)
     top, left = box[0].start - rows.start, box[1].start - cols.start
     return np.ascontiguousarray(
         codes[top : top + box[0].stop - box[0].start, left : left + box[1].stop - box[1].start]
@@ -229,34 +230,6 @@ def _winner(total: np.ndarray, labels: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(cache=True)
-def _census(grey: np.ndarray, radius: int) -> np.ndarray:
-    """Census transform: per pixel one bit per window neighbour darker than the centre."""
-    h, w = grey.shape
-    out = np.zeros((h, w), np.uint64)
-    for y in range(h):
-        for x in range(w):
-            centre = grey[y, x]
-            code = np.uint64(0)
-            for dy in range(-radius, radius + 1):
-                yy = min(max(y + dy, 0), h - 1)
-                for dx in range(-radius, radius + 1):
-                    if dy == 0 and dx == 0:
-                        continue
-                    xx = min(max(x + dx, 0), w - 1)
-                    code = (code << np.uint64(1)) | np.uint64(grey[yy, xx] < centre)
-            out[y, x] = code
-    return out
-
-
-@nb.njit(cache=True)
-def _popcount(v: np.uint64) -> np.uint64:
-    v = v - ((v >> np.uint64(1)) & np.uint64(0x5555555555555555))
-    v = (v & np.uint64(0x3333333333333333)) + ((v >> np.uint64(2)) & np.uint64(0x3333333333333333))
-    v = (v + (v >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
-    return (v * np.uint64(0x0101010101010101)) >> np.uint64(56)
-
-
-@nb.njit(cache=True)
 def _costs(
     census_l, census_r, grey_l, grey_r, inside, y0, x0, right_x0, labels, weight, truncation
 ):
@@ -281,7 +254,7 @@ def _costs(
                 xj = min(xi + 1, width - 1)
                 seen = (1.0 - a) * grey_r[y, xi] + a * grey_r[y, xj]
                 code_r = census_r[by, int(np.round(xr)) - right_x0]
-                hamming = _popcount(census_l[by, bx] ^ code_r)
+                hamming = popcount(census_l[by, bx] ^ code_r)
                 grey = min(abs(grey_l[y, x] - seen), truncation)
                 out[by, bx, k] = np.float32(hamming) + weight * grey
     return out
