@@ -125,6 +125,7 @@
         omega_2_per_px: 1.0   # fusion: per px of flow difference between neighbours of one segment
         fusion_window_px: 5   # fusion matching costs averaged over a 5x5 box
         fusion_iterations: 5
+        interpolation_sigma_grey: 0.0  # edge-aware (joint bilateral) upsampling of the corrections; 0 = bilinear
     max_frame_gap_s: 0.5      # no flow across gaps longer than this (dropouts, bag jumps)
     publish_color: true
     use_segmentation: false   # true: + left/segmentation instance ids, one motion per instance

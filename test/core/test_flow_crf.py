@@ -12,6 +12,7 @@ from cog_ros.core.errors import InputError
 from cog_ros.core.scene_flow.flow_bp import grid_offsets
 from cog_ros.core.scene_flow.flow_crf import (
     FlowRefinementParams,
+    _upsample,
     fuse_flows,
     occluded_pixels,
     refine_flow,
@@ -239,3 +240,21 @@ def test_exception() -> None:
         FlowRefinementParams(census_radius_px=4)
     with pytest.raises(InputError, match='downsample'):
         FlowRefinementParams(downsample=0)
+
+
+def test_edge_aware_upsampling_keeps_each_side_of_an_edge() -> None:
+    """Two grid nodes of one segment with different corrections, a grey edge between them: with
+    the joint bilateral weights the pixels take their own side's correction, bilinear blends."""
+    step, h, w = 4, 4, 8  # nodes at x = 2 and x = 6
+    offsets = np.zeros((1, 2, 2), np.float32)
+    offsets[0, 1] = (2.0, 0.0)
+    valid = np.ones((1, 2), bool)
+    node_seg = np.zeros((1, 2), np.int32)
+    seg = np.zeros((h, w), np.int32)
+    grey = np.zeros((h, w), np.float32)
+    grey[:, 4:] = 200.0  # the edge between x = 3 and x = 4
+    node_grey = np.array([[0.0, 200.0]], np.float32)
+    blended = _upsample(offsets, node_seg, valid, seg, step, grey, node_grey, np.float32(0.0))
+    aware = _upsample(offsets, node_seg, valid, seg, step, grey, node_grey, np.float32(10.0))
+    assert blended[0, 3, 0] == pytest.approx(0.5) and blended[0, 4, 0] == pytest.approx(1.0)
+    assert aware[0, 3, 0] < 0.01 and aware[0, 4, 0] > 1.99

@@ -7,7 +7,7 @@ import numpy as np
 
 from cog_ros.core.camera import StereoCamera
 from cog_ros.core.scene_flow.ego_motion import EgoMotion, project_points
-from cog_ros.core.scene_flow.recovery import RecoveryParams, recover_lost_objects
+from cog_ros.core.scene_flow.recovery import RecoveryParams, _keypoints, recover_lost_objects
 
 STEREO = StereoCamera.from_focal_baseline(720.0, 0.54, 310.0, 95.0, 620, 190)
 SHAPE = (190, 620)
@@ -111,8 +111,6 @@ def test_border_regions_small_regions_and_a_disabled_stage_recover_nothing() -> 
 def test_a_crop_without_keypoints_gives_empty_arrays() -> None:
     """OpenCV returns an empty (0, 128) descriptor array (not None) for a featureless crop; that
     once stopped the cascade on a frame with a coarse initial flow."""
-    from cog_ros.core.scene_flow.recovery import _keypoints
-
     flat = np.full(SHAPE, 100, np.uint8)
     positions, descriptors = _keypoints(cv2.SIFT_create(), flat, BOX, None)
     assert positions.shape == (0, 2) and descriptors.shape == (0, 128)

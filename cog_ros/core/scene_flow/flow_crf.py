@@ -19,7 +19,10 @@ so its errors come mostly from imperfect disparity. Three steps correct it:
    bilinearly from the surrounding nodes *of its own segment* (normalized by their weights; no
    node of its segment around: no correction, the motion flow stays). The thesis uses EpicFlow;
    OpenCV's ``cv2.ximgproc`` EdgeAwareInterpolator returned an all-zero flow here (OpenCV 5.1)
-   and it and the RIC interpolator cost 0.3-0.6 s at 1242×375, more than all of this.
+   and it and the RIC interpolator cost 0.3-0.6 s at 1242×375, more than all of this. With
+   ``interpolation_sigma_grey`` > 0 the nodes are also weighted by their grey similarity to the
+   pixel (joint bilateral upsampling, edge-aware inside a segment too); measured level with
+   bilinear (σ 5-20: road 2018 Fl-fg 1.59 -> 1.60 %, KITTI dev Fl-all 3.96 -> 3.97 %), so off.
 3. Flow fusion (Eq. 4.8, :mod:`cog_ros.core.scene_flow.flow_fusion`): per pixel a binary choice
    between the refined flow and the motion flow; a match out of the image pays ω₁ per px away
    from the motion flow (so such pixels keep it), one inside its matching cost. Off by
@@ -107,6 +110,12 @@ class FlowRefinementParams:
         5, 'fusion matching costs are averaged over this box (odd)', (1, 31)
     )
     fusion_iterations: int = param(5, 'fusion belief propagation iterations', (1, 100))
+    interpolation_sigma_grey: float = param(
+        0.0,
+        'edge-aware upsampling: a grid node also weighs exp(-|grey difference| / this) with the '
+        'pixel (joint bilateral); 0 = bilinear within the segment',
+        (0.0, 1e4),
+    )
 
     def __post_init__(self) -> None:
         if self.fusion_window_px % 2 == 0:
@@ -170,7 +179,9 @@ def refine_flow(
         costs, base, node_seg, valid, params.radius_px, np.float32(params.eta_2_per_px),
         params.bp_iterations,
     )  # fmt: skip
-    refined = motion + _upsample(offsets, node_seg, valid, seg, step)
+    node_grey = np.ascontiguousarray(grey_0[ys][:, xs], dtype=np.float32)
+    sigma = np.float32(params.interpolation_sigma_grey)
+    refined = motion + _upsample(offsets, node_seg, valid, seg, step, grey_0, node_grey, sigma)
     if not params.fusion:
         return refined
     census_0 = census_transform(grey_0, radius)
@@ -268,9 +279,10 @@ def _grid_costs(grey_0, census_1, grey_1, ys, xs, base, valid, blind, radius, ce
 
 
 @nb.njit(cache=True)
-def _upsample(offsets, node_seg, valid, seg, step):
+def _upsample(offsets, node_seg, valid, seg, step, grey, node_grey, sigma):
     """(H, W, 2) float32 full-resolution corrections: per pixel the bilinear mean of the
-    surrounding grid nodes of its own segment (0 without one)."""
+    surrounding grid nodes of its own segment (0 without one), each node also weighted by
+    exp(-|grey - node grey| / sigma) when sigma > 0 (joint bilateral upsampling)."""
     h, w = seg.shape
     gh, gw = valid.shape
     out = np.zeros((h, w, 2), np.float32)
@@ -290,10 +302,13 @@ def _upsample(offsets, node_seg, valid, seg, step):
                 for dj in range(2):
                     j = min(j0 + dj, gw - 1)
                     wx = ax if dj else 1.0 - ax
-                    if valid[i, j] and node_seg[i, j] == seg[y, x] and wy * wx > 0.0:
-                        total += wy * wx
-                        su += wy * wx * offsets[i, j, 0]
-                        sv += wy * wx * offsets[i, j, 1]
+                    weight = wy * wx
+                    if sigma > 0.0:
+                        weight *= np.exp(-abs(grey[y, x] - node_grey[i, j]) / sigma)
+                    if valid[i, j] and node_seg[i, j] == seg[y, x] and weight > 0.0:
+                        total += weight
+                        su += weight * offsets[i, j, 0]
+                        sv += weight * offsets[i, j, 1]
             if total > 1e-6:
                 out[y, x, 0] = su / total
                 out[y, x, 1] = sv / total
