@@ -104,6 +104,7 @@
         min_segment_px: 800
         temporal_per_m: 8.0   # tau_2, Eq. 4.9: per metre between a label's moved depth and the second pair's; 0 = off
         temporal_truncation_m: 2.0
+        temporal_link: projection  # projection (the label's moved point) | flow (the optical-flow match, as the thesis writes Eq. 4.9)
         plane_per_px: 0.0     # slanted-plane fill of textureless pixels (per px from the segment's plane); 0 = off
         plane_texture_grey: 4.0  # textureless: 5x5 grey standard deviation below this
       iterations: 2           # cascade passes (1-3); later ones fill stereo holes from the second pair

@@ -109,6 +109,26 @@ def test_the_second_pair_fixes_a_segment_that_the_first_pair_cannot_match() -> N
     assert np.median(np.abs(refined(on, [forward], holes) - truth)) < 0.5
     with pytest.raises(InputError, match='one per segment'):
         refined(on, [forward, forward], second)
+    # Read through the optical flow (Eq. 4.9 as written): the flow points 200 px to the right,
+    # where the second pair saw the surface at 9 m; at the projection it holds a decoy, 6 m.
+    decoy = np.full(SHAPE, fb / 6.0, np.float32)
+    decoy[BOX[0], 450:600] = fb / 9.0
+    flow = np.zeros((*SHAPE, 2), np.float32)
+    flow[..., 0] = 200.0
+    by_flow = SegmentStereoParams(temporal_link='flow')
+
+    def linked(params):
+        out = refine_segment_disparities(
+            flat, flat, guess, [segment], STEREO, params=params, motions=[forward],
+            disparity_1=decoy, flow=flow,
+        )  # fmt: skip
+        return np.abs(out[segment] - truth)
+
+    assert linked(by_flow).max() < 0.5 and linked(on).min() > 2.0
+    with pytest.raises(InputError, match='temporal_link flow needs'):
+        refined(by_flow, [forward], second)
+    with pytest.raises(InputError, match='temporal_link'):
+        SegmentStereoParams(temporal_link='nearest')
 
 
 def test_the_slanted_plane_fills_a_textureless_patch() -> None:

@@ -110,7 +110,7 @@ def with_objects(
             motions = [own.get(int(i), camera) for i in ids]
         filled = refine_segment_disparities(
             last.left_0, last.right_0, filled, segments, stereo, params=params.segment_stereo,
-            motions=motions, disparity_1=initial.disparity_1,
+            motions=motions, disparity_1=initial.disparity_1, flow=fused.flow,
         )  # fmt: skip
         flow, disparity_1_ref = _rigid_where_static(
             fused, filled, segments, objects, stereo

@@ -11,7 +11,8 @@ cascade's last pass each segment also has a rigid motion (its object's, or the c
 static instance), and the thesis' temporal geometric consistency (§4.3, Eq. 4.9) joins the data
 term: τ₂·min(|Z' − Z₂|, truncation), Z' the depth of the label's point moved by that motion and
 Z₂ the second pair's depth where it lands (the point's projection, not the optical flow: the
-flow is least reliable exactly where the first pair fails; no cost where it lands in a hole or
+flow is least reliable exactly where the first pair fails; ``temporal_link: flow`` reads it at
+the optical-flow match instead, as the thesis writes it; no cost where it lands in a hole or
 off the image).
 
 Slanted-plane fill for textureless regions: where a pixel's 5×5 grey standard deviation is
@@ -45,6 +46,7 @@ from cog_ros.core.scene_flow.baseline import to_grey
 from cog_ros.core.scene_flow.flow_matching import census_transform, popcount
 
 _MAX_LABELS = 64
+TEMPORAL_LINKS = ('projection', 'flow')
 _CENSUS_RADIUS = 3  # 7x7 windows, 48 bits
 _NO_MATCH_COST = 1.0e3  # a label whose match falls off the right image
 _PLANE_INLIER_PX = 2.0  # the slanted plane is refitted to the pixels this close to the first fit
@@ -79,6 +81,11 @@ class SegmentStereoParams:
     temporal_truncation_m: float = param(
         2.0, 'the temporal depth difference is truncated here (occlusions, holes)', (0.0, 1e3)
     )
+    temporal_link: str = param(
+        'projection',
+        "where Eq. 4.9 reads the second pair's depth: projection (where the label's moved point "
+        'projects) or flow (at the optical-flow match, as the thesis writes it)',
+    )
     plane_per_px: float = param(
         0.0,
         "slanted-plane fill: a textureless pixel's label pays this per px of disparity from the "
@@ -88,6 +95,12 @@ class SegmentStereoParams:
     plane_texture_grey: float = param(
         4.0, 'textureless: grey standard deviation of the 5x5 window below this', (0.0, 255.0)
     )
+
+    def __post_init__(self) -> None:
+        if self.temporal_link not in TEMPORAL_LINKS:
+            raise InputError(
+                f'temporal_link must be one of {TEMPORAL_LINKS}, got {self.temporal_link!r}'
+            )
 
 
 def refine_segment_disparities(
@@ -100,12 +113,15 @@ def refine_segment_disparities(
     params: SegmentStereoParams = SegmentStereoParams(),
     motions: Sequence[tuple[np.ndarray, np.ndarray]] | None = None,
     disparity_1: np.ndarray | None = None,
+    flow: np.ndarray | None = None,
 ) -> np.ndarray:
     """``disparity`` (dense, e.g. filled) with every segment's pixels re-estimated by its own
     CRF (see the module doc); ``segments``: (H, W) bool masks, later ones win where they
     overlap. With ``motions`` ((r, t) per segment, X_1 = r @ X_0 + t) and ``disparity_1`` (the
     second pair's, NaN holes) and ``params.temporal_per_m`` > 0, each label also pays for its
-    disagreement with the second pair (Eq. 4.9, module doc). Returns a new float32 array."""
+    disagreement with the second pair (Eq. 4.9, module doc), read at the label's projection or,
+    with ``temporal_link: flow``, at each pixel's match under ``flow`` ((H, W, 2), required
+    then). Returns a new float32 array."""
     check_shape('disparity', disparity, (None, None))
     out = disparity.astype(np.float32, copy=True)
     todo = [k for k, s in enumerate(segments) if np.count_nonzero(s) >= params.min_segment_px]
@@ -122,6 +138,14 @@ def refine_segment_disparities(
             )
         check_shape('disparity_1', disparity_1, disparity.shape)
         second = np.ascontiguousarray(np.nan_to_num(disparity_1, nan=0.0), dtype=np.float32)
+        by_flow = params.temporal_link == 'flow'
+        if by_flow and flow is None:
+            raise InputError('flow: temporal_link flow needs the optical flow, got None')
+        if by_flow:
+            check_shape('flow', flow, (*disparity.shape, 2))
+        link = np.ascontiguousarray(
+            np.nan_to_num(flow, nan=-1e6) if by_flow else np.zeros((1, 1, 2)), dtype=np.float32
+        )
         camera = stereo.left
         intrinsics = np.array([camera.fx, camera.fy, camera.cx, camera.cy, focal_baseline])
     for index in todo:
@@ -147,6 +171,7 @@ def refine_segment_disparities(
                 inside, int(ys.min()), int(xs.min()), labels, np.asarray(r, np.float64),
                 np.asarray(t, np.float64), second, intrinsics,
                 np.float32(params.temporal_per_m), np.float32(params.temporal_truncation_m),
+                link, by_flow,
             )  # fmt: skip
         if params.plane_per_px > 0:
             costs += _plane_costs(grey_l[box], disparity[box], inside, labels, params)
@@ -261,10 +286,13 @@ def _costs(
 
 
 @nb.njit(cache=True)
-def _temporal_costs(inside, y0, x0, labels, r, t, second, intrinsics, tau, truncation):
+def _temporal_costs(
+    inside, y0, x0, labels, r, t, second, intrinsics, tau, truncation, flow, by_flow
+):
     """(h, w, K) Eq. 4.9 costs: the point of each segment pixel at each label, moved by (r, t),
-    against the second pair's depth at its projection (nearest pixel; no cost where that is
-    outside the image, a hole, or the point ends behind the camera)."""
+    against the second pair's depth at its projection, or with ``by_flow`` at the pixel's match
+    under ``flow`` (nearest pixel; no cost where that is outside the image, a hole, or the point
+    ends behind the camera)."""
     bh, bw = inside.shape
     n_labels = labels.shape[0]
     h, w = second.shape
@@ -284,8 +312,12 @@ def _temporal_costs(inside, y0, x0, labels, r, t, second, intrinsics, tau, trunc
                 qz = r[2, 0] * px + r[2, 1] * py + r[2, 2] * z + t[2]
                 if qz <= 1e-6:
                     continue
-                u = int(np.round(fx * qx / qz + cx))
-                v = int(np.round(fy * qy / qz + cy))
+                if by_flow:
+                    u = int(np.round(x + flow[y, x, 0]))
+                    v = int(np.round(y + flow[y, x, 1]))
+                else:
+                    u = int(np.round(fx * qx / qz + cx))
+                    v = int(np.round(fy * qy / qz + cy))
                 if u < 0 or u >= w or v < 0 or v >= h or second[v, u] <= 0.0:
                     continue
                 out[by, bx, k] = tau * min(abs(qz - fb / second[v, u]), truncation)
