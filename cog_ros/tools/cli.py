@@ -269,6 +269,23 @@ def main(argv: Sequence[str] | None = None) -> int:
                 strict=args.strict,
             )
             print(format_layout_table(report))
+        elif args.command == 'eval' and args.task == 'scene':
+            from cog_ros.tools.eval_scene import eval_scene_command, format_scene_table
+
+            report = eval_scene_command(
+                args.data,
+                model=args.model,
+                layout_method=args.layout_method,
+                layout_model=args.layout_model,
+                threshold=args.threshold,
+                thresholds=tuple(float(t) for t in (args.thresholds or '').split(',') if t),
+                max_frames=args.max_frames,
+                json_out=args.json,
+                progress=True,
+                executor=_executor(args),
+                strict=args.strict,
+            )
+            print(format_scene_table(report))
         elif args.command == 'render' and args.task == 'detection':
             _render_detection(args)
         elif args.command == 'render' and args.task == 'layout':

@@ -37,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument('--timeout', type=float, default=120.0, help='seconds per message')
 
     evaluate = sub.add_parser(
-        'eval', help='metrics: KITTI scene flow, SUN RGB-D 3D detection and room layout'
+        'eval', help='metrics: KITTI scene flow, SUN RGB-D 3D detection, room layout, whole scenes'
     )
     tasks = evaluate.add_subparsers(dest='task', required=True)
     sceneflow = tasks.add_parser('sceneflow', help='KITTI 2015 scene-flow metrics')
@@ -84,6 +84,28 @@ def build_parser() -> argparse.ArgumentParser:
     layout.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
     layout.add_argument('--json', type=Path, help='write the report here')
     _add_executor(layout, workers_default=1, strict=True)
+
+    scene = tasks.add_parser(
+        'scene',
+        help='total scene understanding: Pg, Rg, Rr of the boxes + the room free-space IoU',
+    )
+    scene.add_argument('--data', type=Path, required=True, help='SUN RGB-D frames (any form)')
+    scene.add_argument('--model', type=Path, help='detector models (default: the packaged ones)')
+    scene.add_argument(
+        '--layout-method', choices=['heuristic', 'planefit', 'manhattan'], default='heuristic'
+    )
+    scene.add_argument('--layout-model', type=Path, help='--layout-method manhattan: the model')
+    scene.add_argument(
+        '--threshold',
+        type=float,
+        help="the shared confidence threshold (default: the node's detection.min_confidence)",
+    )
+    scene.add_argument(
+        '--thresholds', help='more shared thresholds to report, comma-separated (a run each)'
+    )
+    scene.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
+    scene.add_argument('--json', type=Path, help='write the report here')
+    _add_executor(scene, workers_default=1, strict=True)
 
     render = sub.add_parser('render', help='PNG pictures of results next to ground truth')
     pictures = render.add_subparsers(dest='task', required=True)

@@ -60,9 +60,10 @@ def method_estimator(method: str, model: Path | None) -> LayoutEstimator:
     return layout_estimator(replace(params, method=method, model_file=model_file))
 
 
-def _layout_frame(
+def layout_frame_scores(
     job: tuple[Callable[[], SunRgbdFrame], LayoutEstimator, FreeSpaceParams],
 ) -> dict[str, Any] | None:
+    """One frame's row of the report (None: the frame has no room annotation)."""
     load, method, free_space = job
     frame = load()
     if frame.layout is None:
@@ -103,7 +104,7 @@ def eval_layout_command(
     frames: list[dict[str, Any]] = []
     unannotated: list[str] = []
     with open_executor(executor or ExecutorSpec(workers=1)) as pool:
-        results = pool.imap(_layout_frame, jobs)
+        results = pool.imap(layout_frame_scores, jobs)
         bar = tqdm(results, total=len(jobs), desc='layout', unit='frame', disable=not progress)
         for (name, _), row in zip(loaders, bar, strict=True):
             if not failures.ok(name, row):
