@@ -50,6 +50,7 @@ from cog_ros.core.datasets.sunrgbd_sources import sunrgbd_frame_sources
 from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.metrics.sunrgbd import (
     SUNRGBD_10_CLASSES,
+    SUNRGBD_19_CLASSES,
     APResult,
     average_precision,
     cuboid_iou_matrix,
@@ -308,9 +309,14 @@ def eval_cog_command(
     seconds = sum(seconds_per_frame.values())
     unreadable = {f['frame'] for f in failures.failed}
     aps, details, _ = ap_summary(detections, truth, categories, iou_threshold)
+    # mAP(19): a toolbox category without a model scores AP 0 where it is annotated.
+    unmodelled = [c for c in SUNRGBD_19_CLASSES if c not in aps]
+    missing = ap_summary(detections, truth, unmodelled, iou_threshold)[0]
     report = {
         'mAP': mean_ap(aps),
         'mAP10': mean_ap(aps, SUNRGBD_10_CLASSES),
+        'mAP19': mean_ap({**aps, **missing}, SUNRGBD_19_CLASSES),
+        'AP_without_model': missing,
         'mAP_small': mean_ap(aps, SMALL_OBJECT_CATEGORIES),
         'stage': detection.stage,
         'AP': aps,
@@ -350,7 +356,11 @@ def format_detection_table(report: dict[str, Any]) -> str:
     seconds = report.get('seconds_per_frame')
     parts = [
         f'{name} {report[key]:.1f}'
-        for key, name in (('mAP10', 'SUN RGB-D 10'), ('mAP_small', 'small objects'))
+        for key, name in (
+            ('mAP10', 'SUN RGB-D 10'),
+            ('mAP19', 'SUN RGB-D 19, no model = 0'),
+            ('mAP_small', 'small objects'),
+        )
         if report.get(key) is not None and report[key] != m_ap
     ]
     lines.append(
