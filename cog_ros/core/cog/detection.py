@@ -28,7 +28,7 @@ from cog_ros.core.cog.window_grid import mirrored_grid, opposite_yaws
 from cog_ros.core.config import param
 from cog_ros.core.datasets.sunrgbd import TOOLBOX_MAX_DEPTH_M
 from cog_ros.core.errors import InputError
-from cog_ros.core.geometry.cuboid_overlap import box_array_iou_matrix
+from cog_ros.core.geometry.cuboid_overlap import greedy_nms_box_arrays as greedy_nms_arrays
 from cog_ros.core.scene3d import Cuboid
 
 STAGES = ('full', 'first')
@@ -93,36 +93,6 @@ class DetectionParams:
     def __post_init__(self) -> None:
         if self.stage not in STAGES:
             raise InputError(f'stage: expected one of {STAGES}, got {self.stage!r}')
-
-
-def greedy_nms_arrays(
-    centers_m: np.ndarray,
-    sizes_m: np.ndarray,
-    yaws_rad: np.ndarray,
-    *,
-    iou_threshold: float,
-    limit: int,
-) -> list[int]:
-    """The first ``limit`` indices :func:`nms_3d` keeps for boxes given as arrays, sorted by
-    descending score, computing only the IoUs of kept boxes (cheap when ``limit`` is small)."""
-    alive = np.ones(len(centers_m), bool)
-    kept: list[int] = []
-    while len(kept) < limit:
-        rest = np.flatnonzero(alive)
-        if not len(rest):
-            break
-        best = int(rest[0])
-        kept.append(best)
-        alive[best] = False
-        others = rest[1:]
-        if len(others):
-            pick = slice(best, best + 1)
-            iou = box_array_iou_matrix(
-                centers_m[pick], sizes_m[pick], yaws_rad[pick],
-                centers_m[others], sizes_m[others], yaws_rad[others],
-            )[0]  # fmt: skip
-            alive[others[iou > iou_threshold]] = False
-    return kept
 
 
 class StageClock:

@@ -28,6 +28,7 @@ __all__ = [
     'cuboid_overlap_volume',
     'cuboid_overlap_volume_matrix',
     'cuboid_volumes',
+    'greedy_nms_box_arrays',
     'nms_3d',
 ]
 
@@ -139,6 +140,43 @@ def box_array_iou_matrix(
     ia, ib = np.meshgrid(np.arange(len(a.volume)), np.arange(len(b.volume)), indexing='ij')
     overlap = _pair_overlaps(a, ia.ravel(), b, ib.ravel()).reshape(ia.shape)
     return _iou_from_overlap(overlap, a.volume[:, None], b.volume[None, :])
+
+
+def greedy_nms_box_arrays(
+    centers_m: np.ndarray,
+    sizes_m: np.ndarray,
+    yaws_rad: np.ndarray,
+    *,
+    iou_threshold: float,
+    limit: int,
+) -> list[int]:
+    """The first ``limit`` indices greedy NMS keeps of boxes given as arrays ((N, 3) centres,
+    (N, 3) sizes, (N,) yaws), already sorted by descending score: only the IoUs of kept boxes
+    with the live rest are computed, from corners prepared once (cheap when ``limit`` is small)."""
+    n = len(centers_m)
+    if n == 0 or limit <= 0:
+        return []
+    boxes = _BoxArrays.from_arrays(
+        np.asarray(centers_m, np.float64),
+        np.broadcast_to(np.asarray(sizes_m, np.float64), (n, 3)),
+        np.broadcast_to(np.asarray(yaws_rad, np.float64), (n,)),
+    )
+    alive = np.ones(n, bool)
+    kept: list[int] = []
+    while len(kept) < limit:
+        rest = np.flatnonzero(alive)
+        if not len(rest):
+            break
+        best = int(rest[0])
+        kept.append(best)
+        alive[best] = False
+        others = rest[1:]
+        if len(others):
+            mine = np.full(len(others), best)
+            overlap = _pair_overlaps(boxes, mine, boxes, others)
+            iou = _iou_from_overlap(overlap, boxes.volume[best], boxes.volume[others])
+            alive[others[iou > iou_threshold]] = False
+    return kept
 
 
 def cuboid_overlap_volume(a: Cuboid, b: Cuboid) -> float:
