@@ -298,11 +298,12 @@ def eval_cog_command(
             failures=failures,
             over_budget=over_budget,
         )
+    reported = [*categories, *(c for c in SUNRGBD_19_CLASSES if c not in categories)]
     per_frame = [
         {
             'frame': name,
             'seconds': round(seconds_per_frame[name], 3),
-            'categories': _frame_row(detections[name], truth[name], categories, iou_threshold),
+            'categories': _frame_row(detections[name], truth[name], reported, iou_threshold),
         }
         for name in detections
     ]

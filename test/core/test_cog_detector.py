@@ -410,11 +410,10 @@ def test_train_and_eval_commands(tmp_path: Path) -> None:
     assert report['categories']['bed']['num_gt'] >= 2
     assert 0.0 <= report['AP']['bed'] <= 100.0 and report['mAP'] == report['AP']['bed']
     assert report['mAP10'] == report['mAP'] and report['mAP_small'] is None
-    # mAP(19): the toolbox categories without a model count 0 where annotated, are left out else.
-    annotated = [c for c, ap in report['AP_without_model'].items() if ap is not None]
-    assert 'bed' not in report['AP_without_model'] and len(report['AP_without_model']) == 18
-    assert all(report['AP_without_model'][c] == 0.0 for c in annotated)
-    assert report['mAP19'] == pytest.approx(report['AP']['bed'] / (1 + len(annotated)))
+    missing = report['AP_without_model']  # mAP(19): no model = AP 0 where annotated
+    assert len(missing) == 18 and {ap for ap in missing.values() if ap is not None} <= {0.0}
+    annotated = sum(ap is not None for ap in missing.values())
+    assert report['mAP19'] == pytest.approx(report['AP']['bed'] / (1 + annotated))
     assert report['frames_over_time_budget'] == []
     rushed = replace(first, time_budget_s=1e-9)  # only the first yaw of each frame runs
     late = eval_cog_command(data, models, detection=rushed)['frames_over_time_budget']
