@@ -33,3 +33,6 @@
       camera_pitch_deg: 0.0   # used when use_imu is false (positive = looking down)
       camera_roll_deg: 0.0
       max_imu_age_s: 1.0
+    detections:               # cog_detector's boxes as context of a second-stage model (train layout --context)
+      use: false              # true: subscribe to cuboids (MarkerArray); needs a model_file with context
+      max_age_s: 2.0          # latest boxes stamped within this of the depth frame (the detector lags it)

@@ -24,7 +24,12 @@ def layout_estimator(params: LayoutNodeParams) -> LayoutEstimator:
         return params.planefit
     if params.model_file:
         return load_layout_model(Path(params.model_file))
+    return load_layout_model(packaged_layout_model())
+
+
+def packaged_layout_model() -> Path:
+    """The packaged learned layout model's path stem."""
     models = find_package_dir('models')
     if models is None:
         raise InputError("model_file '': no packaged models/ folder (pass model_file)")
-    return load_layout_model(models / PACKAGED_MODEL)
+    return models / PACKAGED_MODEL

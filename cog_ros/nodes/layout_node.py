@@ -13,7 +13,11 @@ height), both in the depth image's frame, so RViz needs no extra transform.
 ``method`` picks the estimator (:mod:`cog_ros.core.layout.estimate`): ``heuristic`` (floor /
 ceiling quantiles, best-supported Manhattan orientation; ``room.*``), ``planefit`` (floor,
 ceiling and wall planes; ``planefit.*``) or ``manhattan`` (the learned Manhattan-voxel S-SVM,
-``model_file``, by default the packaged ``models/layout_manhattan``).
+``model_file``, by default the packaged ``models/layout_manhattan``). With
+``detections.use`` it also subscribes ``cuboids`` (visualization_msgs/MarkerArray, what
+``cog_detector`` publishes): a second-stage model (``cog-ros train layout --context``, e.g.
+``models/layout_context``) then takes the latest boxes stamped within ``detections.max_age_s``
+of the depth frame as context (thesis §3.5.2), and runs its first stage without them.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from visualization_msgs.msg import MarkerArray
 
 from cog_ros.core.layout.estimate import estimate_layout
 from cog_ros.core.layout.node_params import LayoutNodeParams
+from cog_ros.core.scene3d import Cuboid
 from cog_ros.nodes.console import run_node
 from cog_ros.nodes.framework import CogNode
 from cog_ros.nodes.gravity import GravityTracker
@@ -35,7 +40,7 @@ from msg_adapters.camera_info import camera_info_to_pinhole
 from msg_adapters.errors import MessageContentError
 from msg_adapters.header import header_stamp_ns
 from msg_adapters.image import depth_image_to_metres
-from msg_adapters.markers import room_to_marker_array
+from msg_adapters.markers import marker_array_to_cuboids, room_to_marker_array
 from msg_adapters.polygon import floor_to_polygon_stamped
 
 NODE_NAME = 'layout_node'
@@ -60,6 +65,25 @@ class LayoutNode(CogNode):
             self.subscribe(
                 Imu, 'imu', self._gravity.on_imu, self.input_qos(params.sync), processed='imu'
             )
+        self._detections: tuple[int, MarkerArray] | None = None  # replaced whole: no lock
+        if params.detections.use:
+            self.subscribe(
+                MarkerArray, 'cuboids', self._on_detections, self.input_qos(params.sync),
+                processed='cuboids',
+            )  # fmt: skip
+
+    def _on_detections(self, msg: MarkerArray) -> None:
+        if msg.markers:
+            self._detections = (header_stamp_ns(msg.markers[0]), msg)
+
+    def _detected_boxes(self, stamp_ns: int, r_world_camera: np.ndarray) -> list[Cuboid] | None:
+        """The latest detected boxes (upright frame) stamped within ``detections.max_age_s``
+        of ``stamp_ns``, or None (no context: a second-stage model runs its first stage)."""
+        params: LayoutNodeParams = self.params
+        latest = self._detections
+        if latest is None or abs(latest[0] - stamp_ns) > params.detections.max_age_s * 1e9:
+            return None
+        return marker_array_to_cuboids(latest[1], r_frame_box=r_world_camera.T)
 
     def _on_depth(self, depth_msg: Image, info: CameraInfo) -> None:
         params: LayoutNodeParams = self.params
@@ -83,8 +107,10 @@ class LayoutNode(CogNode):
                 f'depth image has {valid} valid pixels < room.min_points {params.room.min_points}',
                 reason='depth_too_few_points',
             )
-        r_world_camera = self._gravity.r_world_camera(header_stamp_ns(depth_msg))
-        result = estimate_layout(depth_m, camera, r_world_camera, self._estimator)
+        stamp_ns = header_stamp_ns(depth_msg)
+        r_world_camera = self._gravity.r_world_camera(stamp_ns)
+        objects = self._detected_boxes(stamp_ns, r_world_camera) if params.detections.use else None
+        result = estimate_layout(depth_m, camera, r_world_camera, self._estimator, objects)
         if result.layout is None:
             raise MessageContentError(f'no room box: {result.reason}', reason='no_room_box')
         header, r_frame_room = depth_msg.header, r_world_camera.T

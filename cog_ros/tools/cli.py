@@ -154,6 +154,9 @@ def _train_layout(args: argparse.Namespace) -> None:
         executor=_executor(args),
         strict=args.strict,
         resume=args.resume,
+        context=args.context,
+        first_stage=args.layout_model,
+        detector=args.model,
     )
 
 

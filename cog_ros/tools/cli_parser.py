@@ -200,7 +200,9 @@ def build_parser() -> argparse.ArgumentParser:
         'layout: OUT; sceneflow, segmentation: the parameter YAML',
     )
     train.add_argument(
-        '--model', type=Path, help='context: the first-stage model folder (packaged models/)'
+        '--model',
+        type=Path,
+        help='context, layout --context: the first-stage detector folder (packaged models/)',
     )
     train.add_argument(
         '--loss',
@@ -209,6 +211,16 @@ def build_parser() -> argparse.ArgumentParser:
         help="context: logistic (sigmoid(z + z') is a probability) or the thesis' hinge",
     )
     train.add_argument('--cubical', action='store_true', help='layout: cubical-voxel ablation')
+    train.add_argument(
+        '--context',
+        action='store_true',
+        help="layout: the second stage (thesis 3.5.2): + the detector's boxes as context",
+    )
+    train.add_argument(
+        '--layout-model',
+        type=Path,
+        help='layout --context: the first-stage layout model (default: the packaged one)',
+    )
     train.add_argument(
         '--joint',
         action='store_true',

@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -125,6 +125,32 @@ def load_stage_cascade(
         return None
     large = [m.category for m in models if not m.on_supports]
     return load_folder_cascade(Path(path), large, remedy='use --stage first')
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class NodeDetector:
+    """``cog_detector``'s pipeline as the node runs it: its models, detection parameters and
+    context cascade (for tools that need the published boxes of a frame)."""
+
+    models: list[CogModel]
+    detection: DetectionParams
+    cascade: CascadeModel | None
+
+    def detect(self, frame: SunRgbdFrame) -> list[Cuboid]:
+        return detect_sunrgbd_frame(
+            frame, self.models, params=self.detection, cascade=self.cascade
+        )
+
+
+def node_detector(folder: Path | None = None, *, workers: int = 1) -> NodeDetector:
+    """The packaged (or ``folder``'s) models with the node's parameters; one yaw thread per
+    process when ``workers`` > 1 (a worker per core)."""
+    detection = node_detection_params()
+    if workers > 1:
+        detection = replace(detection, threads=1)
+    folder = packaged_model_dir() if folder is None else Path(folder)
+    models = load_models(folder)
+    return NodeDetector(models, detection, load_stage_cascade(folder, detection, models))
 
 
 def frame_loaders(

@@ -5,7 +5,9 @@ ones) goes through exactly what ``layout_node`` computes from the converted bag:
 (0 = no depth), the 0-based camera, the upright rotation the converter writes as the Imu
 orientation, the ``--method`` estimator (``heuristic``, ``planefit``: with the node's packaged
 ``room.*`` / ``planefit.*`` parameters from ``config/layout_node.yaml``; ``manhattan``: the model
-``--model``), through :func:`cog_ros.core.layout.estimate.estimate_layout` as the node does. Each
+``--model``; a second-stage model, ``train layout --context``, also gets the boxes the packaged
+detector publishes for the frame as its context, as ``layout_node`` gets ``cog_detector``'s),
+through :func:`cog_ros.core.layout.estimate.estimate_layout` as the node does. Each
 frame gets the free-space IoU, the 3D room IoU and the 2D floor-plan IoU
 (:mod:`cog_ros.core.metrics.layout`); a frame where the node publishes no room scores 0 on all
 three (its reason is reported). The report (percent)::
@@ -32,11 +34,12 @@ from cog_ros.core.config import load_ros_yaml, to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.errors import InputError
 from cog_ros.core.layout.estimate import LAYOUT_METHODS, LayoutEstimator, estimate_layout
+from cog_ros.core.layout.learned import LayoutModel
 from cog_ros.core.layout.node_params import LayoutNodeParams
 from cog_ros.core.metrics.layout import FreeSpaceParams, LayoutScores, layout_scores
 from cog_ros.nodes.layout_estimator import layout_estimator
 from cog_ros.nodes.package_files import find_config_file
-from cog_ros.tools.eval_detection import frame_loaders
+from cog_ros.tools.eval_detection import NodeDetector, frame_loaders, node_detector
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
 from cog_ros.tools.reports import write_json_report
 
@@ -61,16 +64,20 @@ def method_estimator(method: str, model: Path | None) -> LayoutEstimator:
 
 
 def layout_frame_scores(
-    job: tuple[Callable[[], SunRgbdFrame], LayoutEstimator, FreeSpaceParams],
+    job: tuple[Callable[[], SunRgbdFrame], LayoutEstimator, FreeSpaceParams]
+    | tuple[Callable[[], SunRgbdFrame], LayoutEstimator, FreeSpaceParams, NodeDetector | None],
 ) -> dict[str, Any] | None:
-    """One frame's row of the report (None: the frame has no room annotation)."""
-    load, method, free_space = job
+    """One frame's row of the report (None: the frame has no room annotation); with a
+    detector, its published boxes are the layout's context (a second-stage model)."""
+    load, method, free_space, *rest = job
+    detector = rest[0] if rest else None
     frame = load()
     if frame.layout is None:
         return None
     _, depth_m, camera, r_upright_optical = sunrgbd_rgbd(frame)
+    objects = None if detector is None else detector.detect(frame)
     started = time.perf_counter()
-    result = estimate_layout(depth_m, camera, r_upright_optical, method)
+    result = estimate_layout(depth_m, camera, r_upright_optical, method, objects)
     seconds = time.perf_counter() - started
     row: dict[str, Any]
     if result.layout is None:
@@ -98,8 +105,12 @@ def eval_layout_command(
     """The report of the module docstring for the frames under ``data`` (sorted by name, the
     first ``max_frames``), computed on ``executor`` (default: this process)."""
     estimator = method_estimator(method, model)
+    detector = None
+    if isinstance(estimator, LayoutModel) and estimator.context_categories:
+        workers = (executor or ExecutorSpec(workers=1)).workers
+        detector = node_detector(workers=workers)  # the context: what cog_detector publishes
     loaders = frame_loaders(data, max_frames)
-    jobs = [(load, estimator, free_space) for _, load in loaders]
+    jobs = [(load, estimator, free_space, detector) for _, load in loaders]
     failures = Failures(strict, tqdm.write)
     frames: list[dict[str, Any]] = []
     unannotated: list[str] = []
@@ -125,6 +136,7 @@ def eval_layout_command(
         'data': str(Path(data).resolve()),
         'method_params': None if method == 'manhattan' else to_flat(estimator),
         'model': str(Path(model).resolve()) if model is not None else None,
+        'context': detector is not None,
         'free_space_params': to_flat(free_space),
     }
     if json_out is not None:

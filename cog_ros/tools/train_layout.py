@@ -12,16 +12,18 @@ in its metadata.
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from tqdm import tqdm
 
 from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.config import to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
-from cog_ros.core.errors import DatasetError
+from cog_ros.core.errors import DatasetError, InputError
 from cog_ros.core.layout.example_cache import ExampleCache
 from cog_ros.core.layout.hypotheses import LayoutHypothesisParams
 from cog_ros.core.layout.learned import (
@@ -29,27 +31,65 @@ from cog_ros.core.layout.learned import (
     LayoutModel,
     LayoutTrainingParams,
     layout_example,
+    layout_scores_of,
     train_layout,
 )
 from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
-from cog_ros.core.layout.model_io import save_layout_model
+from cog_ros.core.layout.model_io import load_layout_model, save_layout_model
+from cog_ros.core.layout.object_layout import ObjectContext
 from cog_ros.core.layout.visibility import VISIBILITY_SPACE
-from cog_ros.tools.eval_detection import frame_loaders
+from cog_ros.core.metrics.sunrgbd import SUNRGBD_10_CLASSES
+from cog_ros.nodes.layout_estimator import packaged_layout_model
+from cog_ros.tools.eval_detection import (
+    NodeDetector,
+    frame_loaders,
+    node_detector,
+    packaged_model_dir,
+)
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
 
 
+@dataclass(frozen=True, slots=True, eq=False)
+class _Context:
+    """What a second-stage example needs: the detector as the node runs it, the first-stage
+    layout weights and the context categories."""
+
+    detector: NodeDetector
+    first_w: np.ndarray
+    categories: tuple[str, ...]
+
+
 def _example(
-    job: tuple[str, Callable[[], SunRgbdFrame], LayoutHypothesisParams, ManhattanVoxelParams],
-) -> LayoutExample | None:
-    name, load, hypothesis_params, voxel_params = job
+    job: tuple[
+        str, Callable[[], SunRgbdFrame], LayoutHypothesisParams, ManhattanVoxelParams,
+        _Context | None,
+    ],
+) -> LayoutExample | None:  # fmt: skip
+    name, load, hypothesis_params, voxel_params, context = job
     frame = load()
     if frame.layout is None:
         return None
     _, depth_m, camera, rotation = sunrgbd_rgbd(frame)
-    return layout_example(
+    example = layout_example(
         name, depth_m, camera, rotation, frame.layout,
         hypothesis_params=hypothesis_params, voxel_params=voxel_params,
     )  # fmt: skip
+    if context is None:
+        return example
+    boxes = context.detector.detect(frame)
+    first = layout_scores_of(
+        example.points, example.hyps, example.visibility, context.first_w, voxel_params
+    )
+    objects = ObjectContext.of(boxes, context.categories)
+    return replace(example, objects=objects, first_scores=first)
+
+
+def _context(first_stage: Path | None, detector: Path | None, workers: int) -> _Context:
+    """The packaged (or given) first-stage layout model and detector, as the nodes run them."""
+    first = load_layout_model(first_stage or packaged_layout_model())
+    if first.context_categories:
+        raise InputError(f'{first_stage}: expected a first-stage layout model, got a second stage')
+    return _Context(node_detector(detector, workers=workers), first.w, SUNRGBD_10_CLASSES)
 
 
 def train_layout_command(
@@ -65,10 +105,19 @@ def train_layout_command(
     strict: bool = False,
     progress: bool = True,
     resume: bool = False,
+    context: bool = False,
+    first_stage: Path | None = None,
+    detector: Path | None = None,
 ) -> dict[str, Any]:
     """Train on the annotated frames under ``data``; returns the training log. ``work`` (default
     ``OUT.work``) holds the example cache and the solver checkpoints; ``resume`` continues
-    from them."""
+    from them. ``context``: the second-stage layout of thesis §3.5.2 — each frame also gets the
+    boxes the detector (``detector``, default the packaged models) publishes and the first-stage
+    scores of ``first_stage`` (default the packaged layout model), and the model weighs the
+    object-layout features too."""
+    spec = None
+    if context:
+        spec = _context(first_stage, detector, (executor or ExecutorSpec(workers=1)).workers)
     out = Path(out)
     work = out.with_name(out.name + '.work') if work is None else Path(work)
     started = datetime.now(UTC).isoformat(timespec='seconds')
@@ -83,10 +132,17 @@ def train_layout_command(
             'visibility_voxel_m': VISIBILITY_SPACE.voxel_m,
         },
         'example_version': 2,  # 2: with the room's reach behind the camera
+        'context': None
+        if spec is None
+        else {
+            'categories': list(spec.categories),
+            'first_stage': str(first_stage or packaged_layout_model()),
+            'detector': str(detector or packaged_model_dir()),
+        },
     }
     cache = ExampleCache(work / 'frames', fingerprint, resume=resume)
     todo = [(name, load) for name, load in loaders if not cache.known(name)]
-    jobs = [(name, load, hypothesis_params, voxel_params) for name, load in todo]
+    jobs = [(name, load, hypothesis_params, voxel_params, spec) for name, load in todo]
     failures = Failures(strict, tqdm.write)
     with open_executor(executor or ExecutorSpec(workers=1)) as pool:
         results = pool.imap(_example, jobs)
@@ -118,7 +174,10 @@ def train_layout_command(
         'started_utc': started,
         'finished_utc': datetime.now(UTC).isoformat(timespec='seconds'),
     }
-    model = LayoutModel(w, hypothesis_params, voxel_params, log, log['behind_camera_m'])
+    model = LayoutModel(
+        w, hypothesis_params, voxel_params, log, log['behind_camera_m'],
+        () if spec is None else spec.categories, None if spec is None else spec.first_w,
+    )  # fmt: skip
     npz, _ = save_layout_model(out, model)
     tqdm.write(f'layout: gap {log["duality_gap"]:.5f}, {log["train_seconds"]:.0f} s -> {npz}')
     return log

@@ -92,7 +92,7 @@ def test_training_reduces_the_gap_and_the_model_round_trips(frames, tmp_path: Pa
     assert loaded.metadata == {'passes': 3}
     doc = json.loads(meta.read_text())
     meta.write_text(json.dumps({**doc, 'format_version': 7}))
-    with pytest.raises(DatasetError, match=r'format_version 3, got .* 7'):
+    with pytest.raises(DatasetError, match=r'format_version 4, got .* 7'):
         load_layout_model(npz)
     with pytest.raises(DatasetError, match='model file not found'):
         load_layout_model(tmp_path / 'missing')

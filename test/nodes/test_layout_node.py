@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +27,9 @@ from cog_ros.core.layout.estimate import estimate_layout
 from cog_ros.core.layout.learned import LayoutModel, layout_feature_dim
 from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
 from cog_ros.core.layout.model_io import load_layout_model, save_layout_model
+from cog_ros.core.layout.object_layout import object_feature_dim
 from cog_ros.core.layout.room_box import estimate_room_box_from_depth
+from cog_ros.core.metrics.sunrgbd import SUNRGBD_10_CLASSES
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.nodes.layout_node import LayoutNode, layout_estimator
 from cog_ros.nodes.replay import replay_bag
@@ -36,7 +39,11 @@ from cog_ros.tools.eval_layout_results import eval_layout_results
 from msg_adapters.camera_info import pinhole_to_camera_info
 from msg_adapters.header import make_header
 from msg_adapters.image import array_to_image
-from msg_adapters.markers import marker_array_to_room
+from msg_adapters.markers import (
+    cuboids_to_marker_array,
+    marker_array_to_cuboids,
+    marker_array_to_room,
+)
 from msg_adapters.polygon import polygon_stamped_to_floor
 
 pytestmark = pytest.mark.ros
@@ -231,3 +238,49 @@ def test_bad_method_or_model_is_named(tmp_path: Path) -> None:
                     Parameter('model_file', value=missing),
                 ],
             )
+
+
+def test_a_second_stage_model_takes_cog_detectors_boxes_as_context(tmp_path: Path) -> None:
+    """detections.use: the latest cuboids MarkerArray (as cog_detector publishes it) is the
+    context of a second-stage model; the room equals the core's with those boxes, and differs
+    from its first stage without them."""
+    frame = read_sunrgbd_frame(FRAME)
+    camera = zero_based_camera(frame.camera)
+    r_world_camera = r_world_camera_from_angles(11.5, 0.0)
+    first = load_layout_model(Path(__file__).resolve().parents[2] / 'models' / 'layout_manhattan')
+    extra = object_feature_dim(SUNRGBD_10_CLASSES)
+    w_objects = np.random.default_rng(9).normal(scale=5.0, size=extra)
+    model = LayoutModel(
+        np.r_[first.w, w_objects], context_categories=SUNRGBD_10_CLASSES, first_w=first.w
+    )
+    save_layout_model(tmp_path / 'second', model)
+    boxes = [replace(b, score=0.9) for b in frame.objects]  # as if detected
+    overrides = [
+        Parameter('method', value='manhattan'),
+        Parameter('model_file', value=str(tmp_path / 'second.npz')),
+        Parameter('detections.use', value=True),
+        Parameter('gravity.use_imu', value=False),
+        Parameter('gravity.camera_pitch_deg', value=11.5),
+    ]
+    header = make_header(1_000_000_000, 'camera_color_optical_frame')
+    detections = cuboids_to_marker_array(boxes, header=header, r_frame_box=r_world_camera.T)
+    inputs = {**INDOOR_INPUTS, 'cuboids': MarkerArray}
+    with ros_context() as (context, executor):
+        node = LayoutNode(context=context, namespace='/camera', parameter_overrides=overrides)
+        rig = NodeRig(executor, node, '/camera', inputs, {'room_floor': PolygonStamped})
+        assert '/camera/cuboids' in node.input_topics
+        rig.send({
+            'cuboids': detections,
+            'depth/image_raw': array_to_image(frame.depth_mm, '16UC1', header=header),
+            'depth/camera_info': pinhole_to_camera_info(camera, header=header),
+        })  # fmt: skip
+        rig.wait_for('room_floor', 1)
+        corners, _ = polygon_stamped_to_floor(
+            rig.received('room_floor')[0], r_frame_room=r_world_camera.T
+        )
+    depth_m = np.where(frame.depth_mm > 0, frame.depth_mm / 1000.0, np.nan)
+    read_back = marker_array_to_cuboids(detections, r_frame_box=r_world_camera.T)
+    core = estimate_layout(depth_m, camera, r_world_camera, model, read_back)
+    alone = estimate_layout(depth_m, camera, r_world_camera, model)
+    np.testing.assert_allclose(corners, core.layout.floor_polygon_xy_m, atol=1e-4)
+    assert not np.allclose(corners, alone.layout.floor_polygon_xy_m, atol=1e-2)

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
@@ -13,6 +15,7 @@ from cog_ros.core.layout.room_box import (
     RoomBoxResult,
     estimate_room_box_from_depth,
 )
+from cog_ros.core.scene3d import Cuboid
 
 LAYOUT_METHODS = ('heuristic', 'planefit', 'manhattan')
 LayoutEstimator = RoomBoxParams | PlaneFitParams | LayoutModel
@@ -23,10 +26,13 @@ def estimate_layout(
     camera: PinholeCamera,
     r_upright_optical: np.ndarray,
     estimator: LayoutEstimator,
+    objects: Sequence[Cuboid] | None = None,
 ) -> RoomBoxResult | LayoutPrediction:
-    """The room of a depth frame by ``estimator``'s method (its ``layout`` None: ``reason``)."""
+    """The room of a depth frame by ``estimator``'s method (its ``layout`` None: ``reason``);
+    ``objects``: detected boxes (upright frame), the context of a second-stage learned model
+    (the other methods ignore them)."""
     if isinstance(estimator, LayoutModel):
-        return predict_layout(depth_m, camera, r_upright_optical, estimator)
+        return predict_layout(depth_m, camera, r_upright_optical, estimator, objects)
     if isinstance(estimator, PlaneFitParams):
         return fit_room_planes_from_depth(depth_m, camera, r_upright_optical, params=estimator)
     return estimate_room_box_from_depth(depth_m, camera, r_upright_optical, params=estimator)

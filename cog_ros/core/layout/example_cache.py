@@ -21,6 +21,7 @@ from cog_ros.core.errors import DatasetError
 from cog_ros.core.layout.hypotheses import LayoutHypotheses
 from cog_ros.core.layout.learned import LayoutExample
 from cog_ros.core.layout.manhattan_voxels import LayoutPoints
+from cog_ros.core.layout.object_layout import ObjectContext
 
 _HYPOTHESIS_ARRAYS = ('yaw_rad', 'orientation', 'u0_m', 'u1_m', 'v0_m', 'v1_m', 'point_fraction')
 _HYPOTHESIS_SCALARS = ('floor_z_m', 'ceiling_z_m', 'step_m')
@@ -40,6 +41,10 @@ def save_example(path: Path, example: LayoutExample) -> None:
         **{f'hyp_{k}': getattr(hyps, k) for k in _HYPOTHESIS_ARRAYS},
         **{f'hyp_{k}': np.array(getattr(hyps, k)) for k in _HYPOTHESIS_SCALARS},
     }
+    if example.objects is not None and example.first_scores is not None:
+        arrays['ctx_categories'] = np.array(example.objects.categories)
+        arrays.update({f'ctx_{k}': v for k, v in example.objects.arrays().items()})
+        arrays['first_scores'] = example.first_scores
     atomic_save_npz(Path(path), arrays)
 
 
@@ -50,6 +55,13 @@ def load_example(path: Path) -> LayoutExample:
                 *(z[f'hyp_{k}'] for k in _HYPOTHESIS_ARRAYS),
                 *(float(z[f'hyp_{k}']) for k in _HYPOTHESIS_SCALARS),
             )
+            objects, first_scores = None, None
+            if 'ctx_categories' in z.files:
+                objects = ObjectContext(
+                    tuple(str(c) for c in z['ctx_categories']), z['ctx_present'],
+                    z['ctx_xy_m'], z['ctx_yaw_rad'], z['ctx_score'],
+                )  # fmt: skip
+                first_scores = z['first_scores']
             return LayoutExample(
                 str(z['name']),
                 LayoutPoints(z['points_m'], z['normals']),
@@ -59,6 +71,8 @@ def load_example(path: Path) -> LayoutExample:
                 float(z['target_iou']),
                 z['visibility'],
                 float(z['behind_camera_m']),
+                objects,
+                first_scores,
             )
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise DatasetError(f'{path}: not a cached layout example ({exc})') from exc

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import partial
 from pathlib import Path
 from typing import Any
@@ -45,13 +45,18 @@ from cog_ros.core.layout.manhattan_voxels import (
     layout_points,
     manhattan_voxel_features,
 )
+from cog_ros.core.layout.object_layout import (
+    ObjectContext,
+    object_feature_dim,
+    object_layout_features,
+)
 from cog_ros.core.layout.visibility import (
     VISIBILITY_DIM,
     observed_free_voxels,
     visibility_features,
 )
 from cog_ros.core.metrics.layout import FreeSpaceParams, visible_voxels
-from cog_ros.core.scene3d import RoomLayout
+from cog_ros.core.scene3d import Cuboid, RoomLayout
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,6 +81,9 @@ class LayoutExample:
     target_iou: float  # the target's free-space IoU to the annotation (percent)
     visibility: np.ndarray  # (K, 8) visibility features, or (K, 0) without them
     behind_camera_m: float = 0.0  # how far the annotated room reaches behind the camera
+    # Second stage (thesis 3.5.2): the frame's best detected boxes and the first-stage scores.
+    objects: ObjectContext | None = None
+    first_scores: np.ndarray | None = None  # (K,)
 
 
 def room_behind_camera_m(room: RoomLayout, yaw_rad: float) -> float:
@@ -105,7 +113,32 @@ def layout_scores_of(
 ) -> np.ndarray:  # fmt: skip
     """(K,) ``w · φ`` of every hypothesis (Manhattan voxels + visibility)."""
     scores = manhattan_voxel_scores(points, hyps, w[:FEATURE_DIM], params=params)
-    return scores + visibility.astype(np.float64) @ w[FEATURE_DIM:]
+    dim = layout_feature_dim(params)
+    return scores + visibility.astype(np.float64) @ w[FEATURE_DIM:dim]
+
+
+def example_scores(example: LayoutExample, w: np.ndarray, params: ManhattanVoxelParams):
+    """(K,) scores of an example's hypotheses, with the object-layout features when it has
+    them (``w`` then also holds their weights, after the first stage's)."""
+    dim = layout_feature_dim(params)
+    scores = layout_scores_of(example.points, example.hyps, example.visibility, w, params)
+    if example.objects is None:
+        return scores
+    assert example.first_scores is not None
+    psi = object_layout_features(example.hyps, example.first_scores, example.objects)
+    return scores + psi @ w[dim:]
+
+
+def example_features(
+    example: LayoutExample, rows: np.ndarray, params: ManhattanVoxelParams
+) -> np.ndarray:
+    """(len(rows), D) features of an example's hypotheses ``rows`` (as :func:`example_scores`)."""
+    phi = layout_features_of(example.points, example.hyps, example.visibility, rows, params)
+    if example.objects is None:
+        return phi
+    assert example.first_scores is not None
+    psi = object_layout_features(example.hyps, example.first_scores, example.objects, rows)
+    return np.concatenate([phi, psi.astype(np.float32)], axis=1)
 
 
 def layout_features_of(
@@ -159,22 +192,23 @@ def mine_layout_example(
 ) -> Mined:
     """Exact loss-augmented inference over every hypothesis of one frame under ``w``."""
     t0 = time.perf_counter()
-    scores = layout_scores_of(example.points, example.hyps, example.visibility, w, voxel_params)
+    scores = example_scores(example, w, voxel_params)
     augmented = example.loss + scores
     hinge = max(0.0, float(augmented.max() - scores[example.target]))
     order = np.argsort(-augmented, kind='stable')
     top = order[order != example.target][:top_k]
     top = top[augmented[top] > scores[example.target]]  # violating only
-    phi = layout_features_of(
-        example.points, example.hyps, example.visibility, np.r_[example.target, top], voxel_params
-    )
+    phi = example_features(example, np.r_[example.target, top], voxel_params)
     psi = phi[:1] - phi[1:]
     return Mined(psi, example.loss[top], top.astype(np.int64), hinge, time.perf_counter() - t0)
 
 
 @dataclass(frozen=True, slots=True, eq=False)
 class LayoutModel:
-    """Weights over the Manhattan-voxel features and the parameters they were trained with."""
+    """Weights over the Manhattan-voxel features and the parameters they were trained with. A
+    second-stage model (thesis 3.5.2) also weighs the object-layout features of
+    ``context_categories`` and keeps the first stage's weights ``first_w`` (they give z' and
+    the prediction when no detections are at hand)."""
 
     w: np.ndarray
     hypothesis_params: LayoutHypothesisParams = LayoutHypothesisParams()
@@ -183,13 +217,23 @@ class LayoutModel:
     # The back wall of a prediction whose back wall is at the camera goes this far behind it:
     # the median of the training rooms (the hypotheses end at the camera, annotated rooms rarely).
     behind_camera_m: float = 0.0
+    context_categories: tuple[str, ...] = ()
+    first_w: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         w = np.asarray(self.w, np.float64)
-        dim = layout_feature_dim(self.voxel_params)
+        first = layout_feature_dim(self.voxel_params)
+        dim = first + object_feature_dim(self.context_categories)
         if w.shape != (dim,):
             raise InputError(f'w: expected {dim} weights, got shape {w.shape}')
         object.__setattr__(self, 'w', w)
+        if self.context_categories:
+            if self.first_w is None or np.shape(self.first_w) != (first,):
+                raise InputError(
+                    f'first_w: a second-stage model needs the {first} first-stage weights, got '
+                    f'{None if self.first_w is None else np.shape(self.first_w)}'
+                )
+            object.__setattr__(self, 'first_w', np.asarray(self.first_w, np.float64))
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -205,8 +249,10 @@ def predict_layout(
     camera: PinholeCamera,
     r_upright_optical: np.ndarray,
     model: LayoutModel,
+    objects: Sequence[Cuboid] | None = None,
 ) -> LayoutPrediction:
-    """The best-scoring hypothesis of a depth frame under ``model``."""
+    """The best-scoring hypothesis of a depth frame under ``model``; a second-stage model uses
+    the detected ``objects`` (upright frame) as context, and its first stage without them."""
     points = layout_points(depth_m, camera, r_upright_optical, params=model.voxel_params)
     if len(points.points_m) < 3:
         return LayoutPrediction(None, reason=f'{len(points.points_m)} valid points')
@@ -217,7 +263,15 @@ def predict_layout(
     if not len(hyps):
         return LayoutPrediction(None, reason='no hypothesis holds enough of the points')
     visibility = _visibility(hyps, depth_m, camera, r_upright_optical, model.voxel_params)
-    scores = layout_scores_of(points, hyps, visibility, model.w, model.voxel_params)
+    if model.context_categories and model.first_w is not None:
+        scores = layout_scores_of(points, hyps, visibility, model.first_w, model.voxel_params)
+        if objects is not None:
+            context = ObjectContext.of(objects, model.context_categories)
+            example = LayoutExample('', points, hyps, scores, 0, 0.0, visibility, 0.0)
+            example = replace(example, objects=context, first_scores=scores)
+            scores = example_scores(example, model.w, model.voxel_params)
+    else:
+        scores = layout_scores_of(points, hyps, visibility, model.w, model.voxel_params)
     best = int(np.argmax(scores))
     layout = hyps.layout(best, behind_camera_m=model.behind_camera_m)
     return LayoutPrediction(layout, float(scores[best]), len(hyps))
@@ -268,7 +322,12 @@ def train_layout(
         'voxel_params': to_flat(voxel_params),
         'seed': seed,
     }
-    dim = layout_feature_dim(voxel_params)
+    context = examples[0].objects
+    categories = () if context is None else context.categories
+    if any((e.objects is None) != (context is None) for e in examples):
+        raise InputError('examples: either all or none carry object context')
+    fingerprint['context'] = list(categories)
+    dim = layout_feature_dim(voxel_params) + object_feature_dim(categories)
     solver = _layout_solver(Path(directory), fingerprint, len(examples), dim, training, resume)
     info = solver.info
     passes: list[dict[str, Any]] = info['passes']

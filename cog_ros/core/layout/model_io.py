@@ -16,8 +16,10 @@ from cog_ros.core.errors import ConfigError, DatasetError, InputError
 from cog_ros.core.layout.hypotheses import LayoutHypothesisParams
 from cog_ros.core.layout.learned import LayoutModel, layout_feature_dim
 from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
+from cog_ros.core.layout.object_layout import object_feature_dim
 
-FORMAT_VERSION = 3  # 2: 45° corner split on the 5 cm lattice; 3: visibility features
+FORMAT_VERSION = 4  # 2: 45° corner split on the 5 cm lattice; 3: visibility features;
+# 4: optional second stage (object-layout features, first-stage weights)
 FORMAT_NAME = 'cog_ros Manhattan-voxel room layout'
 
 
@@ -28,7 +30,8 @@ def save_layout_model(path: Path, model: LayoutModel) -> tuple[Path, Path]:
     doc: dict[str, Any] = {
         'format': FORMAT_NAME,
         'format_version': FORMAT_VERSION,
-        'feature_dim': layout_feature_dim(model.voxel_params),
+        'feature_dim': int(model.w.shape[0]),
+        'context_categories': list(model.context_categories),
         'hypothesis_params': to_flat(model.hypothesis_params),
         'voxel_params': to_flat(model.voxel_params),
         'behind_camera_m': model.behind_camera_m,
@@ -38,8 +41,11 @@ def save_layout_model(path: Path, model: LayoutModel) -> tuple[Path, Path]:
         text = json.dumps(doc, indent=2, allow_nan=True)
     except TypeError as exc:
         raise InputError(f'model.metadata: expected JSON-serialisable values ({exc})') from exc
+    arrays = {'w': model.w}
+    if model.first_w is not None:
+        arrays['first_w'] = model.first_w
     with open(npz_path, 'wb') as stream:
-        np.savez(stream, w=model.w)
+        np.savez(stream, **arrays)
     json_path.write_text(text + '\n')
     return npz_path, json_path
 
@@ -59,15 +65,24 @@ def load_layout_model(path: Path) -> LayoutModel:
     try:
         with np.load(npz_path, allow_pickle=False) as arrays:
             w = np.asarray(arrays['w'], dtype=np.float64)
+            first_w = arrays['first_w'] if 'first_w' in arrays.files else None
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise DatasetError(f'{npz_path}: not a layout model array file ({exc})') from exc
-    dim = layout_feature_dim(voxels)
+    categories = doc.get('context_categories', [])
+    if not isinstance(categories, list) or not all(isinstance(c, str) for c in categories):
+        raise DatasetError(f'{json_path}: expected a list of names "context_categories"')
+    dim = layout_feature_dim(voxels) + object_feature_dim(categories)
     if w.shape != (dim,):
         raise DatasetError(f'{npz_path}: expected w of shape ({dim},), got {w.shape}')
+    if categories and (first_w is None or first_w.shape != (layout_feature_dim(voxels),)):
+        raise DatasetError(f'{npz_path}: a second-stage model needs its first-stage "first_w"')
     metadata = doc.get('metadata', {})
     if not isinstance(metadata, dict):
         raise DatasetError(f'{json_path}: expected an object "metadata", got {metadata!r}')
     behind = doc.get('behind_camera_m', 0.0)
     if not isinstance(behind, int | float) or not 0 <= behind <= 20:
         raise DatasetError(f'{json_path}: expected "behind_camera_m" in [0, 20] m, got {behind!r}')
-    return LayoutModel(w, hyp, voxels, metadata, float(behind))
+    return LayoutModel(
+        w, hyp, voxels, metadata, float(behind), tuple(categories),
+        None if first_w is None else np.asarray(first_w, np.float64),
+    )  # fmt: skip

@@ -13,6 +13,22 @@ from cog_ros.core.layout.room_box import RoomBoxParams
 
 
 @dataclass(frozen=True, slots=True)
+class DetectionContextParams:
+    """``cog_detector``'s boxes as the second-stage layout's context (thesis 3.5.2)."""
+
+    use: bool = param(
+        False,
+        "subscribe to 'cuboids' (cog_detector's MarkerArray): a second-stage model_file "
+        '(train layout --context) then uses the latest boxes as context',
+    )
+    max_age_s: float = param(
+        2.0,
+        'boxes stamped this close to the depth frame are used (the detector lags the depth)',
+        (0.0, 3600.0),
+    )
+
+
+@dataclass(frozen=True, slots=True)
 class LayoutNodeParams:
     sync: SyncParams = SyncParams()
     diagnostics: DiagnosticsParams = DiagnosticsParams()
@@ -26,6 +42,7 @@ class LayoutNodeParams:
     room: RoomBoxParams = RoomBoxParams()
     planefit: PlaneFitParams = PlaneFitParams()
     gravity: GravityParams = GravityParams()
+    detections: DetectionContextParams = DetectionContextParams()
 
     def __post_init__(self) -> None:
         if self.method not in LAYOUT_METHODS:
