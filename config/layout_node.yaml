@@ -34,5 +34,5 @@
       camera_roll_deg: 0.0
       max_imu_age_s: 1.0
     detections:               # cog_detector's boxes as context of a second-stage model (train layout --context)
-      use: false              # true: subscribe to cuboids (MarkerArray); needs a model_file with context
+      use: false              # true: subscribe to cuboids (MarkerArray); method manhattan then runs models/layout_context (or model_file)
       max_age_s: 2.0          # latest boxes stamped within this of the depth frame (the detector lags it)

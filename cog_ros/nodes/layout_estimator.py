@@ -14,6 +14,7 @@ from cog_ros.core.layout.node_params import LayoutNodeParams
 from cog_ros.nodes.package_files import find_package_dir
 
 PACKAGED_MODEL = 'layout_manhattan'
+PACKAGED_CONTEXT_MODEL = 'layout_context'
 
 
 def layout_estimator(params: LayoutNodeParams) -> LayoutEstimator:
@@ -24,12 +25,13 @@ def layout_estimator(params: LayoutNodeParams) -> LayoutEstimator:
         return params.planefit
     if params.model_file:
         return load_layout_model(Path(params.model_file))
-    return load_layout_model(packaged_layout_model())
+    return load_layout_model(packaged_layout_model(context=params.detections.use))
 
 
-def packaged_layout_model() -> Path:
-    """The packaged learned layout model's path stem."""
+def packaged_layout_model(*, context: bool = False) -> Path:
+    """The packaged learned layout model's path stem: the first stage, or with ``context`` the
+    second stage that takes the detector's boxes."""
     models = find_package_dir('models')
     if models is None:
         raise InputError("model_file '': no packaged models/ folder (pass model_file)")
-    return models / PACKAGED_MODEL
+    return models / (PACKAGED_CONTEXT_MODEL if context else PACKAGED_MODEL)

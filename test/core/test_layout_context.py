@@ -24,6 +24,7 @@ from cog_ros.core.layout.learned import (
 )
 from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
 from cog_ros.core.layout.model_io import load_layout_model, save_layout_model
+from cog_ros.core.layout.node_params import DetectionContextParams, LayoutNodeParams
 from cog_ros.core.layout.object_layout import (
     PER_CATEGORY,
     RBF_CENTRES_M,
@@ -36,6 +37,7 @@ from cog_ros.core.synthetic.indoor.generate import (
     synthesize_indoor_frame,
     write_synthetic_indoor_frame,
 )
+from cog_ros.nodes.layout_estimator import layout_estimator
 from cog_ros.tools.eval_layout import eval_layout_command
 from cog_ros.tools.train_layout import train_layout_command
 
@@ -171,3 +173,12 @@ def test_train_and_eval_with_the_detectors_boxes(tmp_path: Path) -> None:
         data, method='manhattan', model=REPO / 'models' / 'layout_manhattan.npz'
     )
     assert plain['context'] is False
+
+
+def test_the_node_runs_the_packaged_second_stage_when_it_takes_detections() -> None:
+    with_boxes = LayoutNodeParams(method='manhattan', detections=DetectionContextParams(use=True))
+    model = layout_estimator(with_boxes)
+    assert model.context_categories == SUNRGBD_10_CLASSES
+    first = load_layout_model(REPO / 'models' / 'layout_manhattan')
+    assert np.array_equal(model.first_w, first.w)  # its first stage is the packaged one
+    assert not layout_estimator(LayoutNodeParams(method='manhattan')).context_categories

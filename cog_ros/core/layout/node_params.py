@@ -18,8 +18,9 @@ class DetectionContextParams:
 
     use: bool = param(
         False,
-        "subscribe to 'cuboids' (cog_detector's MarkerArray): a second-stage model_file "
-        '(train layout --context) then uses the latest boxes as context',
+        "subscribe to 'cuboids' (cog_detector's MarkerArray) and, with method manhattan, use "
+        "the latest boxes as a second-stage model's context (model_file '': the packaged "
+        'models/layout_context)',
     )
     max_age_s: float = param(
         2.0,

@@ -53,22 +53,24 @@ def with_objects(
     last: LastPass | None,
 ) -> SceneFlow:
     """Stage 4: the fused estimate with every moving object's pixels moved by its own motion.
-    In the ``last`` pass, motion segments are refined on the reference image, linked to the
-    second frame's own segmentation (a segmenter's instances only with ``refine.instances``,
-    without that link), objects the optical flow lost are recovered from keypoint matches and
+    In the ``last`` pass, motion segments are refined on the reference image jointly with their
+    second-frame masks (a segmenter's instances only with ``refine.instances``, without that
+    link), motions whose projected shape misses the second-frame mask are checked by the
+    silhouette cost, objects the optical flow lost are recovered from keypoint matches and
     every segment's disparity is re-estimated by its own stereo CRF (the objects', or every
-    instance's), with its motion linking it to the second pair."""
+    instance's), with its motion linking it to the second pair; last, the flow CRF refines the
+    motion flow of every segment (``flow_refinement``)."""
     disparity_0, filled, trusted, explained = evidence
     moving, moving_next = fused.moving, None
     if instances is None:
-        cue = None
+        frame_2 = None
         if last is not None and moving.any():  # nothing moves: no segment to refine
             assert fused.ego_motion is not None
             moving_next = second_frame_moving(
                 initial.disparity_1, last.backward_flow, initial.flow, fused.ego_motion,
                 last.floor, stereo, fusion=params.fusion, ground=params.ground,
             )  # fmt: skip
-            cue = second_frame(
+            frame_2 = second_frame(
                 last.left_1, initial.disparity_1, moving_next, initial.flow,
                 second_frame_cue(
                     moving_next, initial.flow, last.left_0, last.left_1,
@@ -78,7 +80,7 @@ def with_objects(
         objects = estimate_object_motions(
             moving, explained, disparity_0, filled, initial.flow, trusted, stereo,
             params=params.objects, rng=rng, image=None if last is None else last.left_0,
-            second_frame=cue,
+            second_frame=frame_2,
         )  # fmt: skip
         if last is not None:
             greys = (to_grey(last.left_0), to_grey(last.left_1))
