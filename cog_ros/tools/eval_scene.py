@@ -29,14 +29,14 @@ import numpy as np
 from tqdm import tqdm
 
 from cog_ros.core.errors import InputError
+from cog_ros.core.layout.learned import LayoutModel
 from cog_ros.core.metrics.layout import FreeSpaceParams
 from cog_ros.core.metrics.sunrgbd import SUNRGBD_19_CLASSES, scene_understanding_metrics
 from cog_ros.core.scene3d import Cuboid
 from cog_ros.tools.eval_detection import (
     frame_loaders,
-    load_models,
-    load_stage_cascade,
     node_detection_params,
+    node_detector,
     packaged_model_dir,
     run_detection,
 )
@@ -89,8 +89,7 @@ def eval_scene_command(
         if not 0.0 <= t <= 1.0:
             raise InputError(f'threshold: expected a confidence in [0, 1], got {t}')
     model = packaged_model_dir() if model is None else Path(model)
-    models = load_models(model)
-    cascade = load_stage_cascade(model, detection, models)
+    node = node_detector(model)
     estimator = method_estimator(layout_method, layout_model)
     loaders = frame_loaders(data, max_frames)
     failures = Failures(strict, tqdm.write)
@@ -99,11 +98,19 @@ def eval_scene_command(
     with open_executor(executor or ExecutorSpec(workers=1)) as pool:
         for t in dict.fromkeys((shared, *thresholds)):
             found, truth, seconds = run_detection(
-                loaders, models, detection=replace(detection, min_confidence=t),
-                progress=progress, cascade=cascade, pool=pool, failures=failures,
+                loaders, node.models, detection=replace(node.detection, min_confidence=t),
+                progress=progress, cascade=node.cascade, pool=pool, failures=failures,
             )  # fmt: skip
             runs[t] = found, seconds
-        jobs = [(load, estimator, FreeSpaceParams()) for name, load in loaders if name in truth]
+        # A second-stage layout takes the published boxes, as layout_node does with detections.use.
+        context = (
+            node if isinstance(estimator, LayoutModel) and estimator.context_categories else None
+        )
+        jobs = [
+            (load, estimator, FreeSpaceParams(), context)
+            for name, load in loaders
+            if name in truth
+        ]
         names = [name for name, _ in loaders if name in truth]
         rows = pool.imap(layout_frame_scores, jobs)
         bar = tqdm(rows, total=len(jobs), desc='layout', unit='frame', disable=not progress)

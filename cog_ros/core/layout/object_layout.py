@@ -25,6 +25,9 @@ from cog_ros.core.errors import InputError
 from cog_ros.core.layout.hypotheses import LayoutHypotheses
 from cog_ros.core.scene3d import Cuboid
 
+# cog_detector publishes confidences with 2 decimals (its marker labels): the context is built
+# from them at that precision everywhere (training, evaluation, layout_node), so all see the same.
+SCORE_DECIMALS = 2
 RBF_CENTRES_M = np.arange(0.0, 5.0 + 1e-9, 0.5)
 RBF_SIGMA_M = 0.5
 PER_CATEGORY = 3 * len(RBF_CENTRES_M) + 4
@@ -43,7 +46,8 @@ class ObjectContext:
 
     @classmethod
     def of(cls, boxes: Sequence[Cuboid], categories: Sequence[str]) -> ObjectContext:
-        """The most confident box per category among ``boxes`` (upright frame, z up)."""
+        """The most confident box per category among ``boxes`` (upright frame, z up), its
+        confidence at the published precision (``SCORE_DECIMALS``)."""
         names = tuple(categories)
         present = np.zeros(len(names), bool)
         xy, yaw, score = np.zeros((len(names), 2)), np.zeros(len(names)), np.zeros(len(names))
@@ -51,8 +55,9 @@ class ObjectContext:
             if box.category not in names:
                 continue
             c = names.index(box.category)
-            if not present[c] or box.score > score[c]:
-                present[c], score[c] = True, box.score
+            confidence = round(float(box.score), SCORE_DECIMALS)
+            if not present[c] or confidence > score[c]:
+                present[c], score[c] = True, confidence
                 xy[c], yaw[c] = box.center_m[:2], box.yaw_rad
         return cls(names, present, xy, yaw, score)
 
