@@ -10,7 +10,10 @@ which box every small object rests on and at what height), prints per small-obje
   small-object models, the node's defaults: the published large boxes at least
   ``detection.support_min_confidence`` confident), in the box that overlaps the supporting box
   most (IoU >= 0.25), and how often no searched surface lies in such a box (then the object
-  cannot be found at inference).
+  cannot be found at inference);
+* ``latent``: where the large models carry a latent support surface
+  (:mod:`cog_ros.core.cog.latent_surface`), the error of the annotated supporting box's
+  inferred surface (the middle of its best slice of 7).
 
 Errors in centimetres (median, 90th percentile, share within 5 cm); also the median time of
 ``support_surfaces`` per frame.
@@ -31,7 +34,10 @@ os.environ.setdefault('OPENBLAS_NUM_THREADS', '1')
 
 import numpy as np
 
-from cog_ros.core.cog.pipeline import detect_rgbd
+from cog_ros.core.cog.descriptor import cuboid_features
+from cog_ros.core.cog.latent_surface import support_height_m, surface_scores, surface_slices
+from cog_ros.core.cog.params import scene_key
+from cog_ros.core.cog.pipeline import detect_rgbd, prepare_scenes
 from cog_ros.core.cog.scene_features import prepare_sunrgbd_scene, sunrgbd_rgbd
 from cog_ros.core.cog.support import (
     SMALL_OBJECT_CATEGORIES,
@@ -84,6 +90,8 @@ def main() -> int:
     found_err = {c: [] for c in SMALL_OBJECT_CATEGORIES}
     no_surface = dict.fromkeys(SMALL_OBJECT_CATEGORIES, 0)
     not_published = dict.fromkeys(SMALL_OBJECT_CATEGORIES, 0)
+    latent_err = {c: [] for c in SMALL_OBJECT_CATEGORIES}
+    latent = {m.category: m for m in models if m.surface is not None}
     seconds = []
     for path in files:
         doc = json.loads(path.read_text())
@@ -101,9 +109,18 @@ def main() -> int:
             *sunrgbd_rgbd(frame), models, params=detection, cascade=cascade, surfaces=searched
         )
         boxes = list({id(s.box): s.box for s in searched}.values())
+        scenes = prepare_scenes(*sunrgbd_rgbd(frame), models, max_depth_m=detection.max_depth_m)
         for obj in small:
             category, height = obj['category'], float(obj['rests_on_z_m'])
             supporter = _box(obj['supporter_box'])
+            large = latent.get(supporter.category)
+            if large is not None:
+                scene = scenes[scene_key(large.params)]
+                z = cuboid_features(scene, [supporter], params=large.params) @ large.w
+                slices = surface_slices(scene, [supporter], params=large.params)
+                _, h = surface_scores(z, slices, large.surface)
+                z_m = support_height_m(supporter, int(h[0]), large.surface.slices)
+                latent_err[category].append(abs(z_m - height))
             started = time.perf_counter()
             surfaces = support_surfaces(frame_scene, [supporter], hypothesis_params=hyp)
             seconds.append(time.perf_counter() - started)
@@ -129,6 +146,10 @@ def main() -> int:
         )
         count = len(truth_err[c]) + no_surface[c]
         print(f'{c:10s} {count:4d} {truth}   {found}')
+    if latent:
+        print(f'\nlatent surface of the annotated supporting box:\n{"category":10s} {head}')
+        for c in SMALL_OBJECT_CATEGORIES:
+            print(f'{c:10s} {_summary(latent_err[c], 0)[:20]}')
     if seconds:
         print(f'\nsupport_surfaces: median {1e3 * statistics.median(seconds):.2f} ms per box')
     return 0

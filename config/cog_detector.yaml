@@ -29,7 +29,7 @@
       refine_iterations: 0    # local size/position/yaw refinement rounds per kept box
       time_budget_s: 5.0      # past this, remaining yaws are skipped (counted partial time_budget)
       stage: full             # full: context cascade (<model_dir>/cog_context) | first: first stage only
-      candidates: 10          # full: first-stage boxes per category the cascade rescores
+      candidates: 10          # first-stage boxes per category the cascade (full) and latent surfaces rescore
       candidate_min_confidence: 0.0  # full: first-stage confidence a candidate needs
       keep_first_stage: true  # full: never below the first-stage confidence (no box the first stage publishes is lost)
       support_min_confidence: 0.1  # small-object models (pillow, lamp, ...) search the surfaces of boxes this confident

@@ -61,8 +61,8 @@ def load_cascade(
     model_dir: str, params: CogDetectorNodeParams, categories: Sequence[str]
 ) -> CascadeModel | None:
     """The context cascade ``<model_dir>/cog_context`` when ``detection.stage`` is 'full',
-    checked to rescore ``categories`` (the large-object models'; small ones are not
-    rescored)."""
+    checked to know at least one of ``categories`` (the large-object models'; the others and
+    the small ones pass through with their first-stage confidence)."""
     if params.detection.stage != 'full':
         return None
     folder = Path(model_dir) if model_dir else find_package_dir('models')

@@ -46,8 +46,9 @@ def calibrate_cog_command(
     """Calibrate the models (a file or folder; None = packaged) of ``stage`` (None: the
     node's) on the frames under ``data`` (on ``executor``, default this process; an unreadable
     frame stops it); write them to ``out`` (None: in place). Returns the fit per category.
-    With the cascade (stage 'full') the large categories' maps go into it (they calibrate its
-    final score); small-object models, which it does not rescore, keep theirs."""
+    With the cascade (stage 'full') the maps of the categories it rescores go into it (they
+    calibrate its final score); the other models (small objects, large ones it was not trained
+    for), whose scores it passes through, keep theirs."""
     source = packaged_model_dir() if model is None else Path(model)
     models = load_models(source)
     base = node_detection_params()
@@ -89,7 +90,7 @@ def calibrate_cog_command(
             'stage': detection.stage,
         }
         fits[m.category] = fit
-        if cascade is not None and not m.on_supports:  # the cascade's map of its final score
+        if cascade is not None and m.category in cascade.categories:  # its final score's map
             maps[m.category] = calibration
             continue
         calibrated = replace(

@@ -225,6 +225,37 @@ def _train_context(args: argparse.Namespace) -> None:
     print(f'{log["frames"]} frames; cascade: {args.out}')
 
 
+def _train_support(args: argparse.Namespace) -> None:
+    from cog_ros.core.metrics.sunrgbd import normalize_category
+    from cog_ros.tools.train_support import train_support_command
+
+    wanted = _frames(args.categories)
+    log = train_support_command(
+        [Path(part) for part in str(args.data).split(',')],
+        args.out,
+        model=args.model,
+        work=args.work,
+        resume=args.resume,
+        lam=1e-2 if args.lam is None else args.lam,
+        rounds=5 if args.rounds is None else args.rounds,
+        epochs=30 if args.epochs_per_round is None else args.epochs_per_round,
+        max_frames=args.max_frames,
+        seed=args.seed,
+        categories=None if wanted is None else [normalize_category(c) for c in wanted],
+        executor=_executor(args),
+        strict=args.strict,
+        progress=True,
+    )
+    for category, entry in log['categories'].items():
+        last = entry['cccp_rounds'][-1]
+        print(
+            f'{category:14s} {entry["positive"]:5d} boxes / {entry["examples"]:5d} examples, '
+            f'{len(entry["cccp_rounds"])} CCCP rounds, gap {last["duality_gap"]:.4f}, '
+            f'heights {last["height_histogram"]}'
+        )
+    print(f'{log["frames"]} frames; models: {args.out}')
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
@@ -328,6 +359,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             _train_segmentation(args)
         elif args.command == 'train' and args.model_kind == 'context':
             _train_context(args)
+        elif args.command == 'train' and args.model_kind == 'support':
+            _train_support(args)
         elif args.command == 'train':
             if not args.categories:
                 raise InputError('train cog: --categories is required (e.g. bed,chair)')

@@ -181,7 +181,9 @@ def build_parser() -> argparse.ArgumentParser:
         'train', help='train detectors and room layouts (resumable); tune the scene-flow cascade'
     )
     train.add_argument(
-        'model_kind', choices=['cog', 'context', 'layout', 'sceneflow', 'segmentation']
+        'model_kind',
+        choices=['cog', 'context', 'support', 'layout', 'sceneflow', 'segmentation'],
+        help='support: latent support surfaces of the large-object models (thesis 3.3.2)',
     )
     train.add_argument(
         '--data',
@@ -197,12 +199,14 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         required=True,
         help='cog: folder for cog_<cat>.npz; context: the cascade (e.g. models/cog_context); '
+        'support: a model folder (the --model folder with latent surfaces); '
         'layout: OUT; sceneflow, segmentation: the parameter YAML',
     )
     train.add_argument(
         '--model',
         type=Path,
-        help='context, layout --context: the first-stage detector folder (packaged models/)',
+        help='context, support, layout --context: the first-stage detector folder (packaged '
+        'models/)',
     )
     train.add_argument(
         '--loss',
@@ -236,7 +240,9 @@ def build_parser() -> argparse.ArgumentParser:
         '--resume', action='store_true', help='continue from --work (sceneflow: from OUT.log.json)'
     )
     train.add_argument('--max-frames', type=int)
-    train.add_argument('--rounds', type=int, help='mining passes (default 4)')
+    train.add_argument(
+        '--rounds', type=int, help='mining passes (default 4); support: CCCP rounds (5)'
+    )
     train.add_argument(
         '--epochs-per-round',
         type=int,

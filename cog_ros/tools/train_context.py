@@ -53,14 +53,14 @@ from cog_ros.tools.reports import write_json_report
 Job = tuple[Callable[[], SunRgbdFrame], list[CogModel], DetectionParams, Path]
 
 
-def _box_rows(boxes: Sequence[Cuboid]) -> tuple[np.ndarray, np.ndarray]:
+def box_rows(boxes: Sequence[Cuboid]) -> tuple[np.ndarray, np.ndarray]:
     rows = np.array(
         [[*b.center_m, *b.size_m, b.yaw_rad, b.score] for b in boxes], np.float64
     ).reshape(-1, 8)
     return rows, np.array([b.category for b in boxes], dtype='<U64')
 
 
-def _boxes(rows: np.ndarray, names: np.ndarray) -> list[Cuboid]:
+def row_boxes(rows: np.ndarray, names: np.ndarray) -> list[Cuboid]:
     return [Cuboid(str(n), r[0:3], r[3:6], float(r[6]), float(r[7])) for r, n in zip(rows, names)]
 
 
@@ -78,8 +78,8 @@ def collect_frame(job: Job) -> int | None:
         params=detection,
         with_room=True,
     )
-    boxes, box_names = _box_rows(found.boxes)
-    truth, truth_names = _box_rows(frame.objects)
+    boxes, box_names = box_rows(found.boxes)
+    truth, truth_names = box_rows(frame.objects)
     room = found.room
     room_z = [] if room is None else [room.floor_z_m, room.ceiling_z_m]
     atomic_save_npz(
@@ -99,14 +99,14 @@ def collect_frame(job: Job) -> int | None:
 def read_candidates(path: Path) -> tuple[list[Cuboid], list[Cuboid], RoomLayout | None]:
     """A step-1 file: (first-stage boxes, ground truth, room box or None)."""
     with np.load(path, allow_pickle=False) as f:
-        boxes = _boxes(f['boxes'], f['box_categories'])
-        truth = _boxes(f['truth'], f['truth_categories'])
+        boxes = row_boxes(f['boxes'], f['box_categories'])
+        truth = row_boxes(f['truth'], f['truth_categories'])
         z = f['room_z_m']
         room = None if not len(z) else RoomLayout(f['room_polygon_xy_m'], float(z[0]), float(z[1]))
     return boxes, truth, room
 
 
-def _fingerprint(models: list[CogModel], detection: DetectionParams) -> dict[str, Any]:
+def first_stage_fingerprint(models: list[CogModel], detection: DetectionParams) -> dict[str, Any]:
     digest = hashlib.sha256()
     for m in models:
         digest.update(m.category.encode())
@@ -142,7 +142,7 @@ def train_context_command(
     detection = replace(node_detection_params(), threads=1)
     out = source / CASCADE_STEM if out is None else Path(out)
     work = out.with_name(out.name + '.work') if work is None else Path(work)
-    fingerprint = _fingerprint(models, detection)
+    fingerprint = first_stage_fingerprint(models, detection)
     stamp = work / 'fingerprint.json'
     if resume and stamp.is_file() and json.loads(stamp.read_text()) != fingerprint:
         raise DatasetError(

@@ -61,7 +61,7 @@ def test_model_files_keep_the_calibration_and_read_format_1(tmp_path: Path) -> N
     npz, meta = save_cog_model(tmp_path / 'bed', calibrated)
     assert load_cog_model(npz).calibration == calibrated.calibration
     doc = json.loads(meta.read_text())
-    assert doc['format_version'] == 2
+    assert doc['format_version'] == 3
     del doc['calibration']
     meta.write_text(json.dumps({**doc, 'format_version': 1}))
     assert load_cog_model(npz).calibration == ScoreCalibration()

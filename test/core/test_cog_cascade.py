@@ -16,7 +16,6 @@ from cog_ros.core.cog.cascade import (
     CascadeTrainingParams,
     cascade_labels,
     cascade_scores,
-    check_cascade_categories,
     second_stage,
     train_cascade,
 )
@@ -197,8 +196,6 @@ def test_cascade_model_files_round_trip_and_reject_bad_ones(tmp_path: Path) -> N
     npz.write_bytes(b'not a zip')
     with pytest.raises(DatasetError, match='not a cascade array file'):
         load_cascade_model(npz)
-    with pytest.raises(InputError, match='sofa'):
-        check_cascade_categories(model, ['bed', 'sofa'])
     with pytest.raises(InputError, match='scale'):
         replace(model, scale=np.zeros_like(model.scale))
 
@@ -232,12 +229,24 @@ def test_second_stage_keeps_the_best_confident_boxes_per_category() -> None:
     assert second_stage([], model, None, max_detections=3, min_confidence=0.0) == []
     floor = np.linspace(0.0, 0.99, len(boxes))
     lifted = second_stage(
-        boxes, model, ROOM, max_detections=6, min_confidence=0.0, floor_confidence=floor
-    )
+        boxes, model, ROOM, max_detections=6, min_confidence=0.0, first_confidence=floor,
+        keep_first_stage=True,
+    )  # fmt: skip
     by_box = {tuple(b.center_m): b.score for b in lifted}  # the centres are all distinct
     for box, s, f in zip(boxes, scores, floor):
         expected = max(model.calibration_of(box.category).confidence(s), f)
         assert by_box[tuple(box.center_m)] == pytest.approx(expected)
+    # a category the cascade was not trained for passes through with its first-stage
+    # confidence and is no context for the others
+    sofas = [replace(b, category='sofa') for b in boxes[:3]]
+    mixed = second_stage(
+        boxes + sofas, model, ROOM, max_detections=6, min_confidence=0.0,
+        first_confidence=np.r_[floor, 0.7, 0.2, 0.9],
+    )  # fmt: skip
+    assert [b.score for b in mixed if b.category == 'sofa'] == [0.9, 0.7, 0.2]
+    np.testing.assert_allclose(cascade_scores(boxes + sofas, model, ROOM)[: len(boxes)], scores)
+    with pytest.raises(InputError, match='sofa'):
+        second_stage(boxes + sofas, model, ROOM, max_detections=6, min_confidence=0.0)
 
 
 def test_pipeline_with_a_neutral_cascade_equals_the_first_stage() -> None:
@@ -344,6 +353,6 @@ def test_node_loads_the_cascade_only_for_stage_full(tmp_path: Path) -> None:
     save_cascade_model(
         tmp_path / 'cog_context', _model(('bed', 'chair'), np.random.default_rng(0))
     )
-    with pytest.raises(InputError, match='sofa'):
-        load_cascade(str(tmp_path), full, ('bed', 'sofa'))
-    assert load_cascade(str(tmp_path), full, full.categories).categories == ('bed', 'chair')
+    with pytest.raises(InputError, match='none of the detectors sofa'):
+        load_cascade(str(tmp_path), full, ('sofa',))
+    assert load_cascade(str(tmp_path), full, ('bed', 'sofa')).categories == ('bed', 'chair')

@@ -365,7 +365,7 @@ def test_model_round_trip_and_errors(
 
     doc = json.loads(meta.read_text())
     meta.write_text(json.dumps({**doc, 'format_version': 99}))
-    with pytest.raises(DatasetError, match=r'format_version 2 \(or 1\), got 99'):
+    with pytest.raises(DatasetError, match=r'format_version 3 \(or 1, 2\), got 99'):
         load_cog_model(npz)
     meta.write_text(json.dumps({**doc, 'feature_dim': 12}))
     with pytest.raises(DatasetError, match='feature_dim 12 does not match'):

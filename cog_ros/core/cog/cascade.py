@@ -84,28 +84,22 @@ class CascadeModel:
         return self.calibration.get(category, ScoreCalibration())
 
 
-def check_cascade_categories(model: CascadeModel, categories: Sequence[str]) -> None:
-    """Raise InputError unless the cascade knows every one of ``categories``."""
-    unknown = sorted(set(categories) - set(model.categories))
-    if unknown:
-        raise InputError(
-            f'the context cascade was trained for {", ".join(model.categories)}; it cannot '
-            f'rescore {", ".join(unknown)} (use detection.stage first, or retrain it with '
-            '`cog-ros train context`)'
-        )
-
-
 def cascade_scores(
     boxes: Sequence[Cuboid], model: CascadeModel, room: RoomLayout | None
 ) -> np.ndarray:
     """(N,) second-stage scores ``z + z'`` of one frame's first-stage boxes (``score`` = raw
-    S-SVM ``z``); every box's category must be one of the cascade's."""
+    S-SVM ``z``). Boxes of categories the cascade was not trained for keep ``z`` and are not
+    context for the others (a model folder may hold more detectors than its cascade knows)."""
     z = np.array([b.score for b in boxes], np.float64)
-    if not len(boxes):
+    known = [i for i, b in enumerate(boxes) if b.category in model.categories]
+    if not known:
         return z
-    psi = context_features(boxes, model.categories, room, params=model.feature_params)
-    rows = np.array([model.categories.index(b.category) for b in boxes])
-    return z + np.einsum('nd,nd->n', (psi - model.mean) / model.scale, model.weights[rows])
+    mine = [boxes[i] for i in known]
+    psi = context_features(mine, model.categories, room, params=model.feature_params)
+    rows = np.array([model.categories.index(b.category) for b in mine])
+    out = z.copy()
+    out[known] += np.einsum('nd,nd->n', (psi - model.mean) / model.scale, model.weights[rows])
+    return out
 
 
 def rescored(
@@ -263,21 +257,37 @@ def second_stage(
     max_detections: int,
     min_confidence: float,
     confidence: bool = True,
-    floor_confidence: np.ndarray | None = None,
+    first_confidence: np.ndarray | None = None,
+    keep_first_stage: bool = False,
 ) -> list[Cuboid]:
     """The cascade's output for one frame's first-stage boxes (raw scores): rescored
     (:func:`cascade_scores`) and mapped to confidences by the cascade's calibration, per
     category (in first-appearance order) most confident first, at most ``max_detections``,
     those below ``min_confidence`` dropped; ``score`` = that confidence (``confidence`` False:
-    ``z + z'``). ``floor_confidence`` (N,): a confidence each box keeps at least (its first
-    stage's own, so that the second stage re-ranks and adds but never drops a box the first
-    stage alone would publish)."""
+    ``z + z'``). ``first_confidence`` (N,): the boxes' first-stage confidences — what a box of a
+    category the cascade does not know keeps, and with ``keep_first_stage`` what every box
+    keeps at least (so that the second stage re-ranks and adds but never drops a box the first
+    stage alone would publish).
+
+    Raises:
+        InputError: ``first_confidence`` missing while needed.
+    """
     scores = cascade_scores(boxes, model, room)
+    known = np.array([b.category in model.categories for b in boxes], bool)
+    if first_confidence is None and (keep_first_stage or not np.all(known)):
+        unknown = sorted({b.category for b, k in zip(boxes, known) if not k})
+        raise InputError(
+            'second stage: expected the first-stage confidences '
+            + (f'(boxes of {unknown} pass through)' if unknown else '(keep_first_stage)')
+        )
     conf = np.array(
         [model.calibration_of(b.category).confidence(s) for b, s in zip(boxes, scores)]
     )
-    if floor_confidence is not None:
-        conf = np.maximum(conf, np.asarray(floor_confidence, np.float64))
+    if first_confidence is not None:
+        first = np.asarray(first_confidence, np.float64)
+        conf = np.where(known, conf, first)
+        if keep_first_stage:
+            conf = np.maximum(conf, first)
     out: list[Cuboid] = []
     for category in dict.fromkeys(b.category for b in boxes):
         rows = [i for i, b in enumerate(boxes) if b.category == category]

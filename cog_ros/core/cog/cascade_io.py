@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from cog_ros.core.cog.calibration import ScoreCalibration
-from cog_ros.core.cog.cascade import CascadeModel, check_cascade_categories
+from cog_ros.core.cog.cascade import CascadeModel
 from cog_ros.core.cog.context import ContextFeatureParams, context_feature_dim
 from cog_ros.core.cog.model_io import model_paths, read_versioned_model_json
 from cog_ros.core.config import from_mapping, to_flat
@@ -99,12 +99,13 @@ def load_cascade_model(path: Path) -> CascadeModel:
 
 
 def load_folder_cascade(folder: Path, categories: Sequence[str], *, remedy: str) -> CascadeModel:
-    """``<folder>/cog_context``, checked to rescore every one of ``categories`` (what
-    ``detection.stage`` 'full' needs, for the node and the command line alike).
+    """``<folder>/cog_context``, checked to rescore at least one of ``categories`` (what
+    ``detection.stage`` 'full' needs, for the node and the command line alike; detectors of
+    categories it was not trained for pass through it with their first-stage confidence).
 
     Raises:
         DatasetError: ``folder`` is not a folder or holds no cascade (the message ends with
-            ``remedy``, the caller's way out), the file is malformed, or it does not know one of
+            ``remedy``, the caller's way out), the file is malformed, or it knows none of
             ``categories``.
     """
     folder = Path(folder)
@@ -118,8 +119,10 @@ def load_folder_cascade(folder: Path, categories: Sequence[str], *, remedy: str)
             f'train one with `cog-ros train context`, or {remedy}'
         )
     cascade = load_cascade_model(npz)
-    try:
-        check_cascade_categories(cascade, categories)
-    except InputError as exc:
-        raise DatasetError(f'{npz}: {exc}') from exc
+    if not set(categories) & set(cascade.categories):
+        raise DatasetError(
+            f'{npz}: the context cascade was trained for {", ".join(cascade.categories)}, none '
+            f'of the detectors {", ".join(categories)}; retrain it with `cog-ros train context`, '
+            f'or {remedy}'
+        )
     return cascade

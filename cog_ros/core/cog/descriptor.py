@@ -103,10 +103,12 @@ def _accumulate(
     shared: _SharedYawBins | None,
     centers: np.ndarray,
     sizes: np.ndarray,
-    n: int,
+    shape: tuple[int, int, int],
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Raw per-cell counts (B, n³), normal counts (B, n³, 25), COG sums (B, n³, 9)."""
-    b_count, cells = len(centers), n**3
+    """Raw per-cell counts (B, C), normal counts (B, C, 25), COG sums (B, C, 9) for C = the
+    product of ``shape``'s cells per axis (cell order x, y, z; z fastest)."""
+    b_count, cells = len(centers), int(np.prod(shape))
+    n = np.asarray(shape, np.float64)
     lower_q = centers @ yaw_axes(yaw).T - sizes / 2
     bins, lengths = _gather(scene, yaw, shared, lower_q, centers, sizes)
     scale = n / sizes
@@ -118,8 +120,8 @@ def _accumulate(
             bins.points_q[axis] * np.repeat(scale[:, axis], lengths)
             - np.repeat(offset[:, axis], lengths)
         )
-        inside &= (f >= 0) & (f < n)
-        local_cell = local_cell * n + f
+        inside &= (f >= 0) & (f < shape[axis])
+        local_cell = local_cell * shape[axis] + f
     # Points outside their hypothesis go to one extra bin past the end, dropped below.
     dump = b_count * cells
     cell = np.where(inside, np.repeat(np.arange(b_count) * cells, lengths) + local_cell, dump)
@@ -146,12 +148,14 @@ def hypothesis_cell_areas(
     centers_m: np.ndarray,
     sizes_m: np.ndarray,
     yaw_rad: np.ndarray,
-    n: int,
+    n: int | tuple[int, int, int],
     *,
     params: CogParams,
 ) -> np.ndarray:
-    """(M, n³) silhouette areas (px²) of the cells of M cuboids, in descriptor cell order."""
-    out = np.empty((len(centers_m), n**3))
+    """(M, C) silhouette areas (px²) of the cells of M cuboids, in descriptor cell order; ``n``
+    cells per axis, or per axis (x, y, z)."""
+    shape = (n, n, n) if isinstance(n, int) else tuple(n)
+    out = np.empty((len(centers_m), int(np.prod(shape))))
     for start in range(0, len(centers_m), 256):
         part = slice(start, start + 256)
         c, s = np.cos(yaw_rad[part]), np.sin(yaw_rad[part])
@@ -165,8 +169,8 @@ def hypothesis_cell_areas(
         lower = center_q - sizes_m[part] / 2
         area = grid_cell_areas(
             lower,
-            sizes_m[part] / n,
-            (n, n, n),
+            sizes_m[part] / np.asarray(shape, np.float64),
+            shape,
             yaw_rad[part],
             scene.camera,
             scene.r_upright_optical,
@@ -184,27 +188,32 @@ def _as_cuboids(cuboids: Sequence[Cuboid]) -> list[Cuboid]:
     return items
 
 
-def cuboid_features(
-    scene: SceneFeatures, cuboids: Sequence[Cuboid], *, params: CogParams = CogParams()
+def cuboid_cells(
+    scene: SceneFeatures,
+    cuboids: Sequence[Cuboid],
+    shape: tuple[int, int, int],
+    *,
+    params: CogParams = CogParams(),
 ) -> np.ndarray:
-    """(M, D) float32 descriptors of M cuboid hypotheses (layout: :mod:`cog_ros.core.cog.params`).
-
-    A hypothesis with no points gets zero cell features (its view-to-camera RBFs and bias stay).
-    Points are assigned to cells with half-open intervals, so neighbouring cells never share one.
-    """
+    """(M, C, 35) float32 cell blocks of M cuboids divided into ``shape`` (x, y, z) cells,
+    C = their product, cell order x, y, z (z fastest) — the cells of :func:`cuboid_features`
+    for ``(n, n, n)``, any other division (e.g. finer in height) otherwise."""
     if not isinstance(scene, SceneFeatures):
         raise InputError(f'scene: expected SceneFeatures, got {type(scene).__name__}')
     check_scene_params(scene, params)
     items = _as_cuboids(cuboids)
-    n = params.cells_per_axis
+    shape = tuple(int(v) for v in shape)
+    if len(shape) != 3 or min(shape) < 1:
+        raise InputError(f'shape: expected 3 positive cell counts, got {shape}')
+    cells = int(np.prod(shape))
     if not items:
-        return np.zeros((0, params.descriptor_dim), np.float32)
+        return np.zeros((0, cells, CELL_CHANNELS), np.float32)
     centers = np.array([c.center_m for c in items])
     sizes = np.array([c.size_m for c in items])
     yaws = np.array([c.yaw_rad for c in items], dtype=np.float64)
-    counts = np.empty((len(items), n**3))
-    normal_counts = np.empty((len(items), n**3, NORMAL_BINS))
-    cog = np.empty((len(items), n**3, COG_BINS))
+    counts = np.empty((len(items), cells))
+    normal_counts = np.empty((len(items), cells, NORMAL_BINS))
+    cog = np.empty((len(items), cells, COG_BINS))
     unique_yaws, group = np.unique(yaws, return_inverse=True)
     for g, yaw in enumerate(unique_yaws):
         members = np.flatnonzero(group == g)
@@ -215,10 +224,27 @@ def cuboid_features(
         for start in range(0, len(members), _CHUNK):
             part = members[start : start + _CHUNK]
             counts[part], normal_counts[part], cog[part] = _accumulate(
-                scene, float(yaw), shared, centers[part], sizes[part], n
+                scene, float(yaw), shared, centers[part], sizes[part], shape
             )
-    area = hypothesis_cell_areas(scene, centers, sizes, yaws, n, params=params)
-    cells = assemble_cell_features(
+    area = hypothesis_cell_areas(scene, centers, sizes, yaws, shape, params=params)
+    return assemble_cell_features(
         counts, normal_counts, cog, area, point_weight=scene.point_weight, params=params
     )
+
+
+def cuboid_features(
+    scene: SceneFeatures, cuboids: Sequence[Cuboid], *, params: CogParams = CogParams()
+) -> np.ndarray:
+    """(M, D) float32 descriptors of M cuboid hypotheses (layout: :mod:`cog_ros.core.cog.params`).
+
+    A hypothesis with no points gets zero cell features (its view-to-camera RBFs and bias stay).
+    Points are assigned to cells with half-open intervals, so neighbouring cells never share one.
+    """
+    items = _as_cuboids(cuboids)
+    n = params.cells_per_axis
+    cells = cuboid_cells(scene, items, (n, n, n), params=params)
+    if not items:
+        return np.zeros((0, params.descriptor_dim), np.float32)
+    centers = np.array([c.center_m for c in items])
+    yaws = np.array([c.yaw_rad for c in items], dtype=np.float64)
     return finish_descriptors(cells, centers, yaws, params=params)

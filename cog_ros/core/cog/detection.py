@@ -71,7 +71,10 @@ class DetectionParams:
         "'first': the first-stage detectors alone",
     )
     candidates: int = param(
-        10, 'full: first-stage boxes per category the cascade rescores', (1, 1000)
+        10,
+        'full: first-stage boxes per category the cascade rescores; models with a latent '
+        'support surface rescore this many (at least max_detections) in either stage',
+        (1, 1000),
     )
     candidate_min_confidence: float = param(
         0.0,

@@ -25,6 +25,7 @@ from cog_ros.core.cog.hypotheses import (
     SizeTemplates,
     scene_floor_z,
 )
+from cog_ros.core.cog.latent_surface import LatentSurface
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures, prepare_sunrgbd_scene
 from cog_ros.core.cog.training import (
@@ -50,7 +51,10 @@ class CogModel:
         params: feature tunables the model was trained with.
         hypothesis_params: window placement tunables.
         metadata: JSON-serialisable training description (data, date, gaps, metrics).
-        calibration: S-SVM score -> confidence (:mod:`cog_ros.core.cog.calibration`).
+        calibration: score -> confidence (:mod:`cog_ros.core.cog.calibration`) of the
+            model's final score (with ``surface``: the latent-surface score).
+        surface: latent support-surface weights rescoring the model's best boxes
+            (:mod:`cog_ros.core.cog.latent_surface`); None: the first-stage score alone.
     """
 
     category: str
@@ -60,6 +64,7 @@ class CogModel:
     hypothesis_params: HypothesisParams = HypothesisParams()
     metadata: dict[str, Any] = field(default_factory=dict)
     calibration: ScoreCalibration = ScoreCalibration()
+    surface: LatentSurface | None = None
 
     @property
     def on_supports(self) -> bool:
@@ -75,6 +80,11 @@ class CogModel:
             )
         if not np.all(np.isfinite(w)):
             raise InputError('w: expected finite weights')
+        if self.surface is not None and self.surface.cells_per_axis != self.params.cells_per_axis:
+            raise InputError(
+                f'surface: expected slices of {self.params.cells_per_axis}² cells, got '
+                f'{self.surface.cells_per_axis}²'
+            )
         w.setflags(write=False)
         object.__setattr__(self, 'w', w)
         object.__setattr__(self, 'category', normalize_category(self.category))

@@ -4,8 +4,9 @@ The ``.npz`` holds plain numeric arrays only (``w`` (D,), ``template_sizes_m`` (
 ``allow_pickle=False``. The ``.json`` holds ``format_version``, ``category``, ``feature_dim``,
 ``cog_params``, ``hypothesis_params``, ``calibration`` (slope, offset, source: the score ->
 confidence map, :mod:`cog_ros.core.cog.calibration`; format 2, absent in format 1 files, which
-get the default map) and the model's free-form ``metadata`` (training data, date, duality gaps,
-metrics).
+get the default map), ``latent_surface`` (format 3: ``{"slices": 7}`` when the ``.npz`` holds
+the latent support-surface weights ``surface_w``, :mod:`cog_ros.core.cog.latent_surface`; null
+otherwise) and the model's free-form ``metadata`` (training data, date, duality gaps, metrics).
 """
 
 from __future__ import annotations
@@ -20,12 +21,14 @@ import numpy as np
 from cog_ros.core.cog.calibration import ScoreCalibration
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import HypothesisParams, SizeTemplates
+from cog_ros.core.cog.latent_surface import LatentSurface
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.config import from_mapping, to_flat
 from cog_ros.core.errors import ConfigError, DatasetError, InputError
 
-FORMAT_VERSION = 2
-_READABLE_VERSIONS = (1, 2)  # 1: no calibration (the default one applies)
+FORMAT_VERSION = 3
+# 1: no calibration (the default one applies); 2: no latent surface
+_READABLE_VERSIONS = (1, 2, 3)
 FORMAT_NAME = 'cog_ros COG cuboid detector'
 
 
@@ -53,14 +56,18 @@ def save_cog_model(path: Path, model: CogModel) -> tuple[Path, Path]:
             'offset': model.calibration.offset,
             'source': model.calibration.source,
         },
+        'latent_surface': None if model.surface is None else {'slices': model.surface.slices},
         'metadata': model.metadata,
     }
     try:
         text = json.dumps(doc, indent=2, allow_nan=True)
     except TypeError as exc:
         raise InputError(f'model.metadata: expected JSON-serialisable values ({exc})') from exc
+    arrays = {'w': model.w, 'template_sizes_m': model.templates.sizes_m}
+    if model.surface is not None:
+        arrays['surface_w'] = model.surface.w
     with open(npz_path, 'wb') as stream:
-        np.savez(stream, w=model.w, template_sizes_m=model.templates.sizes_m)
+        np.savez(stream, **arrays)
     json_path.write_text(text + '\n')
     return npz_path, json_path
 
@@ -113,8 +120,13 @@ def load_cog_model(path: Path) -> CogModel:
     version = doc.get('format_version')
     if version not in _READABLE_VERSIONS:
         raise DatasetError(
-            f'{json_path}: expected format_version {FORMAT_VERSION} (or 1), got {version!r}'
+            f'{json_path}: expected format_version {FORMAT_VERSION} (or 1, 2), got {version!r}'
         )
+    surface_doc = doc.get('latent_surface')
+    if surface_doc is not None and not (
+        isinstance(surface_doc, dict) and isinstance(surface_doc.get('slices'), int)
+    ):
+        raise DatasetError(f'{json_path}: expected "latent_surface" null or {{"slices": int}}')
     category = _field(doc, 'category', str, json_path)
     feature_dim = _field(doc, 'feature_dim', int, json_path)
     try:
@@ -126,6 +138,9 @@ def load_cog_model(path: Path) -> CogModel:
         with np.load(npz_path, allow_pickle=False) as arrays:
             w = np.asarray(arrays['w'], dtype=np.float64)
             sizes = np.asarray(arrays['template_sizes_m'], dtype=np.float64)
+            surface_w = (
+                None if surface_doc is None else np.asarray(arrays['surface_w'], np.float64)
+            )
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise DatasetError(f'{npz_path}: not a COG model array file ({exc})') from exc
     if feature_dim != params.descriptor_dim:
@@ -154,8 +169,12 @@ def load_cog_model(path: Path) -> CogModel:
                 float(fit.get('offset', np.nan)),
                 str(fit.get('source', '')),
             )
+        surface = None
+        if surface_w is not None:
+            surface = LatentSurface(surface_w, int(surface_doc['slices']))
         return CogModel(
-            category, w, SizeTemplates(category, sizes), params, hyp, metadata, calibration
-        )
+            category, w, SizeTemplates(category, sizes), params, hyp, metadata, calibration,
+            surface,
+        )  # fmt: skip
     except (InputError, TypeError, ValueError) as exc:
         raise DatasetError(f'{npz_path}: {exc}') from exc

@@ -25,6 +25,7 @@ from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.cascade import CascadeModel, second_stage
 from cog_ros.core.cog.detection import DetectionParams, StageClock, detect_models
 from cog_ros.core.cog.detector import CogModel
+from cog_ros.core.cog.latent_surface import surface_scores, surface_slices
 from cog_ros.core.cog.params import scene_key
 from cog_ros.core.cog.scene_features import (
     SceneFeatures,
@@ -117,12 +118,16 @@ def first_stage_candidates(
         if scene.num_points == 0:
             continue
         points = scene.points_m if points is None else points
+        latent = any(m.surface is not None for m in members)
         boxes = detect_models(
             scene,
             members,
-            max_detections=max_detections,
+            max_detections=max(max_detections, params.candidates) if latent else max_detections,
             nms_iou=params.nms_iou,
-            score_threshold=[m.calibration.score_at(min_confidence) for m in members],
+            score_threshold=[
+                -np.inf if m.surface is not None else m.calibration.score_at(min_confidence)
+                for m in members
+            ],
             pre_nms=params.pre_nms,
             threads=params.threads,
             refine_iterations=params.refine_iterations,
@@ -130,6 +135,13 @@ def first_stage_candidates(
             deadline_s=deadline_s,
             skipped_yaws=skipped_yaws,
         )
+        if latent:
+            clock = StageClock(timings)
+            boxes = latent_surface_boxes(
+                scene, boxes, members, max_detections=max_detections,
+                min_confidence=min_confidence,
+            )  # fmt: skip
+            clock.stop('surface')
         for b in boxes:
             found.setdefault(b.category, []).append(b)
     room = None
@@ -138,6 +150,32 @@ def first_stage_candidates(
         room = estimate_room_box(points).layout
         clock.stop('room')
     return FrameCandidates([b for m in models for b in found.pop(m.category, [])], room)
+
+
+def latent_surface_boxes(
+    scene: SceneFeatures,
+    boxes: Sequence[Cuboid],
+    models: Sequence[CogModel],
+    *,
+    max_detections: int,
+    min_confidence: float,
+) -> list[Cuboid]:
+    """The first stage's boxes of models with a latent surface rescored by it
+    (:func:`~cog_ros.core.cog.latent_surface.surface_scores`; best first, at most
+    ``max_detections`` per category at the model's ``min_confidence`` score), the other
+    models' boxes as they are; model order."""
+    out: list[Cuboid] = []
+    for m in models:
+        mine = [b for b in boxes if b.category == m.category]
+        if m.surface is None or not mine:
+            out += mine
+            continue
+        slices = surface_slices(scene, mine, params=m.params, slices=m.surface.slices)
+        scores, _ = surface_scores(np.array([b.score for b in mine]), slices, m.surface)
+        threshold = m.calibration.score_at(min_confidence)
+        order = [i for i in np.argsort(-scores, kind='stable') if scores[i] > threshold]
+        out += [replace(mine[i], score=float(scores[i])) for i in order[:max_detections]]
+    return out
 
 
 def small_object_boxes(
@@ -241,7 +279,6 @@ def detect_rgbd(
     else:
         assert cascade is not None
         clock = StageClock(timings)
-        floor = np.array(first_confidence) if params.keep_first_stage else None
 
         def rescored(as_confidence: bool) -> list[Cuboid]:
             return second_stage(
@@ -251,7 +288,8 @@ def detect_rgbd(
                 max_detections=params.max_detections,
                 min_confidence=params.min_confidence,
                 confidence=as_confidence,
-                floor_confidence=floor,
+                first_confidence=np.array(first_confidence),
+                keep_first_stage=params.keep_first_stage,
             )
 
         out = rescored(confidence)

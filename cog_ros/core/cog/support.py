@@ -12,9 +12,10 @@ height above its bottom to ``SUPPORT_ABOVE_M`` above its top, weighted by the su
 weight; the ``max_supports_per_box`` most populated local maxima with at least
 ``support_min_points`` points, ``SUPPORT_MIN_GAP_M`` apart, are the box's surfaces, each at the
 mean height of its bin's points (a mattress, a seat, a table top; a box with no such peak has
-none). The thesis instead makes the surface a latent variable (the h-th of 7 vertical slices,
-with surface features, trained by CCCP); here it is measured from the points and carries no
-features of its own.
+none). The thesis' latent support surface (the h-th of 7 vertical slices, with surface
+features, trained by CCCP) is :mod:`cog_ros.core.cog.latent_surface`: it rescores the large
+boxes themselves; the small objects are searched on these measured heights, which are finer
+than a seventh of a box (heights compared in ``benchmarks/bench_support_surfaces.py``).
 
 Windows on a surface stand at its height and are those whose centre lies over the supporting
 box's floor rectangle (:func:`~cog_ros.core.cog.hypotheses.window_grid` with ``footprint``).
