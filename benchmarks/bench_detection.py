@@ -5,7 +5,8 @@ frame with every model of ``--models`` (default the packaged ones) and, for ``st
 the folder's context cascade; prints per stage the median seconds over repeats (wall and
 process CPU), next to baselines measured in the same process, with the ratios: the pipeline
 without the folder's small-object models (what searching support surfaces adds; only when
-there are such models), the first stage alone (``stage`` 'first', large objects: what the
+there are such models), the pipeline with the models' latent support surfaces left out
+(only when they have them), the first stage alone (``stage`` 'first', large objects: what the
 second stage adds) and every yaw binned on its own (before a yaw + π was mirrored from its
 opposite, :func:`cog_ros.core.cog.window_grid.mirrored_grid`; first stage).
 
@@ -36,8 +37,8 @@ from cog_ros.tools.eval_detection import (
 )
 
 STAGES = (
-    'prepare', 'yaw_bins', 'grids', 'scores', 'nms', 'refine', 'room', 'context', 'supports',
-    'support_windows',
+    'prepare', 'yaw_bins', 'grids', 'scores', 'nms', 'refine', 'surface', 'room', 'context',
+    'supports', 'support_windows',
 )  # fmt: skip
 
 
@@ -114,9 +115,15 @@ def main() -> int:
     no_small = (
         now if len(large) == len(models) else _run(frame, large, args.repeats, params, cascade)
     )
+    plain = [replace(m, surface=None) for m in models]
+    no_surface = (
+        now
+        if all(m.surface is None for m in models)
+        else _run(frame, plain, args.repeats, params, cascade)
+    )
     print(
-        f'{"stage":15s} {"full s":>8s} {"no small s":>10s} {"ratio":>6s} {"first s":>8s} '
-        f'{"ratio":>6s} {"first, every yaw s":>19s} {"ratio":>6s}'
+        f'{"stage":15s} {"full s":>8s} {"no small s":>10s} {"ratio":>6s} {"no latent s":>11s} '
+        f'{"ratio":>6s} {"first s":>8s} {"ratio":>6s} {"first, every yaw s":>19s} {"ratio":>6s}'
     )
 
     def ratio(a: float, b: float) -> float:
@@ -125,7 +132,8 @@ def main() -> int:
     for stage in (*STAGES, 'total', 'cpu'):
         print(
             f'{stage:15s} {now[stage]:8.3f} {no_small[stage]:10.3f} '
-            f'{ratio(now[stage], no_small[stage]):6.2f} {alone[stage]:8.3f} '
+            f'{ratio(now[stage], no_small[stage]):6.2f} {no_surface[stage]:11.3f} '
+            f'{ratio(now[stage], no_surface[stage]):6.2f} {alone[stage]:8.3f} '
             f'{ratio(now[stage], alone[stage]):6.2f} {unpaired[stage]:19.3f} '
             f'{ratio(now[stage], unpaired[stage]):6.2f}'
         )

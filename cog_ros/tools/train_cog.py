@@ -108,7 +108,11 @@ def prepare_frames(
             index[name]['points'] = cached_point_count(folder / index[name]['file'])
 
     def flush() -> None:
-        tmp = index_path.with_name(f'.{_INDEX}.tmp')
+        # Trainings of other categories may share the folder: a temporary file of this
+        # process's own, and no rewrite when this one prepared nothing.
+        if not todo and index_path.exists():
+            return
+        tmp = index_path.with_name(f'.{_INDEX}.{os.getpid()}.tmp')
         tmp.write_text(json.dumps({'scene_params': dict(scene_key(params)), 'frames': index}))
         os.replace(tmp, index_path)
 

@@ -173,7 +173,7 @@ def train_context_command(
     frames = [read_candidates(path_of[n]) for n, _ in loaders if path_of[n].is_file()]
     if not frames:
         raise DatasetError(f'{", ".join(map(str, data))}: no annotated frame')
-    categories = [m.category for m in models]
+    categories = [m.category for m in models if not m.on_supports]  # small: not rescored
     examples = cascade_examples(frames, categories)
     cascade = train_cascade(examples, categories, params=training, rng=np.random.default_rng(seed))
     calibration = {}

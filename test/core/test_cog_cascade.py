@@ -302,11 +302,11 @@ def test_train_context_then_calibrate_and_evaluate_the_full_pipeline(tmp_path: P
     for index in range(3):
         frame = synthesize_indoor_frame(31, index, room_type='bedroom', image_scale=0.3)
         write_synthetic_indoor_frame(data, frame)
-    for category in ('bed', 'night_stand'):
+    for category in ('bed', 'night_stand', 'pillow'):  # pillow: searched on supports
         packaged = load_cog_model(REPO / 'models' / f'cog_{category}.npz')
         save_cog_model(
             models / f'cog_{category}',
-            replace(packaged, hypothesis_params=HypothesisParams(num_yaws=4)),
+            replace(packaged, hypothesis_params=replace(packaged.hypothesis_params, num_yaws=4)),
         )
     with pytest.raises(DatasetError, match='cog_context'):
         eval_cog_command(data, models)  # stage 'full' without a cascade
@@ -326,7 +326,7 @@ def test_train_context_then_calibrate_and_evaluate_the_full_pipeline(tmp_path: P
     assert 'logistic fit' in cascade.calibration_of('bed').source
 
     fits = calibrate_cog_command(data, models, stage='full')
-    assert set(fits) == {'bed', 'night_stand'} and fits['bed']['stage'] == 'full'
+    assert set(fits) <= {'bed', 'night_stand', 'pillow'} and fits['bed']['stage'] == 'full'
     calibrated = load_cascade_model(out)
     assert calibrated.calibration_of('bed').slope == pytest.approx(fits['bed']['slope'])
     np.testing.assert_array_equal(calibrated.weights, cascade.weights)

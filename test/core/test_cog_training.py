@@ -370,3 +370,25 @@ def test_geom_feature_set_learns_without_the_cog_channels(
         train_category(
             frames, 'bed', templates, tmp_path / 'geom', training=full_set, resume=True, **kwargs
         )
+
+
+def test_a_shared_scene_folder_is_not_rewritten_by_a_training_with_nothing_to_prepare(
+    tmp_path: Path,
+) -> None:
+    """Trainings of other categories share ``work/scenes``; one that prepares nothing must not
+    touch its index (two such processes once raced on one temporary file)."""
+    from cog_ros.core.synthetic.indoor.generate import write_synthetic_indoor_frame
+    from cog_ros.tools.executor import ExecutorSpec, open_executor
+    from cog_ros.tools.train_cog import prepare_frames
+
+    data = tmp_path / 'data'
+    write_synthetic_indoor_frame(data, synthesize_indoor_frame(4, 0, image_scale=0.25))
+    kwargs = dict(params=CogParams(), max_frames=None, seed=0, progress=False)
+    with open_executor(ExecutorSpec(workers=1)) as pool:
+        first, _ = prepare_frames(data, tmp_path / 'work', pool=pool, **kwargs)
+        index = tmp_path / 'work' / 'scenes' / 'index.json'
+        stamp = index.stat().st_mtime_ns
+        again, _ = prepare_frames(data, tmp_path / 'work', pool=pool, **kwargs)
+    assert again == first and len(first) == 1
+    assert index.stat().st_mtime_ns == stamp
+    assert sorted(p.name for p in index.parent.iterdir() if p.name.startswith('.')) == []
