@@ -21,6 +21,10 @@ setup(
             'share/' + PACKAGE + '/models',
             glob('models/*.npz') + glob('models/*.json') + glob('models/*.md'),
         ),
+        (
+            'share/' + PACKAGE + '/models/latent_surfaces',
+            glob('models/latent_surfaces/*.npz') + glob('models/latent_surfaces/*.json'),
+        ),
     ],
     python_requires='>=3.11',
     zip_safe=False,

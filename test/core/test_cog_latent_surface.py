@@ -178,6 +178,13 @@ def test_a_neutral_latent_surface_keeps_the_first_stage_boxes() -> None:
         (b.category, b.score) for b in first
     ]
     assert 'surface' in timings
+    # a model without one, scored with them, keeps its own box count
+    mixed = [_small_models(surface=True)[0], _small_models()[1]]
+    more = replace(params, min_confidence=0.0, max_detections=2)
+    assert [b.category for b in detect_rgbd(*inputs, mixed, params=more)].count('night_stand') <= 2
+    assert [b.category for b in detect_rgbd(*inputs, _small_models(), params=more)] == [
+        b.category for b in detect_rgbd(*inputs, mixed, params=more)
+    ]
     # a constant per-height bonus shifts every score and keeps the order
     shifted = []
     for m in _small_models(surface=True):
@@ -248,3 +255,24 @@ def test_train_support_then_evaluate_the_first_stage_with_surfaces(tmp_path: Pat
     report = eval_cog_command(data, out, detection=first)
     assert report['frames'] == 3 and 0.0 <= report['AP']['bed'] <= 100.0
     assert model_paths(out / 'cog_night_stand')[0].is_file()
+
+
+def test_the_packaged_latent_surface_folder_runs_the_node_pipeline() -> None:
+    from cog_ros.tools.eval_detection import load_models, load_stage_cascade
+
+    folder = REPO / 'models' / 'latent_surfaces'
+    models = load_models(folder)
+    large = [m for m in models if not m.on_supports]
+    with_surface = {m.category for m in large if m.surface is not None}
+    assert with_surface == {
+        'bathtub', 'bed', 'bookshelf', 'chair', 'desk', 'dresser', 'night_stand', 'sofa',
+        'table', 'toilet',
+    }  # fmt: skip
+    detection = DetectionParams(threads=1)
+    cascade = load_stage_cascade(folder, detection, models)
+    assert cascade is not None and set(cascade.categories) == with_surface
+    frame, bed = _bedroom()
+    fast = [replace(m, hypothesis_params=replace(m.hypothesis_params, num_yaws=4)) for m in models]
+    boxes = detect_rgbd(*sunrgbd_rgbd(frame), fast, params=detection, cascade=cascade)
+    assert all(0.0 <= b.score <= 1.0 for b in boxes)
+    assert {b.category for b in boxes} <= {m.category for m in models}

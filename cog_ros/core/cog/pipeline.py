@@ -163,12 +163,12 @@ def latent_surface_boxes(
     """The first stage's boxes of models with a latent surface rescored by it
     (:func:`~cog_ros.core.cog.latent_surface.surface_scores`; best first, at most
     ``max_detections`` per category at the model's ``min_confidence`` score), the other
-    models' boxes as they are; model order."""
+    models' best ``max_detections`` as they are; model order."""
     out: list[Cuboid] = []
     for m in models:
         mine = [b for b in boxes if b.category == m.category]
-        if m.surface is None or not mine:
-            out += mine
+        if m.surface is None or not mine:  # already best first and thresholded
+            out += mine[:max_detections]
             continue
         slices = surface_slices(scene, mine, params=m.params, slices=m.surface.slices)
         scores, _ = surface_scores(np.array([b.score for b in mine]), slices, m.surface)
