@@ -271,7 +271,7 @@ def test_the_packaged_latent_surface_folder_runs_the_node_pipeline() -> None:
     detection = DetectionParams(threads=1)
     cascade = load_stage_cascade(folder, detection, models)
     assert cascade is not None and set(cascade.categories) == with_surface
-    frame, bed = _bedroom()
+    frame, _ = _bedroom()
     fast = [replace(m, hypothesis_params=replace(m.hypothesis_params, num_yaws=4)) for m in models]
     boxes = detect_rgbd(*sunrgbd_rgbd(frame), fast, params=detection, cascade=cascade)
     assert all(0.0 <= b.score <= 1.0 for b in boxes)
