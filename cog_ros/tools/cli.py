@@ -253,7 +253,10 @@ def _train_support(args: argparse.Namespace) -> None:
             f'{len(entry["cccp_rounds"])} CCCP rounds, gap {last["duality_gap"]:.4f}, '
             f'heights {last["height_histogram"]}'
         )
-    print(f'{log["frames"]} frames; models: {args.out}')
+    print(
+        f'{log["frames"]} frames; models: {args.out} (retrain its cog_context with `cog-ros '
+        'train context --model` on other frames before detection.stage full)'
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:

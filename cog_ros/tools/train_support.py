@@ -13,7 +13,9 @@ training) and trains the latent S-SVM by CCCP from the thesis' initialisation
 (:func:`~cog_ros.core.cog.latent_surface.train_latent_surface`). ``OUT`` receives every file
 of the model folder, the large models with their latent surface, score → confidence maps
 fitted on the training candidates (recalibrate on held-out frames with ``cog-ros calibrate
-cog --stage first``) and ``OUT/latent_surface.log.json``.
+cog --stage first``) and ``OUT/latent_surface.log.json``. The copied context cascade was fitted
+on first-stage scores: retrain it on ``OUT`` (``cog-ros train context --model OUT``, other
+frames) before using ``OUT`` with ``detection.stage`` 'full', then ``calibrate cog --stage full``.
 """
 
 from __future__ import annotations
