@@ -21,7 +21,7 @@ import hashlib
 import json
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -120,6 +120,76 @@ def first_stage_fingerprint(models: list[CogModel], detection: DetectionParams) 
     }
 
 
+@dataclass(frozen=True, slots=True)
+class CollectedFrames:
+    """Step 1 of a first-stage learner (this module's, ``train support``'s).
+
+    Attributes:
+        paths: the per-frame files, in frame order (frames without one were not annotated or
+            failed).
+        failed: ``[{'frame', 'error'}]`` of the frames that could not be read.
+        fingerprint: :func:`first_stage_fingerprint` of the models and parameters.
+        seconds: wall time of the frames computed now.
+    """
+
+    paths: list[Path]
+    failed: list[dict[str, str]]
+    fingerprint: dict[str, Any]
+    seconds: float
+
+
+def collect_first_stage(
+    data: Sequence[Path],
+    folder: Path,
+    collect: Callable[[Job], int | None],
+    models: list[CogModel],
+    detection: DetectionParams,
+    *,
+    resume: bool,
+    max_frames: int | None,
+    executor: ExecutorSpec | None,
+    strict: bool,
+    progress: bool,
+    desc: str,
+) -> CollectedFrames:
+    """``collect((load, models, detection, path))`` for every frame under the ``data`` folders,
+    each writing ``folder/<frame>.npz`` (whole, then renamed); ``resume`` skips the frames
+    with a file and refuses a folder whose ``../fingerprint.json`` names other models or
+    parameters. Raises DatasetError when no frame is found or none has a file (none
+    annotated)."""
+    work = folder.parent
+    fingerprint = first_stage_fingerprint(models, detection)
+    stamp = work / 'fingerprint.json'
+    if resume and stamp.is_file() and json.loads(stamp.read_text()) != fingerprint:
+        raise DatasetError(
+            f'{work}: its candidates came from other first-stage models or detection '
+            'parameters; start without --resume (or with another --work)'
+        )
+    folder.mkdir(parents=True, exist_ok=True)
+    stamp.write_text(json.dumps(fingerprint, indent=2) + '\n')
+    loaders = [
+        (f'{k}/{name}', load)
+        for k, root in enumerate(data)
+        for name, load in frame_loaders(Path(root), max_frames)
+    ]
+    if not loaders:
+        raise DatasetError(f'{", ".join(map(str, data))}: no SUN RGB-D frame')
+    path_of = {n: folder / (n.replace('/', '__') + '.npz') for n, _ in loaders}
+    todo = [(n, load) for n, load in loaders if not (resume and path_of[n].is_file())]
+    jobs: list[Job] = [(load, models, detection, path_of[n]) for n, load in todo]
+    failures = Failures(strict, tqdm.write)
+    start = time.perf_counter()
+    with open_executor(executor or ExecutorSpec(workers=1)) as pool:
+        results = pool.imap(collect, jobs)
+        bar = tqdm(results, total=len(jobs), desc=desc, unit='frame', disable=not progress)
+        for (name, _), result in zip(todo, bar, strict=True):
+            failures.ok(name, result)
+    paths = [path_of[n] for n, _ in loaders if path_of[n].is_file()]
+    if not paths:
+        raise DatasetError(f'{", ".join(map(str, data))}: no annotated frame')
+    return CollectedFrames(paths, failures.failed, fingerprint, time.perf_counter() - start)
+
+
 def train_context_command(
     data: Sequence[Path],
     out: Path | None = None,
@@ -142,37 +212,12 @@ def train_context_command(
     detection = replace(node_detection_params(), threads=1)
     out = source / CASCADE_STEM if out is None else Path(out)
     work = out.with_name(out.name + '.work') if work is None else Path(work)
-    fingerprint = first_stage_fingerprint(models, detection)
-    stamp = work / 'fingerprint.json'
-    if resume and stamp.is_file() and json.loads(stamp.read_text()) != fingerprint:
-        raise DatasetError(
-            f'{work}: its candidates came from other first-stage models or detection '
-            'parameters; start without --resume (or with another --work)'
-        )
-    (work / 'candidates').mkdir(parents=True, exist_ok=True)
-    stamp.write_text(json.dumps(fingerprint, indent=2) + '\n')
-    loaders = []
-    for k, root in enumerate(data):
-        for name, load in frame_loaders(Path(root), max_frames):
-            loaders.append((f'{k}/{name}', load))
-    if not loaders:
-        raise DatasetError(f'{", ".join(map(str, data))}: no SUN RGB-D frame')
-    path_of = {
-        name: work / 'candidates' / (name.replace('/', '__') + '.npz') for name, _ in loaders
-    }
-    todo = [(n, load) for n, load in loaders if not (resume and path_of[n].is_file())]
-    jobs: list[Job] = [(load, models, detection, path_of[n]) for n, load in todo]
-    failures = Failures(strict, tqdm.write)
-    start = time.perf_counter()
-    with open_executor(executor or ExecutorSpec(workers=1)) as pool:
-        results = pool.imap(collect_frame, jobs)
-        bar = tqdm(results, total=len(jobs), desc='candidates', unit='frame', disable=not progress)
-        for (name, _), result in zip(todo, bar, strict=True):
-            failures.ok(name, result)
-    collect_s = time.perf_counter() - start
-    frames = [read_candidates(path_of[n]) for n, _ in loaders if path_of[n].is_file()]
-    if not frames:
-        raise DatasetError(f'{", ".join(map(str, data))}: no annotated frame')
+    collected = collect_first_stage(
+        data, work / 'candidates', collect_frame, models, detection, resume=resume,
+        max_frames=max_frames, executor=executor, strict=strict, progress=progress,
+        desc='candidates',
+    )  # fmt: skip
+    frames = [read_candidates(path) for path in collected.paths]
     categories = [m.category for m in models if not m.on_supports]  # small: not rescored
     examples = cascade_examples(frames, categories)
     cascade = train_cascade(examples, categories, params=training, rng=np.random.default_rng(seed))
@@ -183,12 +228,12 @@ def train_context_command(
     log = {
         'data': [str(Path(d).resolve()) for d in data],
         'frames': len(frames),
-        'failed_frames': failures.failed,
+        'failed_frames': collected.failed,
         'first_stage_models': str(source.resolve()),
-        'fingerprint': fingerprint,
+        'fingerprint': collected.fingerprint,
         'examples': cascade.metadata['examples'],
         'training': to_flat(training),
-        'collect_seconds': round(collect_s, 1),
+        'collect_seconds': round(collected.seconds, 1),
         'trained_utc': datetime.now(UTC).isoformat(timespec='seconds'),
     }
     cascade = replace(cascade, calibration=calibration, metadata=log)

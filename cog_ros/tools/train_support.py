@@ -23,7 +23,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import replace
 from datetime import UTC, datetime
 from pathlib import Path
@@ -35,7 +35,6 @@ from tqdm import tqdm
 from cog_ros.core.cog.calibration import fit_platt
 from cog_ros.core.cog.cascade import cascade_labels
 from cog_ros.core.cog.descriptor import cuboid_features
-from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.latent_surface import (
     SURFACE_SLICES,
@@ -51,21 +50,18 @@ from cog_ros.core.cog.pipeline import first_stage_candidates, prepare_scenes
 from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.cog.ssvm import cuboid_loss
 from cog_ros.core.cog.working_set import atomic_save_npz
-from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
-from cog_ros.core.errors import DatasetError, InputError
+from cog_ros.core.errors import InputError
 from cog_ros.core.metrics.sunrgbd import cuboid_iou_matrix, normalize_category
 from cog_ros.core.scene3d import Cuboid
 from cog_ros.tools.eval_detection import (
-    frame_loaders,
     load_models,
     node_detection_params,
     packaged_model_dir,
 )
-from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
+from cog_ros.tools.executor import ExecutorSpec
 from cog_ros.tools.reports import write_json_report
-from cog_ros.tools.train_context import box_rows, first_stage_fingerprint, row_boxes
+from cog_ros.tools.train_context import Job, box_rows, collect_first_stage, row_boxes
 
-Job = tuple[Callable[[], SunRgbdFrame], list[CogModel], DetectionParams, Path]
 LOG_NAME = 'latent_surface.log.json'
 
 
@@ -89,8 +85,9 @@ def collect_surface_frame(job: Job) -> int | None:
     truth = [b for b in frame.objects if normalize_category(b.category) in by_category]
     truth = [replace(b, category=normalize_category(b.category)) for b in truth]
 
-    def slices_of(boxes: list[Cuboid]) -> tuple[np.ndarray, np.ndarray]:
-        """(N, slices, d) float16 slices and (N,) first-stage z of the boxes, in order."""
+    def slices_of(boxes: list[Cuboid], with_z: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(N, slices, d) float16 slices of the boxes, in order, and with ``with_z`` their
+        (N,) first-stage z (a candidate's is its score already)."""
         d = models[0].params.cells_per_axis ** 2 * CELL_CHANNELS
         out_slices = np.zeros((len(boxes), SURFACE_SLICES, d), np.float16)
         out_z = np.zeros(len(boxes))
@@ -100,11 +97,12 @@ def collect_surface_frame(job: Job) -> int | None:
             rows = [i for i, b in enumerate(boxes) if b.category == category]
             mine = [boxes[i] for i in rows]
             out_slices[rows] = surface_slices(scene, mine, params=m.params)
-            out_z[rows] = cuboid_features(scene, mine, params=m.params) @ m.w
+            if with_z:
+                out_z[rows] = cuboid_features(scene, mine, params=m.params) @ m.w
         return out_slices, out_z
 
-    box_slices, _ = slices_of(found.boxes)
-    truth_slices, truth_z = slices_of(truth)
+    box_slices, _ = slices_of(found.boxes, with_z=False)
+    truth_slices, truth_z = slices_of(truth, with_z=True)
     boxes, box_names = box_rows(found.boxes)
     truth_rows, truth_names = box_rows(truth)
     atomic_save_npz(
@@ -205,36 +203,12 @@ def train_support_command(
         raise InputError(f'--categories {unknown}: no large-object model of them in {source}')
     detection = replace(node_detection_params(), threads=1)
     work = out.with_name(out.name + '.work') if work is None else Path(work)
-    fingerprint = first_stage_fingerprint(models, detection)
-    stamp = work / 'fingerprint.json'
-    if resume and stamp.is_file() and json.loads(stamp.read_text()) != fingerprint:
-        raise DatasetError(
-            f'{work}: its candidates came from other first-stage models or detection '
-            'parameters; start without --resume (or with another --work)'
-        )
-    (work / 'surfaces').mkdir(parents=True, exist_ok=True)
-    stamp.write_text(json.dumps(fingerprint, indent=2) + '\n')
-    loaders = [
-        (f'{k}/{name}', load)
-        for k, root in enumerate(data)
-        for name, load in frame_loaders(Path(root), max_frames)
-    ]
-    if not loaders:
-        raise DatasetError(f'{", ".join(map(str, data))}: no SUN RGB-D frame')
-    path_of = {n: work / 'surfaces' / (n.replace('/', '__') + '.npz') for n, _ in loaders}
-    todo = [(n, load) for n, load in loaders if not (resume and path_of[n].is_file())]
-    jobs: list[Job] = [(load, models, detection, path_of[n]) for n, load in todo]
-    failures = Failures(strict, tqdm.write)
-    start = time.perf_counter()
-    with open_executor(executor or ExecutorSpec(workers=1)) as pool:
-        results = pool.imap(collect_surface_frame, jobs)
-        bar = tqdm(results, total=len(jobs), desc='surfaces', unit='frame', disable=not progress)
-        for (name, _), result in zip(todo, bar, strict=True):
-            failures.ok(name, result)
-    collect_s = time.perf_counter() - start
-    frames = [_read_frame(path_of[n]) for n, _ in loaders if path_of[n].is_file()]
-    if not frames:
-        raise DatasetError(f'{", ".join(map(str, data))}: no annotated frame')
+    collected = collect_first_stage(
+        data, work / 'surfaces', collect_surface_frame, models, detection, resume=resume,
+        max_frames=max_frames, executor=executor, strict=strict, progress=progress,
+        desc='surfaces',
+    )  # fmt: skip
+    frames = [_read_frame(path) for path in collected.paths]
     out.mkdir(parents=True, exist_ok=True)
     for item in source.iterdir():
         if item.is_file():
@@ -242,11 +216,11 @@ def train_support_command(
     log: dict[str, Any] = {
         'data': [str(Path(d).resolve()) for d in data],
         'frames': len(frames),
-        'failed_frames': failures.failed,
+        'failed_frames': collected.failed,
         'first_stage_models': str(source.resolve()),
-        'fingerprint': fingerprint,
+        'fingerprint': collected.fingerprint,
         'lam': lam,
-        'collect_seconds': round(collect_s, 1),
+        'collect_seconds': round(collected.seconds, 1),
         'categories': {},
     }
     rng = np.random.default_rng(seed)
