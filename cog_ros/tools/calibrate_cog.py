@@ -52,7 +52,8 @@ def calibrate_cog_command(
     source = packaged_model_dir() if model is None else Path(model)
     models = load_models(source)
     base = node_detection_params()
-    detection = replace(base, min_confidence=0.0, stage=stage or base.stage)
+    # no time budget: a fit must not depend on how loaded the machine was
+    detection = replace(base, min_confidence=0.0, stage=stage or base.stage, time_budget_s=0.0)
     cascade = load_stage_cascade(source, detection, models)
     loaders = frame_loaders(data, max_frames)
     with open_executor(executor or ExecutorSpec(workers=1)) as pool:

@@ -85,6 +85,7 @@ def _eval_detection(args: argparse.Namespace) -> None:
         'refine_iterations': args.refine_iterations,
         'support_min_confidence': args.support_min_confidence,
         'stage': args.stage,
+        'time_budget_s': args.time_budget_s,
     }
     detection = replace(
         node_detection_params(), **{k: v for k, v in overrides.items() if v is not None}
@@ -206,10 +207,18 @@ def _train_context(args: argparse.Namespace) -> None:
     from cog_ros.core.cog.cascade import CascadeTrainingParams
     from cog_ros.tools.train_context import train_context_command
 
-    training = CascadeTrainingParams(loss=args.loss, lam=1e-2 if args.lam is None else args.lam)
+    gammas = () if not args.gammas else tuple(float(g) for g in args.gammas.split(','))
+    training = CascadeTrainingParams(
+        loss=args.loss,
+        lam=1e-2 if args.lam is None else args.lam,
+        gammas=gammas,
+        fourier_features=args.fourier_features,
+    )
+    validation = [] if not args.validation else args.validation.split(',')
     log = train_context_command(
         [Path(part) for part in str(args.data).split(',')],
         args.out,
+        validation=[Path(part) for part in validation],
         model=args.model,
         work=args.work,
         resume=args.resume,
@@ -221,7 +230,14 @@ def _train_context(args: argparse.Namespace) -> None:
         progress=True,
     )
     for category, count in log['examples'].items():
-        print(f'{category:14s} {count["true"]:5d} true / {count["false"]:6d} false candidates')
+        chosen = log.get('gammas', {}).get(category)
+        aps = log.get('validation_ap', {}).get(category, {})
+        kernel = '' if chosen is None or not aps else f'  gamma {chosen:g}, validation AP '
+        kernel += ', '.join(f'{g}: {ap}' for g, ap in aps.items())
+        print(
+            f'{category:14s} {count["true"]:5d} true / {count["false"]:6d} false candidates'
+            + kernel
+        )
     print(f'{log["frames"]} frames; cascade: {args.out}')
 
 
@@ -386,7 +402,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                     'surfaces with their own cells; train them in a command of their own'
                 )
             if small:
-                params, hypothesis_params = small_object_params(params, hypothesis_params)
+                params, hypothesis_params = small_object_params(
+                    params, hypothesis_params, heading_cells=args.heading_cells
+                )
+            elif args.heading_cells:
+                raise InputError('train cog: --heading-cells is for small-object categories')
             train_cog_command(
                 args.data,
                 wanted,

@@ -70,6 +70,12 @@ def build_parser() -> argparse.ArgumentParser:
         choices=['full', 'first'],
         help="override the node's detection.stage (first: without the context cascade)",
     )
+    detection.add_argument(
+        '--time-budget-s',
+        type=float,
+        help="override the node's detection.time_budget_s (0: none, so that a loaded machine "
+        'does not change the result)',
+    )
     _add_executor(detection, workers_default=1, strict=True)
     layout = tasks.add_parser('layout', help="room-layout IoUs of layout_node's pipeline")
     layout_source = layout.add_mutually_exclusive_group(required=True)
@@ -213,6 +219,29 @@ def build_parser() -> argparse.ArgumentParser:
         choices=['logistic', 'hinge'],
         default='logistic',
         help="context: logistic (sigmoid(z + z') is a probability) or the thesis' hinge",
+    )
+    train.add_argument(
+        '--validation',
+        help='context: SUN RGB-D-layout frames (comma-separated) on which each category '
+        'chooses its RBF kernel width among --gammas',
+    )
+    train.add_argument(
+        '--gammas',
+        help='context: RBF kernel widths to choose among on --validation (e.g. '
+        '0.001,0.003,0.01; the linear classifier is always a choice)',
+    )
+    train.add_argument(
+        '--fourier-features',
+        type=int,
+        default=512,
+        help='context: random Fourier features of the RBF kernel',
+    )
+    train.add_argument(
+        '--heading-cells',
+        type=int,
+        default=0,
+        help='cog, small objects: cells along the heading (1: the thesis 1x3x3 of monitors '
+        'and TVs; 0: 3, the packaged 3x3x3)',
     )
     train.add_argument('--cubical', action='store_true', help='layout: cubical-voxel ablation')
     train.add_argument(

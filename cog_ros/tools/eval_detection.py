@@ -37,7 +37,7 @@ import numpy as np
 from tqdm import tqdm
 
 from cog_ros.core.cog.cascade import CascadeModel
-from cog_ros.core.cog.cascade_io import CASCADE_STEM, load_folder_cascade
+from cog_ros.core.cog.cascade_io import CASCADE_STEM, is_cascade_file, load_folder_cascade
 from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.model_io import load_cog_model
@@ -91,14 +91,17 @@ def node_detection_params() -> DetectionParams:
 
 def load_models(path: Path) -> list[CogModel]:
     """One model file (``.npz``/``.json``/stem) or every ``cog_*.npz`` model in a folder (the
-    names ``train cog`` writes; other models, e.g. the room layout's, may share the folder).
+    names ``train cog`` writes; other models, e.g. the room layout's, and cascades of any name
+    may share the folder).
 
     Raises:
         DatasetError: no model file, a malformed one, or two models of one category.
     """
     path = Path(path)
     if path.is_dir():
-        files = sorted(f for f in path.glob('cog_*.npz') if f.stem != CASCADE_STEM)
+        files = sorted(
+            f for f in path.glob('cog_*.npz') if f.stem != CASCADE_STEM and not is_cascade_file(f)
+        )
         if not files:
             raise DatasetError(f'{path}: no cog_*.npz model file in this folder')
         models = [load_cog_model(f) for f in files]

@@ -10,6 +10,11 @@ ones. Step 2 (seconds) labels, standardises and fits one classifier per category
 (:func:`cog_ros.core.cog.cascade.train_cascade`) and writes ``OUT`` (default
 ``<model folder>/cog_context``) and ``OUT.log.json``.
 
+With ``--validation`` frames (their step 1 in ``WORK/validation/``) and ``--gammas``, each
+category's classifier is the linear one or one with an RBF kernel of one of those widths,
+whichever gives the higher AP on the validation frames' candidates (thesis §3.2.3;
+:mod:`cog_ros.core.cog.cascade_kernel`).
+
 Use frames the first-stage models were not trained on (another synthesis seed): on their own
 training frames the first-stage scores are optimistic, and the cascade would learn to trust
 them.
@@ -194,6 +199,7 @@ def train_context_command(
     data: Sequence[Path],
     out: Path | None = None,
     *,
+    validation: Sequence[Path] = (),
     model: Path | None = None,
     work: Path | None = None,
     resume: bool = False,
@@ -209,18 +215,29 @@ def train_context_command(
     if not source.is_dir():
         raise InputError(f'--model: expected a folder of cog_<category> models, got {source}')
     models = load_models(source)
-    detection = replace(node_detection_params(), threads=1)
+    # no time budget: training data must not depend on how loaded the machine was
+    detection = replace(node_detection_params(), threads=1, time_budget_s=0.0)
     out = source / CASCADE_STEM if out is None else Path(out)
     work = out.with_name(out.name + '.work') if work is None else Path(work)
-    collected = collect_first_stage(
-        data, work / 'candidates', collect_frame, models, detection, resume=resume,
-        max_frames=max_frames, executor=executor, strict=strict, progress=progress,
-        desc='candidates',
-    )  # fmt: skip
+
+    def step_one(folders: Sequence[Path], name: str, limit: int | None) -> CollectedFrames:
+        return collect_first_stage(
+            folders, work / name, collect_frame, models, detection, resume=resume,
+            max_frames=limit, executor=executor, strict=strict, progress=progress,
+            desc=name,
+        )  # fmt: skip
+
+    collected = step_one(data, 'candidates', max_frames)
     frames = [read_candidates(path) for path in collected.paths]
+    held_out = []
+    if validation:
+        held_out = [read_candidates(p) for p in step_one(validation, 'validation', None).paths]
     categories = [m.category for m in models if not m.on_supports]  # small: not rescored
     examples = cascade_examples(frames, categories)
-    cascade = train_cascade(examples, categories, params=training, rng=np.random.default_rng(seed))
+    cascade = train_cascade(
+        examples, categories, params=training, validation=held_out,
+        rng=np.random.default_rng(seed),
+    )  # fmt: skip
     calibration = {}
     if training.loss == 'logistic':  # sigmoid(z + z') is the fitted probability itself
         where = f'logistic fit on {len(frames)} training frames'
@@ -234,6 +251,16 @@ def train_context_command(
         'examples': cascade.metadata['examples'],
         'training': to_flat(training),
         'collect_seconds': round(collected.seconds, 1),
+        **(
+            {
+                'validation': [str(Path(d).resolve()) for d in validation],
+                'validation_frames': len(held_out),
+                'validation_ap': cascade.metadata.get('validation_ap', {}),
+                'gammas': dict(zip(categories, cascade.gammas)),
+            }
+            if validation
+            else {}
+        ),
         'trained_utc': datetime.now(UTC).isoformat(timespec='seconds'),
     }
     cascade = replace(cascade, calibration=calibration, metadata=log)

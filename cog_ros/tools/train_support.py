@@ -201,7 +201,8 @@ def train_support_command(
     unknown = sorted(set(wanted) - {m.category for m in models})
     if unknown:
         raise InputError(f'--categories {unknown}: no large-object model of them in {source}')
-    detection = replace(node_detection_params(), threads=1)
+    # no time budget: training data must not depend on how loaded the machine was
+    detection = replace(node_detection_params(), threads=1, time_budget_s=0.0)
     work = out.with_name(out.name + '.work') if work is None else Path(work)
     collected = collect_first_stage(
         data, work / 'surfaces', collect_surface_frame, models, detection, resume=resume,

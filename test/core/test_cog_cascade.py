@@ -312,9 +312,13 @@ def test_train_context_then_calibrate_and_evaluate_the_full_pipeline(tmp_path: P
         eval_cog_command(data, models)  # stage 'full' without a cascade
     out = models / 'cog_context'
     command = ['train', 'context', '--data', str(data), '--model', str(models), '-o', str(out)]
+    command += ['--validation', str(data), '--gammas', '0.01', '--fourier-features', '64']
     assert main([*command, '--workers', '1']) == 0
     log = json.loads((models / 'cog_context.log.json').read_text())
     assert log['frames'] == 3 and set(log['examples']) == {'bed', 'night_stand'}
+    assert log['validation_frames'] == 3 and set(log['gammas']) == {'bed', 'night_stand'}
+    assert log['training']['gammas'] == [0.01]
+    assert log['fingerprint']['detection']['time_budget_s'] == 0.0  # not load-dependent
     assert log['training']['loss'] == 'logistic' and log['training']['lam'] == 0.01
     candidates = sorted((models / 'cog_context.work' / 'candidates').iterdir())
     assert len(candidates) == 3
@@ -323,6 +327,8 @@ def test_train_context_then_calibrate_and_evaluate_the_full_pipeline(tmp_path: P
     assert [p.stat().st_mtime_ns for p in candidates] == stamps
     cascade = load_cascade_model(out)
     assert cascade.categories == ('bed', 'night_stand') and np.any(cascade.weights)
+    assert cascade.fourier is not None and cascade.fourier.count == 64
+    assert cascade.gammas == tuple(log['gammas'].values())
     assert 'logistic fit' in cascade.calibration_of('bed').source
 
     fits = calibrate_cog_command(data, models, stage='full')

@@ -187,7 +187,12 @@ def test_grid_scores_equal_descriptor_dot_products(scenes: list[AnnotatedScene])
     assert np.all(grid.points >= HYP.min_window_points)
 
 
-def test_shared_yaw_points_give_the_per_size_results(scenes: list[AnnotatedScene]) -> None:
+@pytest.mark.parametrize(
+    'PARAMS', [PARAMS, CogParams(cells_per_axis=3, heading_cells=1)], ids=['6x6x6', '1x3x3']
+)
+def test_shared_yaw_points_give_the_per_size_results(
+    scenes: list[AnnotatedScene], PARAMS: CogParams
+) -> None:
     item = scenes[1]
     sizes = SizeTemplates('chair', np.array([[0.5, 0.45, 0.8], [0.6, 0.7, 0.8], [0.4, 0.5, 1.0]]))
     hyp = HypothesisParams(num_yaws=4)

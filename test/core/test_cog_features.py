@@ -338,17 +338,23 @@ def test_horizontal_plane_normals_land_in_up_bin(method: str) -> None:
     assert normal_mass[0] > 0.97 * normal_mass.sum()
 
 
-def test_fast_cell_volume_path_matches_per_hypothesis_path() -> None:
+@pytest.mark.parametrize(
+    'params', [CogParams(), CogParams(cells_per_axis=3, heading_cells=1)], ids=['6x6x6', '1x3x3']
+)
+def test_fast_cell_volume_path_matches_per_hypothesis_path(params: CogParams) -> None:
     r = camera_rotation(-0.5, 0.2, 0.1)
     scene = rendered_scene(BOX, r, floor_z_m=-1.16, supersample=2)
-    params = CogParams()
     volume = accumulate_cell_volume(scene, 0.7, np.array([0.11, 0.09, 0.13]), params=params)
-    starts = volume.window_starts(6, stride=2)
+    starts = volume.window_starts(params.cell_shape, stride=2)
     assert len(starts) > 20
     starts = starts[np.random.default_rng(1).choice(len(starts), 40, replace=False)]
     fast = window_features(volume, starts, params=params)
-    slow = cuboid_features(scene, volume.window_cuboids(starts, 6), params=params)
-    assert np.count_nonzero(fast[:, 0 : N_CELLS * CELL_CHANNELS : CELL_CHANNELS]) > 100
+    windows = volume.window_cuboids(starts, params.cell_shape)
+    np.testing.assert_allclose(windows[0].size_m, np.array(params.cell_shape) * volume.cell_m)
+    slow = cuboid_features(scene, windows, params=params)
+    assert fast.shape == (40, params.descriptor_dim)
+    occupied = np.count_nonzero(fast[:, 0 : params.cells * CELL_CHANNELS : CELL_CHANNELS])
+    assert occupied > (100 if params.cells == N_CELLS else 20)  # of 40 · (216 or 9) cells
     np.testing.assert_allclose(fast, slow, rtol=1e-4, atol=1e-5)
     with pytest.raises(InputError, match=r'expected 0 <= start'):
         window_features(volume, np.array([[-1, 0, 0]]), params=params)

@@ -194,7 +194,9 @@ def test_pipeline_searches_supports_of_published_boxes_only() -> None:
 
 def test_small_object_params_and_categories() -> None:
     params, hyp = small_object_params(CogParams(), HypothesisParams())
-    assert params.cells_per_axis == 3 and hyp.placement == 'support'
+    assert params.cell_shape == (3, 3, 3) and hyp.placement == 'support'
+    thin, _ = small_object_params(CogParams(), HypothesisParams(), heading_cells=1)
+    assert thin.cell_shape == (1, 3, 3) and thin.descriptor_dim == 9 * 35 + 12  # the thesis' 3x1x3
     assert set(SMALL_OBJECT_CATEGORIES) == {'pillow', 'lamp', 'monitor', 'tv'}
     assert not set(SMALL_OBJECT_CATEGORIES) & set(SUPPORT_CATEGORIES)
     with pytest.raises(InputError, match='placement'):

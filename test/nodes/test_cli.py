@@ -179,6 +179,14 @@ def test_eval_detection_writes_the_report(tmp_path: Path, capsys) -> None:
     report = json.loads(one.read_text())
     assert report['detection_params']['min_confidence'] == 0.0
     assert report['per_frame'][0]['categories']['bed']['detections'] == 1
+    assert report['frames_over_time_budget'] == []
+    # a budget no frame can meet: every frame is cut (and named); 0: no budget at all
+    assert main([*command, '--max-frames', '1', '--time-budget-s', '1e-9', *overrides]) == 0
+    report = json.loads(one.read_text())
+    assert report['detection_params']['time_budget_s'] == 1e-9
+    assert report['frames_over_time_budget'] == ['kv2/synthetic/synth_5_000000']
+    assert main([*command, '--max-frames', '1', '--time-budget-s', '0', *overrides]) == 0
+    assert json.loads(one.read_text())['detection_params']['time_budget_s'] == 0.0
     missing = ['eval', 'detection', '--data', str(tmp_path / 'nowhere'), '--json', str(one)]
     assert main(missing) == 2
     assert 'not found' in capsys.readouterr().err

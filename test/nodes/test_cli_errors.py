@@ -141,3 +141,10 @@ def test_train_cog_refuses_small_and_large_categories_together(tmp_path: Path, c
     assert main([*command, '-o', str(tmp_path / 'models')]) == 2
     assert 'small-object categories (pillow)' in _error_line(capsys)
     assert not (tmp_path / 'models').exists()
+
+
+def test_train_cog_refuses_heading_cells_of_large_categories(tmp_path: Path, capsys) -> None:
+    command = ['train', 'cog', '--data', str(tmp_path), '--categories', 'bed', '--heading-cells']
+    assert main([*command, '1', '-o', str(tmp_path / 'models')]) == 2
+    assert '--heading-cells is for small-object categories' in _error_line(capsys)
+    assert not (tmp_path / 'models').exists()

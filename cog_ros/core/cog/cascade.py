@@ -2,8 +2,11 @@
 
 Every first-stage box gets a contextual score ``z'_i = w_c · ψ̂_i`` from a linear classifier of
 its category ``c`` (the thesis' scalable option: "the performance of a linear SVM is only
-slightly worse" than its RBF kernel); ``ψ̂`` is ψ (:mod:`cog_ros.core.cog.context`) standardised
-with the training set's mean and spread, so one regulariser suits every feature. The
+slightly worse" than its RBF kernel) — or, with ``gammas`` in training and validation frames,
+``w_c · [ψ̂_i, f_c(ψ̂_i)]`` with the RBF kernel's random Fourier features ``f_c`` of the
+validation-chosen width γ_c (:mod:`cog_ros.core.cog.cascade_kernel`); ``ψ̂`` is ψ
+(:mod:`cog_ros.core.cog.context`) standardised with the training set's mean and spread, so one
+regulariser suits every feature. The
 published score is ``z_i + z'_i``, mapped to a confidence by the cascade's own per-category
 calibration (:mod:`cog_ros.core.cog.calibration`).
 
@@ -29,6 +32,12 @@ from scipy.optimize import minimize
 
 from cog_ros.core.cog.binary_training import solve_binary_svm
 from cog_ros.core.cog.calibration import ScoreCalibration
+from cog_ros.core.cog.cascade_kernel import (
+    FourierFeatures,
+    draw_fourier_features,
+    rbf_features,
+    validation_average_precision,
+)
 from cog_ros.core.cog.context import ContextFeatureParams, context_feature_dim, context_features
 from cog_ros.core.config import param, to_flat
 from cog_ros.core.errors import InputError
@@ -38,7 +47,9 @@ from cog_ros.core.scene3d import Cuboid, RoomLayout
 
 @dataclass(frozen=True, slots=True, eq=False)
 class CascadeModel:
-    """Per category ``c`` (row ``k`` of ``weights``): ``z' = weights[k] · (ψ − mean) / scale``.
+    """Per category ``c`` (row ``k`` of ``weights``): ``z' = weights[k] · ψ̂``, ``ψ̂ = (ψ − mean)
+    / scale``; with ``fourier`` (R features), ``z' = weights[k] · [ψ̂, f(ψ̂; gammas[k])]``
+    (:func:`~cog_ros.core.cog.cascade_kernel.rbf_features`; γ 0: linear).
 
     ``calibration`` maps ``z + z'`` of each category to a confidence; ``metadata`` records the
     training (free-form JSON)."""
@@ -50,23 +61,37 @@ class CascadeModel:
     feature_params: ContextFeatureParams = ContextFeatureParams()
     calibration: Mapping[str, ScoreCalibration] = field(default_factory=dict)
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    fourier: FourierFeatures | None = None
+    gammas: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         categories = tuple(self.categories)
         dim = context_feature_dim(len(categories), self.feature_params)
         weights = np.asarray(self.weights, np.float64)
         mean, scale = np.asarray(self.mean, np.float64), np.asarray(self.scale, np.float64)
+        gammas = tuple(float(g) for g in self.gammas) or (0.0,) * len(categories)
         if len(set(categories)) != len(categories) or not categories:
             raise InputError(f'cascade categories: expected distinct names, got {categories}')
+        extra = 0 if self.fourier is None else self.fourier.count
         if (
-            weights.shape != (len(categories), dim)
+            weights.shape != (len(categories), dim + extra)
             or mean.shape != (dim,)
             or scale.shape != (dim,)
         ):
             raise InputError(
-                f'cascade: expected weights ({len(categories)}, {dim}), mean and scale ({dim},),'
-                f' got {weights.shape}, {mean.shape}, {scale.shape}'
+                f'cascade: expected weights ({len(categories)}, {dim + extra}), mean and scale '
+                f'({dim},), got {weights.shape}, {mean.shape}, {scale.shape}'
             )
+        if self.fourier is not None and self.fourier.dim != dim:
+            raise InputError(
+                f'cascade: expected {dim}-dim fourier directions, got {self.fourier.dim}'
+            )
+        if len(gammas) != len(categories) or not all(g >= 0 for g in gammas):
+            raise InputError(
+                f'cascade gammas: expected {len(categories)} values >= 0, got {gammas}'
+            )
+        if self.fourier is None and any(gammas):
+            raise InputError('cascade: an RBF width gamma > 0 needs fourier features')
         if not (np.all(np.isfinite(weights)) and np.all(np.isfinite(mean))):
             raise InputError('cascade: weights and mean must be finite')
         if not np.all(scale > 0):
@@ -79,6 +104,7 @@ class CascadeModel:
         object.__setattr__(self, 'mean', mean)
         object.__setattr__(self, 'scale', scale)
         object.__setattr__(self, 'calibration', dict(self.calibration))
+        object.__setattr__(self, 'gammas', gammas)
 
     def calibration_of(self, category: str) -> ScoreCalibration:
         return self.calibration.get(category, ScoreCalibration())
@@ -98,7 +124,26 @@ def cascade_scores(
     psi = context_features(mine, model.categories, room, params=model.feature_params)
     rows = np.array([model.categories.index(b.category) for b in mine])
     out = z.copy()
-    out[known] += np.einsum('nd,nd->n', (psi - model.mean) / model.scale, model.weights[rows])
+    out[known] += contextual_scores((psi - model.mean) / model.scale, rows, model)
+    return out
+
+
+def contextual_scores(xs: np.ndarray, rows: np.ndarray, model: CascadeModel) -> np.ndarray:
+    """(N,) ``z'`` of standardised ψ rows ``xs`` whose categories are ``model`` rows ``rows``."""
+    out = np.zeros(len(xs))
+    for k in np.unique(rows):
+        sel = rows == k
+        out[sel] = _category_scores(xs[sel], model.weights[k], model.gammas[k], model.fourier)
+    return out
+
+
+def _category_scores(
+    xs: np.ndarray, w: np.ndarray, gamma: float, fourier: FourierFeatures | None
+) -> np.ndarray:
+    dim = xs.shape[1]
+    out = xs @ w[:dim]
+    if fourier is not None and gamma > 0:
+        out = out + rbf_features(xs, gamma, fourier) @ w[dim:]
     return out
 
 
@@ -142,10 +187,21 @@ class CascadeTrainingParams:
     lam: float = param(1e-3, 'L2 regulariser of each category classifier', (1e-9, 1e3))
     epochs: int = param(200, 'hinge: dual coordinate descent epochs (at most)', (1, 100000))
     tolerance: float = param(1e-3, 'hinge: stop at this projected-gradient spread', (0, 1))
+    gammas: tuple[float, ...] = param(
+        (),
+        'RBF kernel widths (1 / standardised unit²) each category chooses among on validation '
+        'frames, the linear classifier (0) included; empty: linear only',
+    )
+    fourier_features: int = param(512, 'random Fourier features of the RBF kernel', (1, 100000))
+    validation_detections: int = param(
+        5, "boxes per category and validation frame the choice's AP counts", (1, 1000)
+    )
 
     def __post_init__(self) -> None:
         if self.loss not in CASCADE_LOSSES:
             raise InputError(f'loss: expected one of {CASCADE_LOSSES}, got {self.loss!r}')
+        if not all(np.isfinite(g) and g >= 0 for g in self.gammas):
+            raise InputError(f'gammas: expected values >= 0, got {self.gammas}')
 
 
 def fit_offset_logistic(
@@ -195,30 +251,52 @@ def cascade_examples(
     return CascadeExamples(np.vstack(psi), np.array(cats, dtype=object), np.concatenate(labels))
 
 
+Frame = tuple[Sequence[Cuboid], Sequence[Cuboid], RoomLayout | None]
+
+
 def train_cascade(
     examples: CascadeExamples,
     categories: Sequence[str],
     *,
     feature_params: ContextFeatureParams = ContextFeatureParams(),
     params: CascadeTrainingParams = CascadeTrainingParams(),
+    validation: Sequence[Frame] = (),
     rng: np.random.Generator,
 ) -> CascadeModel:
-    """One linear SVM per category on the standardised examples (module docstring). A
-    category without both true and false examples gets zero weights (``z' = 0``).
+    """One classifier per category on the standardised examples (module docstring). A
+    category without both true and false examples gets zero weights (``z' = 0``). With
+    ``params.gammas`` each category's kernel width is the one (or linear, 0) whose classifier
+    gives the highest AP on the ``validation`` frames ``(first-stage boxes, truth, room)``
+    (:func:`~cog_ros.core.cog.cascade_kernel.validation_average_precision`; ties: linear,
+    then the smaller γ); ``metadata['validation_ap']`` holds every AP measured.
 
     Raises:
-        InputError: no example at all.
+        InputError: no example at all, or several widths to choose among and no validation
+            frame.
     """
     x = np.asarray(examples.features, np.float64)
     if not len(x):
         raise InputError('cascade training: no first-stage box in the training frames')
+    widths = (0.0, *sorted(set(params.gammas) - {0.0})) if params.gammas else (0.0,)
+    if len(widths) > 1 and not validation:
+        raise InputError('cascade training: choosing a kernel width needs validation frames')
     mean, scale = x.mean(axis=0), x.std(axis=0)
     constant = scale < 1e-9
     mean[constant], scale[constant] = 0.0, 1.0
     mean[0], scale[0] = 0.0, 1.0  # the bias feature stays 1
     xs = (x - mean) / scale
-    weights = np.zeros((len(categories), x.shape[1]))
-    counts = {}
+    fourier = None
+    if len(widths) > 1:
+        fourier = draw_fourier_features(x.shape[1], params.fourier_features, rng=rng)
+    choosing = len(widths) > 1
+    held_out = [(boxes, truth) for boxes, truth, _ in validation] if choosing else []
+    held_out_xs = [
+        (context_features(boxes, categories, room, params=feature_params) - mean) / scale
+        for boxes, _, room in (validation if choosing else ())
+    ]
+    weights = np.zeros((len(categories), x.shape[1] + (0 if fourier is None else fourier.count)))
+    gammas = [0.0] * len(categories)
+    counts, table = {}, {}
     for k, category in enumerate(categories):
         rows = examples.categories == category
         y = np.where(examples.is_true[rows], 1.0, -1.0)
@@ -226,27 +304,73 @@ def train_cascade(
         counts[category] = {'true': positives, 'false': negatives}
         if not positives or not negatives:
             continue
-        if params.loss == 'logistic':
-            z = x[rows, 1]  # ψ's first-stage score: the fixed offset of z + z'
-            weights[k] = fit_offset_logistic(xs[rows], y > 0, z, lam=params.lam)
-            continue
-        # C per example: the hinge sum averaged over examples, as λ/2‖w‖² + mean(loss).
-        weights[k], _ = solve_binary_svm(
-            xs[rows],
-            y,
-            c=1.0 / (params.lam * len(y)),
-            epochs=params.epochs,
-            tolerance=params.tolerance,
-            rng=rng,
-        )
+        best = -np.inf
+        for gamma in widths:
+            features = xs[rows]
+            if fourier is not None:
+                features = np.hstack([features, rbf_features(features, gamma, fourier)])
+            w = _fit_category(features, y, x[rows, 1], params, rng)
+            if len(widths) == 1:
+                weights[k] = w
+                break
+            ap = _held_out_ap(
+                held_out, held_out_xs, category, w, gamma, fourier, params.validation_detections
+            )
+            table.setdefault(category, {})[f'{gamma:g}'] = (
+                None if np.isnan(ap) else round(100 * ap, 2)
+            )
+            merit = -1.0 if np.isnan(ap) else ap  # no validation truth: the linear one stays
+            if merit > best:
+                best, weights[k], gammas[k] = merit, w, gamma
+    metadata: dict[str, Any] = {'examples': counts, 'training': to_flat(params)}
+    if table:
+        metadata['validation_ap'] = table
     return CascadeModel(
-        tuple(categories),
-        weights,
-        mean,
-        scale,
-        feature_params,
-        metadata={'examples': counts, 'training': to_flat(params)},
+        tuple(categories), weights, mean, scale, feature_params, metadata=metadata,
+        fourier=fourier, gammas=tuple(gammas),
+    )  # fmt: skip
+
+
+def _fit_category(
+    features: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+    params: CascadeTrainingParams,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    if params.loss == 'logistic':  # ψ's first-stage score z: the fixed offset of z + z'
+        return fit_offset_logistic(features, y > 0, z, lam=params.lam)
+    # C per example: the hinge sum averaged over examples, as λ/2‖w‖² + mean(loss).
+    w, _ = solve_binary_svm(
+        features,
+        y,
+        c=1.0 / (params.lam * len(y)),
+        epochs=params.epochs,
+        tolerance=params.tolerance,
+        rng=rng,
     )
+    return w
+
+
+def _held_out_ap(
+    frames: Sequence[tuple[Sequence[Cuboid], Sequence[Cuboid]]],
+    frame_xs: Sequence[np.ndarray],
+    category: str,
+    w: np.ndarray,
+    gamma: float,
+    fourier: FourierFeatures | None,
+    max_detections: int,
+) -> float:
+    """Validation AP of ``category`` rescored by ``w`` (module docstring of
+    :mod:`cog_ros.core.cog.cascade_kernel`)."""
+    scores = []
+    for (boxes, _), xs in zip(frames, frame_xs):
+        z = np.array([b.score for b in boxes], np.float64)
+        mine = np.array([b.category == category for b in boxes], bool)
+        if mine.any():
+            z[mine] += _category_scores(xs[mine], w, gamma, fourier)
+        scores.append(z)
+    return validation_average_precision(frames, scores, category, max_detections=max_detections)
 
 
 def second_stage(

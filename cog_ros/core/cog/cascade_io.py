@@ -1,5 +1,7 @@
-"""Cascade model files: ``<stem>.npz`` (``weights`` (C, D), ``mean`` (D,), ``scale`` (D,)) +
-``<stem>.json`` (``format``, ``format_version``, ``categories``, ``feature_dim``,
+"""Cascade model files: ``<stem>.npz`` (``weights`` (C, D [+ R]), ``mean`` (D,), ``scale`` (D,),
+with an RBF kernel also ``fourier_directions`` (R, D), ``fourier_phases`` (R,), ``gammas``
+(C,)) + ``<stem>.json`` (``format``, ``format_version`` (2; version 1, linear only, is read
+too), ``categories``, ``feature_dim``, ``fourier_features`` (R, 0 without a kernel),
 ``feature_params``, ``calibration`` per category, free-form ``metadata``). Never pickled; the
 ``.npz`` is read with ``allow_pickle=False``. The packaged one is ``models/cog_context``."""
 
@@ -14,12 +16,13 @@ import numpy as np
 
 from cog_ros.core.cog.calibration import ScoreCalibration
 from cog_ros.core.cog.cascade import CascadeModel
+from cog_ros.core.cog.cascade_kernel import FourierFeatures
 from cog_ros.core.cog.context import ContextFeatureParams, context_feature_dim
 from cog_ros.core.cog.model_io import model_paths, read_versioned_model_json
 from cog_ros.core.config import from_mapping, to_flat
 from cog_ros.core.errors import ConfigError, DatasetError, InputError
 
-CASCADE_FORMAT_VERSION = 1
+CASCADE_FORMAT_VERSION = 2
 CASCADE_FORMAT_NAME = 'cog_ros second-stage context cascade'
 CASCADE_STEM = 'cog_context'
 
@@ -33,7 +36,8 @@ def save_cascade_model(path: Path, model: CascadeModel) -> tuple[Path, Path]:
         'format': CASCADE_FORMAT_NAME,
         'format_version': CASCADE_FORMAT_VERSION,
         'categories': list(model.categories),
-        'feature_dim': int(model.weights.shape[1]),
+        'feature_dim': int(model.mean.shape[0]),
+        'fourier_features': 0 if model.fourier is None else model.fourier.count,
         'feature_params': to_flat(model.feature_params),
         'calibration': {
             c: {'slope': cal.slope, 'offset': cal.offset, 'source': cal.source}
@@ -47,7 +51,14 @@ def save_cascade_model(path: Path, model: CascadeModel) -> tuple[Path, Path]:
         raise InputError(f'cascade metadata: expected JSON-serialisable values ({exc})') from exc
     partial = json_path.with_name(json_path.name + '.partial')
     with open(npz_path, 'wb') as stream:
-        np.savez(stream, weights=model.weights, mean=model.mean, scale=model.scale)
+        kernel = {}
+        if model.fourier is not None:
+            kernel = {
+                'fourier_directions': model.fourier.directions,
+                'fourier_phases': model.fourier.phases,
+                'gammas': np.array(model.gammas, np.float64),
+            }
+        np.savez(stream, weights=model.weights, mean=model.mean, scale=model.scale, **kernel)
     partial.write_text(text + '\n')
     partial.replace(json_path)
     return npz_path, json_path
@@ -60,7 +71,7 @@ def load_cascade_model(path: Path) -> CascadeModel:
         DatasetError: a file is missing or malformed, or of another format or version.
     """
     npz_path, json_path, doc = read_versioned_model_json(
-        path, CASCADE_FORMAT_NAME, CASCADE_FORMAT_VERSION
+        path, CASCADE_FORMAT_NAME, (1, CASCADE_FORMAT_VERSION)
     )
     categories = doc.get('categories')
     if not isinstance(categories, list) or not all(isinstance(c, str) for c in categories):
@@ -75,13 +86,29 @@ def load_cascade_model(path: Path) -> CascadeModel:
             f'{json_path}: feature_dim {doc.get("feature_dim")!r} does not match '
             f'{len(categories)} categories (expected {dim})'
         )
+    count = doc.get('fourier_features', 0)
+    if not isinstance(count, int) or count < 0:
+        raise DatasetError(f'{json_path}: expected fourier_features >= 0, got {count!r}')
     try:
         with np.load(npz_path, allow_pickle=False) as arrays:
             weights, mean, scale = (
                 np.asarray(arrays[k], np.float64) for k in ('weights', 'mean', 'scale')
             )
+            kernel = {}
+            if count:
+                directions, phases = arrays['fourier_directions'], arrays['fourier_phases']
+                kernel = {
+                    'fourier': FourierFeatures(directions, phases),
+                    'gammas': tuple(float(g) for g in arrays['gammas']),
+                }
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise DatasetError(f'{npz_path}: not a cascade array file ({exc})') from exc
+    except InputError as exc:
+        raise DatasetError(f'{npz_path}: {exc}') from exc
+    if count and kernel['fourier'].count != count:
+        raise DatasetError(
+            f'{npz_path}: {kernel["fourier"].count} fourier features, the JSON says {count}'
+        )
     calibration_doc = doc.get('calibration', {})
     metadata = doc.get('metadata', {})
     if not isinstance(calibration_doc, dict) or not isinstance(metadata, dict):
@@ -92,10 +119,22 @@ def load_cascade_model(path: Path) -> CascadeModel:
             for c, v in calibration_doc.items()
         }
         return CascadeModel(
-            tuple(categories), weights, mean, scale, feature_params, calibration, metadata
-        )
+            tuple(categories), weights, mean, scale, feature_params, calibration, metadata,
+            **kernel,
+        )  # fmt: skip
     except (InputError, KeyError, TypeError, ValueError) as exc:
         raise DatasetError(f'{npz_path}: {exc}') from exc
+
+
+def is_cascade_file(npz_path: Path) -> bool:
+    """Whether ``npz_path``'s JSON description says it is a cascade (whatever its name: a
+    folder scanned for ``cog_*.npz`` detectors may hold ``cog_context_rbf`` next to them)."""
+    json_path = Path(npz_path).with_suffix('.json')
+    try:
+        doc = json.loads(json_path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return False
+    return isinstance(doc, dict) and doc.get('format') == CASCADE_FORMAT_NAME
 
 
 def load_folder_cascade(folder: Path, categories: Sequence[str], *, remedy: str) -> CascadeModel:

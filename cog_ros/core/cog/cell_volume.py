@@ -49,28 +49,34 @@ class CellVolume:
         x, y, z, _ = self.cells.shape
         return x, y, z
 
-    def window_starts(self, cells_per_axis: int, *, stride: int = 1) -> np.ndarray:
-        """(M, 3) int64 first cells of every window of n³ cells that fits, at ``stride``."""
+    def window_starts(self, cells: int | tuple[int, int, int], *, stride: int = 1) -> np.ndarray:
+        """(M, 3) int64 first cells of every window of ``cells`` (n: n³; or (h, n, n)) cells
+        that fits, at ``stride``."""
         if stride < 1:
             raise InputError(f'stride: expected >= 1, got {stride}')
-        ranges = [np.arange(0, s - cells_per_axis + 1, stride) for s in self.shape]
+        ranges = [np.arange(0, s - c + 1, stride) for s, c in zip(self.shape, _shape(cells))]
         grid = np.meshgrid(*ranges, indexing='ij')
         return np.stack([g.ravel() for g in grid], axis=1).astype(np.int64)
 
-    def window_centers(self, starts: np.ndarray, cells_per_axis: int) -> np.ndarray:
-        """(M, 3) upright-frame centres of the windows starting at ``starts``."""
-        q = self.origin_q + (np.asarray(starts, np.float64) + cells_per_axis / 2) * self.cell_m
+    def window_centers(self, starts: np.ndarray, cells: int | tuple[int, int, int]) -> np.ndarray:
+        """(M, 3) upright-frame centres of the windows of ``cells`` starting at ``starts``."""
+        half = np.array(_shape(cells), np.float64) / 2
+        q = self.origin_q + (np.asarray(starts, np.float64) + half) * self.cell_m
         return q @ yaw_axes(self.yaw_rad)
 
     def window_cuboids(
-        self, starts: np.ndarray, cells_per_axis: int, category: str = ''
+        self, starts: np.ndarray, cells: int | tuple[int, int, int], category: str = ''
     ) -> list[Cuboid]:
-        """The windows as cuboids (size = n · cell_m, this volume's yaw)."""
-        size = cells_per_axis * self.cell_m
+        """The windows as cuboids (size = cells · cell_m, this volume's yaw)."""
+        size = np.array(_shape(cells), np.float64) * self.cell_m
         return [
             Cuboid(category, center, size, self.yaw_rad)
-            for center in self.window_centers(starts, cells_per_axis)
+            for center in self.window_centers(starts, cells)
         ]
+
+
+def _shape(cells: int | tuple[int, int, int]) -> tuple[int, int, int]:
+    return (cells, cells, cells) if isinstance(cells, int) else tuple(cells)
 
 
 def accumulate_cell_volume(
@@ -149,25 +155,24 @@ def accumulate_cell_volume(
 def window_features(
     volume: CellVolume, starts: np.ndarray, *, params: CogParams = CogParams()
 ) -> np.ndarray:
-    """(M, D) float32 descriptors of the windows of ``params.cells_per_axis``³ cells starting
-    at the (M, 3) integer cells ``starts`` (same layout as ``cuboid_features``)."""
-    n = params.cells_per_axis
+    """(M, D) float32 descriptors of the windows of ``params.cell_shape`` cells starting at the
+    (M, 3) integer cells ``starts`` (same layout as ``cuboid_features``)."""
+    shape = params.cell_shape
     starts = np.asarray(starts)
     check_shape('starts', starts, (None, 3))
     if not np.issubdtype(starts.dtype, np.integer):
         raise InputError(f'starts: expected integer cell indices, got dtype {starts.dtype.name}')
-    limit = np.array(volume.shape) - n
+    limit = np.array(volume.shape) - np.array(shape)
     bad = np.flatnonzero(np.any((starts < 0) | (starts > limit), axis=1))
     if len(bad):
         raise InputError(
             f'starts: expected 0 <= start <= {limit.tolist()} (volume {volume.shape}, '
-            f'{n} cells per window), got {starts[bad[0]].tolist()} at row {bad[0]}'
+            f'{shape} cells per window), got {starts[bad[0]].tolist()} at row {bad[0]}'
         )
-    offsets = np.arange(n)
-    i = (starts[:, 0, None] + offsets)[:, :, None, None]
-    j = (starts[:, 1, None] + offsets)[:, None, :, None]
-    k = (starts[:, 2, None] + offsets)[:, None, None, :]
-    blocks = volume.cells[i, j, k].reshape(len(starts), n**3, CELL_CHANNELS)
-    centers = volume.window_centers(starts, n)
+    i = (starts[:, 0, None] + np.arange(shape[0]))[:, :, None, None]
+    j = (starts[:, 1, None] + np.arange(shape[1]))[:, None, :, None]
+    k = (starts[:, 2, None] + np.arange(shape[2]))[:, None, None, :]
+    blocks = volume.cells[i, j, k].reshape(len(starts), params.cells, CELL_CHANNELS)
+    centers = volume.window_centers(starts, shape)
     yaws = np.full(len(starts), volume.yaw_rad)
     return finish_descriptors(blocks, centers, yaws, params=params)

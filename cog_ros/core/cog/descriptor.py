@@ -197,7 +197,7 @@ def cuboid_cells(
 ) -> np.ndarray:
     """(M, C, 35) float32 cell blocks of M cuboids divided into ``shape`` (x, y, z) cells,
     C = their product, cell order x, y, z (z fastest) — the cells of :func:`cuboid_features`
-    for ``(n, n, n)``, any other division (e.g. finer in height) otherwise."""
+    for ``params.cell_shape``, any other division (e.g. finer in height) otherwise."""
     if not isinstance(scene, SceneFeatures):
         raise InputError(f'scene: expected SceneFeatures, got {type(scene).__name__}')
     check_scene_params(scene, params)
@@ -241,8 +241,7 @@ def cuboid_features(
     Points are assigned to cells with half-open intervals, so neighbouring cells never share one.
     """
     items = _as_cuboids(cuboids)
-    n = params.cells_per_axis
-    cells = cuboid_cells(scene, items, (n, n, n), params=params)
+    cells = cuboid_cells(scene, items, params.cell_shape, params=params)
     if not items:
         return np.zeros((0, params.descriptor_dim), np.float32)
     centers = np.array([c.center_m for c in items])

@@ -75,11 +75,16 @@ class CogModel:
         w = np.array(self.w, dtype=np.float64).reshape(-1)
         if w.shape != (self.params.descriptor_dim,):
             raise InputError(
-                f'w: expected {self.params.descriptor_dim} weights (cells_per_axis '
-                f'{self.params.cells_per_axis}), got {w.shape[0]}'
+                f'w: expected {self.params.descriptor_dim} weights (cells '
+                f'{self.params.cell_shape}), got {w.shape[0]}'
             )
         if not np.all(np.isfinite(w)):
             raise InputError('w: expected finite weights')
+        if self.surface is not None and self.params.heading_cells not in (
+            0,
+            self.params.cells_per_axis,
+        ):
+            raise InputError('surface: latent support surfaces need cubic cells (heading_cells 0)')
         if self.surface is not None and self.surface.cells_per_axis != self.params.cells_per_axis:
             raise InputError(
                 f'surface: expected slices of {self.params.cells_per_axis}² cells, got '

@@ -224,15 +224,15 @@ def box_quad_overlap_areas(lo, hi, quad):  # pragma: no cover
 
 @numba.njit(cache=True, nogil=True)
 def window_sums(table, mx, my):  # pragma: no cover
-    """(mx, my) float64 ``sum_{a,b} table[i+a, j+b, a, b]`` over the (n, n) cell columns of every
-    window start (i, j) of a grid's (X, Y, n, n) per-cell score table, added in the order
+    """(mx, my) float64 ``sum_{a,b} table[i+a, j+b, a, b]`` over the (h, n) cell columns of every
+    window start (i, j) of a grid's (X, Y, h, n) per-cell score table, added in the order
     a-major, b-minor (the order of the numpy formulation, so the sums are identical)."""
-    n = table.shape[2]
+    h, n = table.shape[2], table.shape[3]
     out = np.zeros((mx, my))
     for i in range(mx):
         for j in range(my):
             total = 0.0
-            for a in range(n):
+            for a in range(h):
                 for b in range(n):
                     total += np.float64(table[i + a, j + b, a, b])
             out[i, j] = total

@@ -168,11 +168,11 @@ def scene_floor_z(
     return float(np.quantile(scene.points_m[:, 2], quantile))
 
 
-def _window_point_counts(columns: np.ndarray, n: int) -> np.ndarray:
-    """(X-n+1, Y-n+1) sums of n×n blocks of the (X, Y) column counts."""
+def _window_point_counts(columns: np.ndarray, h: int, n: int) -> np.ndarray:
+    """(X-h+1, Y-n+1) sums of h×n blocks of the (X, Y) column counts."""
     table = np.zeros((columns.shape[0] + 1, columns.shape[1] + 1))
     table[1:, 1:] = columns.cumsum(0).cumsum(1)
-    return table[n:, n:] - table[:-n, n:] - table[n:, :-n] + table[:-n, :-n]
+    return table[h:, n:] - table[:-h, n:] - table[h:, :-n] + table[:-h, :-n]
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -221,7 +221,8 @@ def window_grid(
     and the cells cover only that rectangle (windows standing on a support surface at
     ``floor_z_m``, :mod:`cog_ros.core.cog.support`).
     """
-    n = params.cells_per_axis
+    cell_shape = params.cell_shape
+    h, n, _ = cell_shape
     size = np.asarray(size_m, np.float64).reshape(-1)
     check_shape('size_m', size, (3,))
     if points is None:
@@ -231,14 +232,14 @@ def window_grid(
             f'points: expected the points of this {scene.num_points}-point scene at yaw '
             f'{yaw_rad}, got {points.num_points} points at yaw {points.yaw_rad}'
         )
-    cell = size / n
+    cell = size / np.array(cell_shape, np.float64)
     lo_x, lo_y, hi_x, hi_y, count = slab_extent(
         points.bins.points_q, float(floor_z_m), float(floor_z_m + size[2])
     )
     pad = hypothesis_params.pad_cells
     if footprint is not None:  # the rectangle's extent in this yaw's frame bounds the cells
         corners = footprint_corners_q(footprint, yaw_rad)
-        reach = cell[:2] * (pad + n / 2)  # a window centred on the edge still fits
+        reach = cell[:2] * (pad + np.array([h, n]) / 2)  # a window centred on the edge fits
         lo_x, lo_y = np.maximum([lo_x, lo_y], corners.min(axis=0) - reach)
         hi_x, hi_y = np.minimum([hi_x, hi_y], corners.max(axis=0) + reach)
         count = count if lo_x <= hi_x and lo_y <= hi_y else 0
@@ -247,17 +248,17 @@ def window_grid(
         upper = np.floor(np.array([hi_x, hi_y]) / cell[:2]) + 1 + pad
     else:
         lower, upper = np.zeros(2), np.zeros(2)
-    extent = np.maximum(upper - lower, n).astype(np.int64)
+    extent = np.maximum(upper - lower, [h, n]).astype(np.int64)
     origin = np.array([lower[0] * cell[0], lower[1] * cell[1], floor_z_m])
     shape = (int(extent[0]), int(extent[1]), n)
     volume = accumulate_cell_volume(
         scene, yaw_rad, cell, params=params, origin_q=origin, shape=shape, bins=points.bins
     )
     columns = volume.counts.sum(axis=2)
-    counts = _window_point_counts(columns, n) * scene.point_weight
+    counts = _window_point_counts(columns, h, n) * scene.point_weight
     keep = np.argwhere(counts >= max(hypothesis_params.min_window_points, 1e-9))
     starts = np.column_stack([keep, np.zeros(len(keep), np.int64)]).astype(np.int64)
-    centers = volume.window_centers(starts, n)
+    centers = volume.window_centers(starts, cell_shape)
     if footprint is not None:
         over = inside_footprint(footprint, centers[:, :2])
         keep, starts, centers = keep[over], starts[over], centers[over]

@@ -87,16 +87,18 @@ def read_model_json(npz_path: Path, json_path: Path) -> dict[str, Any]:
 
 
 def read_versioned_model_json(
-    path: Path, name: str, version: int
+    path: Path, name: str, version: int | tuple[int, ...]
 ) -> tuple[Path, Path, dict[str, Any]]:
     """(``.npz``, ``.json``, JSON object) of the model at ``path`` (either file or the stem);
     DatasetError unless both files exist and the JSON says ``format`` ``name``,
-    ``format_version`` ``version``."""
+    ``format_version`` ``version`` (one of them, given several)."""
     npz_path, json_path = model_paths(path)
     doc = read_model_json(npz_path, json_path)
-    if doc.get('format') != name or doc.get('format_version') != version:
+    versions = (version,) if isinstance(version, int) else version
+    if doc.get('format') != name or doc.get('format_version') not in versions:
         raise DatasetError(
-            f'{json_path}: expected {name!r} format_version {version}, got '
+            f'{json_path}: expected {name!r} format_version '
+            f'{" or ".join(map(str, versions))}, got '
             f'{doc.get("format")!r} {doc.get("format_version")!r}'
         )
     return npz_path, json_path, doc
@@ -145,8 +147,8 @@ def load_cog_model(path: Path) -> CogModel:
         raise DatasetError(f'{npz_path}: not a COG model array file ({exc})') from exc
     if feature_dim != params.descriptor_dim:
         raise DatasetError(
-            f'{json_path}: feature_dim {feature_dim} does not match cells_per_axis '
-            f'{params.cells_per_axis} (expected {params.descriptor_dim})'
+            f'{json_path}: feature_dim {feature_dim} does not match the cells '
+            f'{params.cell_shape} (expected {params.descriptor_dim})'
         )
     if w.shape != (feature_dim,):
         raise DatasetError(

@@ -1,8 +1,9 @@
 """Tunables and the descriptor layout of the COG cuboid features (thesis Sec. 3.2.1, 3.3.1).
 
-Descriptor layout for ``n = cells_per_axis`` (D = n³ · 35 + 11 + 1; 7572 for n = 6):
+Descriptor layout for the ``cell_shape`` ``(h, n, n)`` (``n = cells_per_axis``, ``h`` =
+``heading_cells`` or ``n``; D = h · n² · 35 + 11 + 1; 7572 for 6×6×6):
 
-* ``[0, n³ · 35)``: one 35-value block per cell. Cells are ordered C-style over
+* ``[0, h · n² · 35)``: one 35-value block per cell. Cells are ordered C-style over
   (heading index, side index, z index), z fastest; index 0 is the -heading / -side / bottom end.
   Within a block (``CELL_CHANNELS``):
 
@@ -65,6 +66,12 @@ class CogParams:
     """Per-image (``prepare_scene``) and per-hypothesis (``cuboid_features``) tunables."""
 
     cells_per_axis: int = param(6, 'cells per cuboid axis (6 in CVPR16, 5 later)', (1, 32))
+    heading_cells: int = param(
+        0,
+        'cells along the heading axis, 0: cells_per_axis (thesis: 1 for monitors and TVs, '
+        'whose heading axis is their thin depth: 3x1x3)',
+        (0, 32),
+    )
     normal_method: str = param(
         'knn', "'knn': plane fit to k nearest 3D neighbours; 'organized': to a pixel window"
     )
@@ -109,10 +116,19 @@ class CogParams:
             )
         if not 1 <= self.cells_per_axis <= 32:
             raise InputError(f'cells_per_axis: expected 1..32, got {self.cells_per_axis}')
+        if not 0 <= self.heading_cells <= 32:
+            raise InputError(f'heading_cells: expected 0..32, got {self.heading_cells}')
+
+    @property
+    def cell_shape(self) -> tuple[int, int, int]:
+        """Cells of a cuboid along (heading, side, z)."""
+        n = self.cells_per_axis
+        return (self.heading_cells or n, n, n)
 
     @property
     def cells(self) -> int:
-        return self.cells_per_axis**3
+        h, n, _ = self.cell_shape
+        return h * n * n
 
     @property
     def descriptor_dim(self) -> int:

@@ -75,13 +75,14 @@ class SupportSurface:
 
 
 def small_object_params(
-    params: CogParams, hypothesis_params: HypothesisParams
+    params: CogParams, hypothesis_params: HypothesisParams, *, heading_cells: int = 0
 ) -> tuple[CogParams, HypothesisParams]:
     """The feature and window parameters of a small-object model derived from a large one's:
-    3×3×3 cells (thesis: 3×3×3 for lamps and pillows; 3×1×3 for monitors and TVs is not
-    offered, cells are cubic here), windows on support surfaces, and 20 instead of 50 weighted
-    points for a window (small objects image small)."""
-    return replace(params, cells_per_axis=3), replace(
+    3×3×3 cells (the thesis' for lamps and pillows), ``heading_cells`` 1 for the thesis'
+    monitors and TVs (one cell through their thin depth by 3×3; measured worse than 3×3×3 on
+    held-out synthetic frames, ``models/README.md``), windows on support surfaces, and 20
+    instead of 50 weighted points for a window (small objects image small)."""
+    return replace(params, cells_per_axis=3, heading_cells=heading_cells), replace(
         hypothesis_params, placement='support', min_window_points=20.0
     )
 

@@ -58,25 +58,29 @@ class WindowGrid:
         """(M, 2) the windows' first cells in ``volume``'s own indexing."""
         if not self.mirrored:
             return self.starts[:, :2]
-        n = self.volume.shape[2]
-        return np.array(self.volume.shape[:2]) - n - self.starts[:, :2]
+        return np.array(self.volume.shape[:2]) - self.window_cells[:2] - self.starts[:, :2]
+
+    @property
+    def window_cells(self) -> np.ndarray:
+        """(3,) cells of one window along (heading, side, z), from the window size."""
+        return np.rint(self.size_m / self.volume.cell_m).astype(np.int64)
 
     def scores(self, w: np.ndarray, *, params: CogParams) -> np.ndarray:
         """(M,) float64 ``w · φ`` of every kept window."""
         if len(self.starts) == 0:
             return np.zeros(0)
-        n = params.cells_per_axis
+        h, n, nz_window = params.cell_shape
         split = params.cells * CELL_CHANNELS
         nx, ny, nz = self.volume.shape
-        assert nz == n
-        w_cells = np.asarray(w[:split], np.float32).reshape(n, n, n, CELL_CHANNELS)
-        if self.mirrored:  # the mirrored window's cell (a, b) is the volume's (n-1-a, n-1-b)
+        assert nz == nz_window and tuple(self.window_cells) == params.cell_shape
+        w_cells = np.asarray(w[:split], np.float32).reshape(h, n, nz, CELL_CHANNELS)
+        if self.mirrored:  # the mirrored window's cell (a, b) is the volume's (h-1-a, n-1-b)
             w_cells = w_cells[::-1, ::-1][..., OPPOSITE_YAW_CHANNELS[params.orientation_bins]]
-        w_cells = w_cells.reshape(n * n, n * CELL_CHANNELS)
-        table = (self.volume.cells.reshape(nx * ny, n * CELL_CHANNELS) @ w_cells.T).reshape(
-            nx, ny, n, n
+        w_cells = w_cells.reshape(h * n, nz * CELL_CHANNELS)
+        table = (self.volume.cells.reshape(nx * ny, nz * CELL_CHANNELS) @ w_cells.T).reshape(
+            nx, ny, h, n
         )
-        full = window_sums(table, nx - n + 1, ny - n + 1)
+        full = window_sums(table, nx - h + 1, ny - n + 1)
         view_bias = self.view.astype(np.float64) @ w[split:-1] + w[-1]
         at = self._volume_starts()
         return full[at[:, 0], at[:, 1]] + view_bias
@@ -86,11 +90,10 @@ class WindowGrid:
         index = np.asarray(index)
         if not self.mirrored:
             return window_features(self.volume, self.starts[index], params=params)
-        n = params.cells_per_axis
         at = np.column_stack([self._volume_starts()[index], self.starts[index, 2]])
         out = window_features(self.volume, at, params=params)
         split = params.cells * CELL_CHANNELS
-        cells = out[:, :split].reshape(len(at), n, n, n, CELL_CHANNELS)
+        cells = out[:, :split].reshape(len(at), *params.cell_shape, CELL_CHANNELS)
         opposite = OPPOSITE_YAW_CHANNELS[params.orientation_bins]
         out[:, :split] = cells[:, ::-1, ::-1][..., opposite].reshape(len(at), split)
         out[:, split:-1] = self.view[index]
@@ -119,9 +122,10 @@ def mirrored_grid(grid: WindowGrid, yaw_rad: float) -> WindowGrid:
         raise InputError('grid: expected a grid binned at its own yaw, got a mirrored one')
     if abs(math.remainder(yaw_rad - grid.yaw_rad - math.pi, 2 * math.pi)) > 1e-9:
         raise InputError(f'yaw_rad: expected the opposite of {grid.yaw_rad} (+ pi), got {yaw_rad}')
-    nx, ny, n = grid.volume.shape
+    nx, ny, _ = grid.volume.shape
+    h, n, _ = grid.window_cells
     back = grid.starts[::-1]
-    starts = np.column_stack([nx - n - back[:, 0], ny - n - back[:, 1], back[:, 2]])
+    starts = np.column_stack([nx - h - back[:, 0], ny - n - back[:, 1], back[:, 2]])
     view = np.ascontiguousarray(grid.view[::-1, ::-1])
     centers = np.ascontiguousarray(grid.centers_m[::-1])
     points = np.ascontiguousarray(grid.points[::-1])
