@@ -37,7 +37,7 @@ import numpy as np
 from tqdm import tqdm
 
 from cog_ros.core.cog.cascade import CascadeModel
-from cog_ros.core.cog.cascade_io import CASCADE_STEM, is_cascade_file, load_folder_cascade
+from cog_ros.core.cog.cascade_io import is_cascade_file, load_folder_cascade
 from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.model_io import load_cog_model
@@ -99,9 +99,7 @@ def load_models(path: Path) -> list[CogModel]:
     """
     path = Path(path)
     if path.is_dir():
-        files = sorted(
-            f for f in path.glob('cog_*.npz') if f.stem != CASCADE_STEM and not is_cascade_file(f)
-        )
+        files = sorted(f for f in path.glob('cog_*.npz') if not is_cascade_file(f))
         if not files:
             raise DatasetError(f'{path}: no cog_*.npz model file in this folder')
         models = [load_cog_model(f) for f in files]

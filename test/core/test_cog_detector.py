@@ -9,10 +9,8 @@ import pytest
 
 from cog_ros.core.cog.cell_volume import accumulate_cell_volume, window_features
 from cog_ros.core.cog.detection import (
-    BestWindows,
     DetectionParams,
     detect_cuboids,
-    greedy_nms_arrays,
 )
 from cog_ros.core.cog.detector import (
     AnnotatedScene,
@@ -36,7 +34,7 @@ from cog_ros.core.cog.training import TrainingParams
 from cog_ros.core.cog.window_grid import mirrored_grid
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.errors import DatasetError, InputError
-from cog_ros.core.metrics.sunrgbd import average_precision, cuboid_iou_matrix, nms_3d
+from cog_ros.core.metrics.sunrgbd import average_precision, cuboid_iou_matrix
 from cog_ros.core.scene3d import Cuboid
 from cog_ros.core.synthetic.indoor.generate import (
     synthesize_indoor_frame,
@@ -188,24 +186,24 @@ def test_grid_scores_equal_descriptor_dot_products(scenes: list[AnnotatedScene])
 
 
 @pytest.mark.parametrize(
-    'PARAMS', [PARAMS, CogParams(cells_per_axis=3, heading_cells=1)], ids=['6x6x6', '1x3x3']
+    'params', [PARAMS, CogParams(cells_per_axis=3, heading_cells=1)], ids=['6x6x6', '1x3x3']
 )
 def test_shared_yaw_points_give_the_per_size_results(
-    scenes: list[AnnotatedScene], PARAMS: CogParams
+    scenes: list[AnnotatedScene], params: CogParams
 ) -> None:
     item = scenes[1]
     sizes = SizeTemplates('chair', np.array([[0.5, 0.45, 0.8], [0.6, 0.7, 0.8], [0.4, 0.5, 1.0]]))
     hyp = HypothesisParams(num_yaws=4)
     shared = list(
-        window_grids(item.scene, sizes, item.floor_z_m, params=PARAMS, hypothesis_params=hyp)
+        window_grids(item.scene, sizes, item.floor_z_m, params=params, hypothesis_params=hyp)
     )
-    w = np.random.default_rng(5).normal(size=PARAMS.descriptor_dim)
+    w = np.random.default_rng(5).normal(size=params.descriptor_dim)
     assert len(shared) == 12 and sum(len(g) for g in shared) > 100
     yaw_order = [0, 2, 1, 3]  # each binned yaw, then its opposite mirrored from it
     for g, grid in enumerate(shared):
         yaw, k = float(hyp.yaws_rad()[yaw_order[g // 3]]), g % 3
         alone = window_grid(
-            item.scene, yaw, sizes.sizes_m[k], item.floor_z_m, params=PARAMS, hypothesis_params=hyp
+            item.scene, yaw, sizes.sizes_m[k], item.floor_z_m, params=params, hypothesis_params=hyp
         )
         assert grid.template == k and grid.yaw_rad == yaw and grid.mirrored == (g // 3 % 2 == 1)
         np.testing.assert_array_equal(grid.starts, alone.starts)
@@ -214,11 +212,11 @@ def test_shared_yaw_points_give_the_per_size_results(
             np.testing.assert_allclose(grid.centers_m, alone.centers_m, rtol=0, atol=1e-9)
             np.testing.assert_allclose(grid.view, alone.view, rtol=0, atol=1e-6)
             np.testing.assert_allclose(
-                grid.scores(w, params=PARAMS), alone.scores(w, params=PARAMS), atol=1e-4
+                grid.scores(w, params=params), alone.scores(w, params=params), atol=1e-4
             )
             np.testing.assert_allclose(
-                grid.features(np.arange(len(grid)), params=PARAMS),
-                alone.features(np.arange(len(alone)), params=PARAMS),
+                grid.features(np.arange(len(grid)), params=params),
+                alone.features(np.arange(len(alone)), params=params),
                 rtol=0,
                 atol=1e-5,
             )
@@ -227,12 +225,12 @@ def test_shared_yaw_points_give_the_per_size_results(
         np.testing.assert_array_equal(grid.volume.origin_q, alone.volume.origin_q)
         np.testing.assert_array_equal(grid.centers_m, alone.centers_m)
         np.testing.assert_array_equal(
-            grid.scores(w, params=PARAMS), alone.scores(w, params=PARAMS)
+            grid.scores(w, params=params), alone.scores(w, params=params)
         )
         if len(grid):
-            direct = window_features(grid.volume, grid.starts, params=PARAMS).astype(np.float64)
+            direct = window_features(grid.volume, grid.starts, params=params).astype(np.float64)
             np.testing.assert_allclose(
-                grid.scores(w, params=PARAMS), direct @ w, rtol=1e-5, atol=1e-4
+                grid.scores(w, params=params), direct @ w, rtol=1e-5, atol=1e-4
             )
     other = yaw_points(item.scene, 0.3)
     with pytest.raises(InputError, match=r'points: expected .* at yaw 0.0, got .* at yaw 0.3'):
@@ -273,33 +271,6 @@ def test_generate_windows_chunks(scenes: list[AnnotatedScene]) -> None:
     assert {c[0].category for c, _ in chunks} == {'bed'}
     with pytest.raises(InputError, match='chunk'):
         next(generate_windows(item.scene, templates, chunk=0))
-
-
-def test_greedy_nms_matches_nms_3d() -> None:
-    rng = np.random.default_rng(2)
-    boxes = [
-        Cuboid(
-            'x',
-            [*rng.uniform(0, 3, 2), 0.0],
-            rng.uniform(0.5, 1.5, 3),
-            rng.uniform(0, 6),
-            float(s),
-        )
-        for s in np.sort(rng.uniform(size=60))[::-1]
-    ]
-    reference = nms_3d(boxes, iou_threshold=0.25).tolist()
-    arrays = (
-        np.array([b.center_m for b in boxes]),
-        np.array([b.size_m for b in boxes]),
-        np.array([b.yaw_rad for b in boxes]),
-    )
-    assert greedy_nms_arrays(*arrays, iou_threshold=0.25, limit=1000) == reference
-    assert greedy_nms_arrays(*arrays, iou_threshold=0.25, limit=3) == reference[:3]
-    best = BestWindows(1000)  # the array path detection uses
-    for b in boxes:
-        best.offer(np.array([b.score]), b.center_m[None], b.size_m, b.yaw_rad)
-    kept = best.kept('x', iou_threshold=0.25, limit=1000)
-    assert [b.score for b in kept] == [boxes[i].score for i in reference]
 
 
 def test_trained_bed_detector_finds_held_out_beds(

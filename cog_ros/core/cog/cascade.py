@@ -277,8 +277,9 @@ def train_cascade(
     x = np.asarray(examples.features, np.float64)
     if not len(x):
         raise InputError('cascade training: no first-stage box in the training frames')
-    widths = (0.0, *sorted(set(params.gammas) - {0.0})) if params.gammas else (0.0,)
-    if len(widths) > 1 and not validation:
+    widths = (0.0, *sorted(set(params.gammas) - {0.0}))
+    choosing = len(widths) > 1
+    if choosing and not validation:
         raise InputError('cascade training: choosing a kernel width needs validation frames')
     mean, scale = x.mean(axis=0), x.std(axis=0)
     constant = scale < 1e-9
@@ -286,9 +287,8 @@ def train_cascade(
     mean[0], scale[0] = 0.0, 1.0  # the bias feature stays 1
     xs = (x - mean) / scale
     fourier = None
-    if len(widths) > 1:
+    if choosing:
         fourier = draw_fourier_features(x.shape[1], params.fourier_features, rng=rng)
-    choosing = len(widths) > 1
     held_out = [(boxes, truth) for boxes, truth, _ in validation] if choosing else []
     held_out_xs = [
         (context_features(boxes, categories, room, params=feature_params) - mean) / scale
@@ -304,15 +304,17 @@ def train_cascade(
         counts[category] = {'true': positives, 'false': negatives}
         if not positives or not negatives:
             continue
+        mine, z = xs[rows], x[rows, 1]
+        if not choosing:
+            weights[k] = _fit_category(mine, y, z, params, rng)
+            continue
         best = -np.inf
         for gamma in widths:
-            features = xs[rows]
-            if fourier is not None:
-                features = np.hstack([features, rbf_features(features, gamma, fourier)])
-            w = _fit_category(features, y, x[rows, 1], params, rng)
-            if len(widths) == 1:
-                weights[k] = w
-                break
+            if gamma > 0:
+                w = _fit_category(np.hstack([mine, rbf_features(mine, gamma, fourier)]), y, z,
+                                  params, rng)  # fmt: skip
+            else:  # the kernel columns would be zeros: their weights stay 0
+                w = np.r_[_fit_category(mine, y, z, params, rng), np.zeros(fourier.count)]
             ap = _held_out_ap(
                 held_out, held_out_xs, category, w, gamma, fourier, params.validation_detections
             )
