@@ -228,6 +228,7 @@ def _train_context(args: argparse.Namespace) -> None:
         executor=_executor(args),
         strict=args.strict,
         progress=True,
+        small_objects=not args.no_small_objects,
     )
     for category, count in log['examples'].items():
         chosen = log.get('gammas', {}).get(category)

@@ -231,6 +231,12 @@ def build_parser() -> argparse.ArgumentParser:
         '0.001,0.003,0.01; the linear classifier is always a choice)',
     )
     train.add_argument(
+        '--no-small-objects',
+        action='store_true',
+        help="context: leave the folder's small-object models out of the cascade (they pass "
+        'through it with their own confidence)',
+    )
+    train.add_argument(
         '--fourier-features',
         type=int,
         default=512,

@@ -10,6 +10,16 @@ ones. Step 2 (seconds) labels, standardises and fits one classifier per category
 (:func:`cog_ros.core.cog.cascade.train_cascade`) and writes ``OUT`` (default
 ``<model folder>/cog_context``) and ``OUT.log.json``.
 
+Step 1b, when the folder has small-object models (lamp, pillow, monitor, TV; thesis §3.3.2:
+"contextual learning for all objects"): a first fit of the large categories publishes each
+frame's large boxes as the node would (with the fit's own σ(z + z') as confidence), the
+small-object models search the support surfaces of those at least
+``detection.support_min_confidence`` confident, and their candidates
+(``WORK/small/<frame>.npz``; ``WORK/small_fingerprint.json`` names that first fit, so
+``--resume`` refuses candidates found on other supports) join the frame's for the final fit,
+where a small box's features are its context among all the frame's boxes with top-down
+overlaps (:mod:`cog_ros.core.cog.context`) and the large boxes' do not see the small ones.
+
 With ``--validation`` frames (their step 1 in ``WORK/validation/``) and ``--gammas``, each
 category's classifier is the linear one or one with an RBF kernel of one of those widths,
 whichever gives the higher AP on the validation frames' candidates (thesis §3.2.3;
@@ -28,6 +38,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from datetime import UTC, datetime
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -35,11 +46,23 @@ import numpy as np
 from tqdm import tqdm
 
 from cog_ros.core.cog.calibration import ScoreCalibration
-from cog_ros.core.cog.cascade import CascadeTrainingParams, cascade_examples, train_cascade
+from cog_ros.core.cog.cascade import (
+    CascadeModel,
+    CascadeTrainingParams,
+    Frame,
+    cascade_examples,
+    train_cascade,
+)
 from cog_ros.core.cog.cascade_io import CASCADE_STEM, save_cascade_model
+from cog_ros.core.cog.context import ContextFeatureParams
 from cog_ros.core.cog.detection import DetectionParams
 from cog_ros.core.cog.detector import CogModel
-from cog_ros.core.cog.pipeline import first_stage_candidates
+from cog_ros.core.cog.pipeline import (
+    FrameCandidates,
+    first_stage_candidates,
+    prepare_scenes,
+    small_object_candidates,
+)
 from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.cog.working_set import atomic_save_npz
 from cog_ros.core.config import to_flat
@@ -111,6 +134,41 @@ def read_candidates(path: Path) -> tuple[list[Cuboid], list[Cuboid], RoomLayout 
     return boxes, truth, room
 
 
+def collect_small_frame(job: Job, *, cascade: CascadeModel, candidates: Path) -> int | None:
+    """Step 1b for one frame: the small-object candidates the pipeline hands ``cascade``
+    (:func:`cog_ros.core.cog.pipeline.small_object_candidates`) on the supports it publishes
+    from the frame's step-1 file in ``candidates``; returns their number."""
+    load, models, detection, out = job
+    frame = load()
+    source = candidates / out.name
+    if not frame.annotated or not source.is_file():
+        return None
+    boxes, _, room = read_candidates(source)
+    rgbd = sunrgbd_rgbd(frame)
+    small = [m for m in models if m.on_supports]
+    scenes = prepare_scenes(*rgbd, small, max_depth_m=detection.max_depth_m)
+    found = small_object_candidates(
+        scenes, models, FrameCandidates(boxes, room), cascade, params=detection
+    )
+    rows, names = box_rows(found)
+    atomic_save_npz(out, {'boxes': rows, 'box_categories': names})
+    return len(found)
+
+
+def read_small_candidates(path: Path) -> list[Cuboid]:
+    """A step-1b file: the small-object candidates."""
+    with np.load(path, allow_pickle=False) as f:
+        return row_boxes(f['boxes'], f['box_categories'])
+
+
+def cascade_digest(cascade: CascadeModel) -> str:
+    digest = hashlib.sha256()
+    for array in (cascade.weights, cascade.mean, cascade.scale):
+        digest.update(np.ascontiguousarray(array, np.float64).tobytes())
+    digest.update(json.dumps([cascade.categories, to_flat(cascade.feature_params)]).encode())
+    return digest.hexdigest()
+
+
 def first_stage_fingerprint(models: list[CogModel], detection: DetectionParams) -> dict[str, Any]:
     digest = hashlib.sha256()
     for m in models:
@@ -118,10 +176,12 @@ def first_stage_fingerprint(models: list[CogModel], detection: DetectionParams) 
         digest.update(np.ascontiguousarray(m.w, np.float64).tobytes())
         digest.update(np.ascontiguousarray(m.templates.sizes_m, np.float64).tobytes())
         digest.update(json.dumps([m.calibration.slope, m.calibration.offset]).encode())
+    flat = to_flat(replace(detection, threads=1))
+    del flat['support_min_confidence']  # the first stage's boxes do not depend on it
     return {
         'models': digest.hexdigest(),
         'categories': [m.category for m in models],
-        'detection': to_flat(replace(detection, threads=1)),
+        'detection': flat,
     }
 
 
@@ -156,15 +216,17 @@ def collect_first_stage(
     strict: bool,
     progress: bool,
     desc: str,
+    stamp_name: str = 'fingerprint.json',
+    extra_fingerprint: dict[str, Any] | None = None,
 ) -> CollectedFrames:
     """``collect((load, models, detection, path))`` for every frame under the ``data`` folders,
     each writing ``folder/<frame>.npz`` (whole, then renamed); ``resume`` skips the frames
-    with a file and refuses a folder whose ``../fingerprint.json`` names other models or
-    parameters. Raises DatasetError when no frame is found or none has a file (none
-    annotated)."""
+    with a file and refuses a folder whose ``../<stamp_name>`` names other models or
+    parameters (or another ``extra_fingerprint``). Raises DatasetError when no frame is found
+    or none has a file (none annotated)."""
     work = folder.parent
-    fingerprint = first_stage_fingerprint(models, detection)
-    stamp = work / 'fingerprint.json'
+    fingerprint = {**first_stage_fingerprint(models, detection), **(extra_fingerprint or {})}
+    stamp = work / stamp_name
     if resume and stamp.is_file() and json.loads(stamp.read_text()) != fingerprint:
         raise DatasetError(
             f'{work}: its candidates came from other first-stage models or detection '
@@ -209,8 +271,10 @@ def train_context_command(
     executor: ExecutorSpec | None = None,
     strict: bool = False,
     progress: bool = False,
+    small_objects: bool = True,
 ) -> dict[str, Any]:
-    """Steps 1 and 2 of the module docstring; returns the training log (also OUT.log.json)."""
+    """Steps 1, 1b (``small_objects`` and small-object models in the folder) and 2 of the module
+    docstring; returns the training log (also OUT.log.json)."""
     source = packaged_model_dir() if model is None else Path(model)
     if not source.is_dir():
         raise InputError(f'--model: expected a folder of cog_<category> models, got {source}')
@@ -229,15 +293,52 @@ def train_context_command(
 
     collected = step_one(data, 'candidates', max_frames)
     frames = [read_candidates(path) for path in collected.paths]
-    held_out = []
-    if validation:
-        held_out = [read_candidates(p) for p in step_one(validation, 'validation', None).paths]
-    categories = [m.category for m in models if not m.on_supports]  # small: not rescored
-    examples = cascade_examples(frames, categories)
-    cascade = train_cascade(
-        examples, categories, params=training, validation=held_out,
-        rng=np.random.default_rng(seed),
-    )  # fmt: skip
+    validated = step_one(validation, 'validation', None) if validation else None
+    held_out = [] if validated is None else [read_candidates(p) for p in validated.paths]
+    large = [m.category for m in models if not m.on_supports]
+    small = [m.category for m in models if m.on_supports] if small_objects else []
+    categories = large + small
+    feature_params = ContextFeatureParams(top_down_categories=tuple(small))
+
+    def fit(train: Sequence[Frame], held: Sequence[Frame]) -> CascadeModel:
+        examples = cascade_examples(train, categories, feature_params=feature_params)
+        return train_cascade(
+            examples, categories, feature_params=feature_params, params=training,
+            validation=held, rng=np.random.default_rng(seed),
+        )  # fmt: skip
+
+    cascade = fit(frames, held_out)
+    small_log: dict[str, Any] = {}
+    if small:  # step 1b: their candidates on the supports this cascade publishes; refit
+        supports = cascade_digest(cascade)
+
+        def step_small(
+            folders: Sequence[Path], done: CollectedFrames, before: list[Frame], name: str,
+            limit: int | None,
+        ) -> list[Frame]:  # fmt: skip
+            collect = partial(
+                collect_small_frame, cascade=cascade, candidates=done.paths[0].parent
+            )
+            step = collect_first_stage(
+                folders, work / name, collect, models, detection, resume=resume,
+                max_frames=limit, executor=executor, strict=strict, progress=progress,
+                desc=name, stamp_name='small_fingerprint.json',
+                extra_fingerprint={
+                    'supports_cascade': supports,
+                    'support_min_confidence': detection.support_min_confidence,
+                },
+            )  # fmt: skip
+            small_log[name] = {'failed_frames': step.failed, 'seconds': round(step.seconds, 1)}
+            found = {p.name: read_small_candidates(p) for p in step.paths}
+            return [
+                (boxes + found.get(p.name, []), truth, room)
+                for p, (boxes, truth, room) in zip(done.paths, before, strict=True)
+            ]
+
+        frames = step_small(data, collected, frames, 'small', max_frames)
+        if validated is not None:
+            held_out = step_small(validation, validated, held_out, 'validation_small', None)
+        cascade = fit(frames, held_out)
     calibration = {}
     if training.loss == 'logistic':  # sigmoid(z + z') is the fitted probability itself
         where = f'logistic fit on {len(frames)} training frames'
@@ -251,6 +352,7 @@ def train_context_command(
         'examples': cascade.metadata['examples'],
         'training': to_flat(training),
         'collect_seconds': round(collected.seconds, 1),
+        'small_objects': {'categories': small, **small_log},
         **(
             {
                 'validation': [str(Path(d).resolve()) for d in validation],

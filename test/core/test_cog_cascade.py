@@ -315,18 +315,26 @@ def test_train_context_then_calibrate_and_evaluate_the_full_pipeline(tmp_path: P
     command += ['--validation', str(data), '--gammas', '0.01', '--fourier-features', '64']
     assert main([*command, '--workers', '1']) == 0
     log = json.loads((models / 'cog_context.log.json').read_text())
-    assert log['frames'] == 3 and set(log['examples']) == {'bed', 'night_stand'}
-    assert log['validation_frames'] == 3 and set(log['gammas']) == {'bed', 'night_stand'}
+    assert log['frames'] == 3 and set(log['examples']) == {'bed', 'night_stand', 'pillow'}
+    assert log['validation_frames'] == 3 and set(log['gammas']) == set(log['examples'])
+    assert log['small_objects']['categories'] == ['pillow']
+    assert log['examples']['pillow']['true'] + log['examples']['pillow']['false'] > 0
     assert log['training']['gammas'] == [0.01]
     assert log['fingerprint']['detection']['time_budget_s'] == 0.0  # not load-dependent
     assert log['training']['loss'] == 'logistic' and log['training']['lam'] == 0.01
-    candidates = sorted((models / 'cog_context.work' / 'candidates').iterdir())
-    assert len(candidates) == 3
+    work = models / 'cog_context.work'
+    candidates = sorted((work / 'candidates').iterdir()) + sorted((work / 'small').iterdir())
+    assert len(candidates) == 6 and len(list((work / 'validation_small').iterdir())) == 3
     stamps = [p.stat().st_mtime_ns for p in candidates]
     assert main([*command, '--workers', '1', '--resume']) == 0  # nothing to recompute
     assert [p.stat().st_mtime_ns for p in candidates] == stamps
     cascade = load_cascade_model(out)
-    assert cascade.categories == ('bed', 'night_stand') and np.any(cascade.weights)
+    assert cascade.categories == ('bed', 'night_stand', 'pillow') and np.any(cascade.weights)
+    assert cascade.feature_params.top_down_categories == ('pillow',)
+    plain = models / 'plain' / 'cog_context'
+    assert main([*command[:-8], '-o', str(plain), '--work', str(work), '--resume',
+                 '--no-small-objects']) == 0  # fmt: skip
+    assert load_cascade_model(plain).categories == ('bed', 'night_stand')
     assert cascade.fourier is not None and cascade.fourier.count == 64
     assert cascade.gammas == tuple(log['gammas'].values())
     assert 'logistic fit' in cascade.calibration_of('bed').source

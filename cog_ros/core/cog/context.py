@@ -18,6 +18,12 @@ sits among the other categories' boxes and in the room:
 5. ``|cos A|``, ``A`` the angle between the box heading and that wall, and a bit that is 1
    when the frame has no room estimate (4 and 5 are then 0).
 
+Small objects (``top_down_categories``: lamps, pillows, monitors, TVs; thesis §3.3.2) are found
+after the large boxes, on their support surfaces, so a large box's ψ ignores them (their
+columns hold what a frame without them gives), and in a small box's ψ the top-down 2D overlap
+of the floor rectangles (m², over footprint areas) replaces the 3D overlap in S1–S3: a lamp
+on a table overlaps it by its whole footprint, not by a sliver of volume.
+
 Everything here is a pure function of boxes and a room; :mod:`cog_ros.core.cog.cascade`
 scores it.
 """
@@ -32,7 +38,12 @@ import numpy as np
 
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError
-from cog_ros.core.geometry.cuboid_overlap import cuboid_overlap_volume_matrix, cuboid_volumes
+from cog_ros.core.geometry.cuboid_overlap import (
+    cuboid_overlap_volume_matrix,
+    cuboid_volumes,
+    footprint_areas,
+    footprint_overlap_area_matrix,
+)
 from cog_ros.core.scene3d import Cuboid, RoomLayout
 
 
@@ -45,6 +56,11 @@ class ContextFeatureParams:
     wall_rbf_sigma_m: float = param(0.5, 'width of the wall-distance RBFs', (0.01, 10))
     missing_score_ssvm: float = param(
         -2.0, 'z used for a category with no first-stage box in the frame', (-100, 0)
+    )
+    top_down_categories: tuple[str, ...] = param(
+        (),
+        'small-object categories: not context for the others, top-down 2D overlap in their '
+        'own features',
     )
 
     def wall_centres_m(self) -> np.ndarray:
@@ -104,17 +120,31 @@ def context_features(
         return out
     z = np.array([b.score for b in boxes], np.float64)
     cat = np.array([index[b.category] for b in boxes])
+    small = np.array([b.category in params.top_down_categories for b in boxes], bool)
     overlap = cuboid_overlap_volume_matrix(boxes, boxes)
-    np.fill_diagonal(overlap, 0.0)
     volume = cuboid_volumes(boxes)
-    s1 = overlap / volume[:, None]
-    s2 = overlap / volume[None, :]
-    s3 = overlap / (volume[:, None] + volume[None, :] - overlap)
+    mine = np.broadcast_to(volume[:, None], (n, n)).copy()
+    theirs = np.broadcast_to(volume[None, :], (n, n)).copy()
+    if small.any():  # a small box's row: top-down overlaps with everything
+        overlap[small] = footprint_overlap_area_matrix(
+            [boxes[i] for i in np.flatnonzero(small)], boxes
+        )
+        area = footprint_areas(boxes)
+        mine[small] = area[small, None]
+        theirs[small] = area[None, :]
+        overlap[np.ix_(~small, small)] = 0.0  # small boxes are no context for large ones
+    np.fill_diagonal(overlap, 0.0)
+    s1 = overlap / mine
+    s2 = overlap / theirs
+    s3 = overlap / (mine + theirs - overlap)
 
     out[:, 0], out[:, 1], out[:, 2] = 1.0, z, z * z
     col = 3
-    best_in_frame = np.full(num_c, params.missing_score_ssvm)
-    np.maximum.at(best_in_frame, cat, z)
+    best_large = np.full(num_c, params.missing_score_ssvm)
+    np.maximum.at(best_large, cat[~small], z[~small])
+    best_all = best_large.copy()
+    np.maximum.at(best_all, cat[small], z[small])
+    best_in_frame = np.where(small[:, None], best_all[None, :], best_large[None, :])
     for c in range(num_c):
         candidates = np.where((overlap > 0) & (cat[None, :] == c), z[None, :], -np.inf)
         j = candidates.argmax(axis=1)
@@ -127,7 +157,7 @@ def context_features(
             out[:, col + 2] = value * z
             col += 3
         out[:, col] = np.where(has, z - z[j], 0.0)
-        out[:, col + 1] = z - best_in_frame[c]
+        out[:, col + 1] = z - best_in_frame[:, c]
         col += 2
     centres = params.wall_centres_m()
     if room is None:

@@ -219,6 +219,96 @@ def small_object_boxes(
     return out
 
 
+def candidate_params(params: DetectionParams) -> DetectionParams:
+    """``params`` with the cascade's candidate count and first-stage threshold as the box count
+    and threshold (what a stage hands the cascade)."""
+    return replace(
+        params, max_detections=params.candidates, min_confidence=params.candidate_min_confidence
+    )
+
+
+def cascade_boxes(
+    found: FrameCandidates,
+    cascade: CascadeModel,
+    models: Sequence[CogModel],
+    params: DetectionParams,
+    *,
+    confidence: bool,
+) -> list[Cuboid]:
+    """:func:`~cog_ros.core.cog.cascade.second_stage` of a frame's candidates (raw scores) with
+    the node's box count, threshold and ``keep_first_stage``; ``models`` supply the
+    first-stage confidences."""
+    calibration = {m.category: m.calibration for m in models}
+    first = np.array([calibration[b.category].confidence(b.score) for b in found.boxes])
+    return second_stage(
+        found.boxes,
+        cascade,
+        found.room,
+        max_detections=params.max_detections,
+        min_confidence=params.min_confidence,
+        confidence=confidence,
+        first_confidence=first,
+        keep_first_stage=params.keep_first_stage,
+    )
+
+
+def cascade_rescores_small(cascade: CascadeModel | None, models: Sequence[CogModel]) -> bool:
+    """Whether ``cascade`` was trained for any of the small-object models among ``models``."""
+    return cascade is not None and any(
+        m.on_supports and m.category in cascade.categories for m in models
+    )
+
+
+def support_boxes(
+    found: FrameCandidates,
+    cascade: CascadeModel | None,
+    large: Sequence[CogModel],
+    params: DetectionParams,
+    published: Sequence[Cuboid],
+) -> list[Cuboid]:
+    """The large boxes whose surfaces the small-object models search: the ``published`` ones
+    (confidences) at least ``support_min_confidence`` confident — and with the cascade (stage
+    'full') and a ``support_min_confidence`` below ``min_confidence``, the candidates it
+    rescores to at least that confidence though it does not publish them (at most
+    ``max_detections`` per category)."""
+    threshold = params.support_min_confidence
+    if cascade is None or params.stage != 'full' or threshold >= params.min_confidence:
+        return [b for b in published if b.score >= threshold]
+    lowered = replace(params, min_confidence=threshold)
+    return cascade_boxes(found, cascade, large, lowered, confidence=True)
+
+
+def small_object_candidates(
+    scenes: dict[tuple, SceneFeatures],
+    models: Sequence[CogModel],
+    found: FrameCandidates,
+    cascade: CascadeModel,
+    *,
+    params: DetectionParams = DetectionParams(),
+    published: Sequence[Cuboid] | None = None,
+    timings: dict[str, float] | None = None,
+    surfaces: list[SupportSurface] | None = None,
+) -> list[Cuboid]:
+    """The small-object candidates the cascade rescores (raw S-SVM scores; ``params.candidates``
+    per category at ``candidate_min_confidence``), found on the support surfaces of the large
+    boxes the cascade publishes from ``found`` (``published``: those boxes, confidences, when
+    the caller has them). ``models``: the large ones (their first-stage calibrations) and the
+    small ones."""
+    large = [m for m in models if not m.on_supports]
+    if published is None:
+        published = cascade_boxes(found, cascade, large, params, confidence=True)
+    supports = support_boxes(found, cascade, large, params, published)
+    return small_object_boxes(
+        scenes,
+        [m for m in models if m.on_supports],
+        supports,
+        params=candidate_params(params),
+        confidence=False,
+        timings=timings,
+        surfaces=surfaces,
+    )
+
+
 def detect_rgbd(
     rgb: np.ndarray,
     depth_m: np.ndarray,
@@ -243,9 +333,11 @@ def detect_rgbd(
     added to it (``prepare``, :func:`~cog_ros.core.cog.detection.detect_models`' stages,
     ``room``, ``context``). Past ``params.time_budget_s`` the remaining yaws are skipped and
     listed in ``skipped_yaws``. Small-object models (``CogModel.on_supports``) then search the
-    support surfaces of the published large boxes at least ``support_min_confidence``
-    confident (:func:`small_object_boxes`); their boxes come last and the surfaces searched
-    are appended to ``surfaces``.
+    support surfaces of the large boxes :func:`support_boxes` names (:func:`small_object_boxes`);
+    their boxes come last and the surfaces searched
+    are appended to ``surfaces``. A cascade trained for small objects rescores them too
+    (:func:`small_object_candidates`; their context is every box of the frame, and the large
+    boxes' scores do not change).
 
     ``depth_m``: metres, NaN / <= 0 invalid; ``camera``: 0-based; ``r_upright_optical``:
     optical -> gravity-aligned upright frame. Deterministic (fixed subsampling seed).
@@ -263,41 +355,45 @@ def detect_rgbd(
         camera,
         r_upright_optical,
         large,
+        params=params,
         max_detections=params.candidates if full else params.max_detections,
         min_confidence=params.candidate_min_confidence if full else params.min_confidence,
-        params=params,
         with_room=full,
         timings=timings,
         skipped_yaws=skipped_yaws,
         scenes=scenes,
     )
-    calibration = {m.category: m.calibration for m in large}
-    first_confidence = [float(calibration[b.category].confidence(b.score)) for b in found.boxes]
     if not full:
-        published = [replace(b, score=p) for b, p in zip(found.boxes, first_confidence)]
+        calibration = {m.category: m.calibration for m in large}
+        published = [
+            replace(b, score=float(calibration[b.category].confidence(b.score)))
+            for b in found.boxes
+        ]
         out = published if confidence else found.boxes
     else:
         assert cascade is not None
         clock = StageClock(timings)
-
-        def rescored(as_confidence: bool) -> list[Cuboid]:
-            return second_stage(
-                found.boxes,
-                cascade,
-                found.room,
-                max_detections=params.max_detections,
-                min_confidence=params.min_confidence,
-                confidence=as_confidence,
-                first_confidence=np.array(first_confidence),
-                keep_first_stage=params.keep_first_stage,
-            )
-
-        out = rescored(confidence)
-        published = out if confidence or not small else rescored(True)
+        out = cascade_boxes(found, cascade, large, params, confidence=confidence)
+        published = (
+            out
+            if confidence or not small
+            else cascade_boxes(found, cascade, large, params, confidence=True)
+        )
         clock.stop('context')
     if not small:
         return out
-    supports = [b for b in published if b.score >= params.support_min_confidence]
+    if full and cascade_rescores_small(cascade, small):
+        assert cascade is not None
+        raw = small_object_candidates(
+            scenes, models, found, cascade, params=params, published=published, timings=timings,
+            surfaces=surfaces,
+        )  # fmt: skip
+        clock = StageClock(timings)
+        both = FrameCandidates(found.boxes + raw, found.room)
+        out = cascade_boxes(both, cascade, models, params, confidence=confidence)
+        clock.stop('context')
+        return out
+    supports = support_boxes(found, cascade if full else None, large, params, published)
     return out + small_object_boxes(
         scenes,
         small,

@@ -28,6 +28,8 @@ __all__ = [
     'cuboid_overlap_volume',
     'cuboid_overlap_volume_matrix',
     'cuboid_volumes',
+    'footprint_areas',
+    'footprint_overlap_area_matrix',
     'greedy_nms_box_arrays',
     'nms_3d',
 ]
@@ -73,9 +75,15 @@ class _BoxArrays:
         )
 
 
-def _pair_overlaps(a: _BoxArrays, ia: np.ndarray, b: _BoxArrays, ib: np.ndarray) -> np.ndarray:
-    """(M,) overlap volumes of the box pairs ``(a[ia[m]], b[ib[m]])``."""
-    z_overlap = np.minimum(a.z_max[ia], b.z_max[ib]) - np.maximum(a.z_min[ia], b.z_min[ib])
+def _pair_overlaps(
+    a: _BoxArrays, ia: np.ndarray, b: _BoxArrays, ib: np.ndarray, *, top_down: bool = False
+) -> np.ndarray:
+    """(M,) overlap volumes of the box pairs ``(a[ia[m]], b[ib[m]])`` (``top_down``: the
+    overlap areas of their floor rectangles, whatever their heights)."""
+    if top_down:
+        z_overlap = np.ones(ia.shape[0])
+    else:
+        z_overlap = np.minimum(a.z_max[ia], b.z_max[ib]) - np.maximum(a.z_min[ia], b.z_min[ib])
     gap = np.hypot(*(a.center_xy[ia] - b.center_xy[ib]).T)
     candidate = np.flatnonzero((z_overlap > 0) & (gap < a.radius[ia] + b.radius[ib]))
     out = np.zeros(ia.shape[0])
@@ -96,13 +104,33 @@ def cuboid_volumes(boxes: Sequence[Cuboid]) -> np.ndarray:
     return _BoxArrays.of('boxes', boxes).volume
 
 
+def footprint_areas(boxes: Sequence[Cuboid]) -> np.ndarray:
+    """(N,) floor-rectangle areas in m²."""
+    return np.array([b.size_m[0] * b.size_m[1] for b in boxes], np.float64).reshape(len(boxes))
+
+
 def cuboid_overlap_volume_matrix(
     boxes_a: Sequence[Cuboid], boxes_b: Sequence[Cuboid]
 ) -> np.ndarray:
     """(Na, Nb) overlap volumes in m³ of every pair of boxes."""
+    return _overlap_matrix(boxes_a, boxes_b, top_down=False)
+
+
+def footprint_overlap_area_matrix(
+    boxes_a: Sequence[Cuboid], boxes_b: Sequence[Cuboid]
+) -> np.ndarray:
+    """(Na, Nb) top-down overlaps in m²: the intersection areas of the boxes' floor rectangles,
+    whatever their vertical extents (a lamp on a table overlaps it by its whole footprint)."""
+    return _overlap_matrix(boxes_a, boxes_b, top_down=True)
+
+
+def _overlap_matrix(
+    boxes_a: Sequence[Cuboid], boxes_b: Sequence[Cuboid], *, top_down: bool
+) -> np.ndarray:
     a, b = _BoxArrays.of('boxes_a', boxes_a), _BoxArrays.of('boxes_b', boxes_b)
     ia, ib = np.meshgrid(np.arange(len(boxes_a)), np.arange(len(boxes_b)), indexing='ij')
-    return _pair_overlaps(a, ia.ravel(), b, ib.ravel()).reshape(len(boxes_a), len(boxes_b))
+    overlap = _pair_overlaps(a, ia.ravel(), b, ib.ravel(), top_down=top_down)
+    return overlap.reshape(len(boxes_a), len(boxes_b))
 
 
 def cuboid_iou_matrix(boxes_a: Sequence[Cuboid], boxes_b: Sequence[Cuboid]) -> np.ndarray:
