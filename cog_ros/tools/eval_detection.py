@@ -117,7 +117,7 @@ def load_stage_cascade(
 ) -> CascadeModel | None:
     """The cascade the pipeline needs for ``detection.stage``: None for 'first'; for 'full',
     ``<folder>/cog_context`` of the model folder ``path``, checked to rescore the categories
-    of the large-object ``models`` (small-object models are not rescored).
+    of the large-object ``models`` (small-object models it was not trained for pass through).
 
     Raises:
         DatasetError: stage 'full' with a single model file or a folder without a cascade.

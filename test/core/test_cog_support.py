@@ -226,15 +226,13 @@ def test_train_and_eval_commands_with_a_small_object_model(tmp_path: Path) -> No
     assert set(report['AP']) == {'bed', 'pillow'} and report['categories']['pillow']['num_gt'] >= 4
     assert report['mAP10'] == report['AP']['bed'] and report['mAP_small'] == report['AP']['pillow']
     assert report['categories']['pillow']['detections'] > 0
-    # Calibrated with the cascade (stage full): the cascade takes the large categories' maps,
-    # the small-object model, which it does not rescore, keeps its own.
+    # Calibrated with the packaged cascade (stage full), which rescores pillows too: the maps
+    # of both go into it, the models keep theirs.
     shutil.copy(packaged_model_dir() / 'cog_context.npz', models)
     shutil.copy(packaged_model_dir() / 'cog_context.json', models)
     fits = calibrate_cog_command(data, models, stage='full')
     assert set(fits) == {'bed', 'pillow'}
-    assert load_cog_model(models / 'cog_pillow.npz').calibration.slope == pytest.approx(
-        fits['pillow']['slope']
-    )
     cascade = load_cascade_model(models / 'cog_context.npz')
-    assert cascade.calibration_of('bed').slope == pytest.approx(fits['bed']['slope'])
-    assert 'pillow' not in cascade.calibration
+    for category in ('bed', 'pillow'):
+        assert cascade.calibration_of(category).slope == pytest.approx(fits[category]['slope'])
+    assert load_cog_model(models / 'cog_pillow.npz').calibration == pillow.calibration
