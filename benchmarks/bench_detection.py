@@ -12,6 +12,7 @@ opposite, :func:`cog_ros.core.cog.window_grid.mirrored_grid`; first stage).
 
     .venv/bin/python benchmarks/bench_detection.py [--repeats 5] [--models models/]
         [--min-confidence 0.2] [--refine-iterations 0] [--room-type bedroom]
+        [--support-min-confidence 0.1]
 """
 
 from __future__ import annotations
@@ -86,6 +87,9 @@ def main() -> int:
     )
     parser.add_argument('--refine-iterations', type=int, default=0)
     parser.add_argument(
+        '--support-min-confidence', type=float, default=None, help="default: the node's"
+    )
+    parser.add_argument(
         '--room-type', default=None, help='e.g. bedroom: a frame whose beds hold small objects'
     )
     args = parser.parse_args()
@@ -94,6 +98,11 @@ def main() -> int:
         node,
         min_confidence=node.min_confidence if args.min_confidence is None else args.min_confidence,
         refine_iterations=args.refine_iterations,
+        support_min_confidence=(
+            node.support_min_confidence
+            if args.support_min_confidence is None
+            else args.support_min_confidence
+        ),
     )
     folder = args.models or packaged_model_dir()
     models = load_models(folder)

@@ -87,7 +87,7 @@ class DetectionParams:
         'adds but never drops a box the first stage alone would publish',
     )
     support_min_confidence: float = param(
-        0.1,
+        0.2,
         'small-object models (pillow, lamp, ...) search the support surfaces of the large boxes '
         'at least this confident; below min_confidence (stage full) also those the cascade '
         'rescores to it without publishing them',
