@@ -69,6 +69,8 @@ def test_a_lamp_on_a_table_sees_its_footprint_and_the_table_does_not_see_the_lam
             z_lamp - z_table,
         ],
     )
+    picked = context_features([TABLE, CHAIR, LAMP], CATEGORIES, ROOM, params=TOP_DOWN, rows=[2, 0])
+    np.testing.assert_allclose(picked, psi[[2, 0]])  # the others as context only
     # the large boxes' features are those of a frame without the lamp
     without = context_features([TABLE, CHAIR], CATEGORIES, ROOM, params=TOP_DOWN)
     np.testing.assert_array_equal(psi[:2], without)

@@ -111,17 +111,25 @@ class CascadeModel:
 
 
 def cascade_scores(
-    boxes: Sequence[Cuboid], model: CascadeModel, room: RoomLayout | None
+    boxes: Sequence[Cuboid],
+    model: CascadeModel,
+    room: RoomLayout | None,
+    context: Sequence[Cuboid] = (),
 ) -> np.ndarray:
     """(N,) second-stage scores ``z + z'`` of one frame's first-stage boxes (``score`` = raw
-    S-SVM ``z``). Boxes of categories the cascade was not trained for keep ``z`` and are not
-    context for the others (a model folder may hold more detectors than its cascade knows)."""
+    S-SVM ``z``); ``context``: more of the frame's boxes, context only (not scored). Boxes of
+    categories the cascade was not trained for keep ``z`` and are not context for the others
+    (a model folder may hold more detectors than its cascade knows)."""
     z = np.array([b.score for b in boxes], np.float64)
     known = [i for i, b in enumerate(boxes) if b.category in model.categories]
     if not known:
         return z
     mine = [boxes[i] for i in known]
-    psi = context_features(mine, model.categories, room, params=model.feature_params)
+    around = [b for b in context if b.category in model.categories]
+    psi = context_features(
+        mine + around, model.categories, room, params=model.feature_params,
+        rows=range(len(mine)),
+    )  # fmt: skip
     rows = np.array([model.categories.index(b.category) for b in mine])
     out = z.copy()
     out[known] += contextual_scores((psi - model.mean) / model.scale, rows, model)
@@ -385,20 +393,21 @@ def second_stage(
     confidence: bool = True,
     first_confidence: np.ndarray | None = None,
     keep_first_stage: bool = False,
+    context: Sequence[Cuboid] = (),
 ) -> list[Cuboid]:
-    """The cascade's output for one frame's first-stage boxes (raw scores): rescored
-    (:func:`cascade_scores`) and mapped to confidences by the cascade's calibration, per
-    category (in first-appearance order) most confident first, at most ``max_detections``,
-    those below ``min_confidence`` dropped; ``score`` = that confidence (``confidence`` False:
-    ``z + z'``). ``first_confidence`` (N,): the boxes' first-stage confidences — what a box of a
-    category the cascade does not know keeps, and with ``keep_first_stage`` what every box
-    keeps at least (so that the second stage re-ranks and adds but never drops a box the first
-    stage alone would publish).
+    """The cascade's output for one frame's first-stage boxes (raw scores; ``context``: more of
+    the frame's boxes, context only): rescored (:func:`cascade_scores`) and mapped to
+    confidences by the cascade's calibration, per category (in first-appearance order) most
+    confident first, at most ``max_detections``, those below ``min_confidence`` dropped;
+    ``score`` = that confidence (``confidence`` False: ``z + z'``). ``first_confidence`` (N,):
+    the boxes' first-stage confidences — what a box of a category the cascade does not know
+    keeps, and with ``keep_first_stage`` what every box keeps at least (so that the second
+    stage re-ranks and adds but never drops a box the first stage alone would publish).
 
     Raises:
         InputError: ``first_confidence`` missing while needed.
     """
-    scores = cascade_scores(boxes, model, room)
+    scores = cascade_scores(boxes, model, room, context)
     known = np.array([b.category in model.categories for b in boxes], bool)
     if first_confidence is None and (keep_first_stage or not np.all(known)):
         unknown = sorted({b.category for b, k in zip(boxes, known) if not k})

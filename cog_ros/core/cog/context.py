@@ -100,9 +100,11 @@ def context_features(
     room: RoomLayout | None,
     *,
     params: ContextFeatureParams = ContextFeatureParams(),
+    rows: Sequence[int] | None = None,
 ) -> np.ndarray:
     """(N, :func:`context_feature_dim`) float64 ψ of every box (``Cuboid.score`` = raw
-    first-stage S-SVM score), in input order.
+    first-stage S-SVM score), in input order; ``rows``: only those boxes' ψ (in that order),
+    the others being context only.
 
     Raises:
         InputError: a box of a category not in ``categories``, or repeated categories.
@@ -115,56 +117,62 @@ def context_features(
     if unknown:
         raise InputError(f'boxes of {unknown}: expected categories among {categories}')
     n, num_c = len(boxes), len(categories)
-    out = np.zeros((n, context_feature_dim(num_c, params)))
-    if n == 0:
+    picked = np.arange(n) if rows is None else np.asarray(rows, np.int64).reshape(-1)
+    r = len(picked)
+    out = np.zeros((r, context_feature_dim(num_c, params)))
+    if r == 0:
         return out
     z = np.array([b.score for b in boxes], np.float64)
     cat = np.array([index[b.category] for b in boxes])
     small = np.array([b.category in params.top_down_categories for b in boxes], bool)
-    overlap = cuboid_overlap_volume_matrix(boxes, boxes)
+    mine_boxes = [boxes[i] for i in picked]
+    overlap = cuboid_overlap_volume_matrix(mine_boxes, boxes)
     volume = cuboid_volumes(boxes)
-    mine = np.broadcast_to(volume[:, None], (n, n)).copy()
-    theirs = np.broadcast_to(volume[None, :], (n, n)).copy()
-    if small.any():  # a small box's row: top-down overlaps with everything
-        overlap[small] = footprint_overlap_area_matrix(
-            [boxes[i] for i in np.flatnonzero(small)], boxes
-        )
+    mine = np.broadcast_to(volume[picked, None], (r, n)).copy()
+    theirs = np.broadcast_to(volume[None, :], (r, n)).copy()
+    small_rows = small[picked]
+    if small_rows.any():  # a small box's row: top-down overlaps with everything
+        flat = [mine_boxes[k] for k in np.flatnonzero(small_rows)]
+        overlap[small_rows] = footprint_overlap_area_matrix(flat, boxes)
         area = footprint_areas(boxes)
-        mine[small] = area[small, None]
-        theirs[small] = area[None, :]
-        overlap[np.ix_(~small, small)] = 0.0  # small boxes are no context for large ones
-    np.fill_diagonal(overlap, 0.0)
+        mine[small_rows] = area[picked[small_rows], None]
+        theirs[small_rows] = area[None, :]
+    overlap[np.ix_(~small_rows, small)] = 0.0  # small boxes are no context for large ones
+    overlap[np.arange(r), picked] = 0.0
     s1 = overlap / mine
     s2 = overlap / theirs
     s3 = overlap / (mine + theirs - overlap)
 
-    out[:, 0], out[:, 1], out[:, 2] = 1.0, z, z * z
+    zi = z[picked]
+    out[:, 0], out[:, 1], out[:, 2] = 1.0, zi, zi * zi
     col = 3
     best_large = np.full(num_c, params.missing_score_ssvm)
     np.maximum.at(best_large, cat[~small], z[~small])
     best_all = best_large.copy()
     np.maximum.at(best_all, cat[small], z[small])
-    best_in_frame = np.where(small[:, None], best_all[None, :], best_large[None, :])
+    best_in_frame = np.where(small_rows[:, None], best_all[None, :], best_large[None, :])
+    at = np.arange(r)
     for c in range(num_c):
         candidates = np.where((overlap > 0) & (cat[None, :] == c), z[None, :], -np.inf)
         j = candidates.argmax(axis=1)
-        has = np.isfinite(candidates[np.arange(n), j])
-        rows = np.arange(n)
+        has = np.isfinite(candidates[at, j])
         for s in (s1, s2, s3):
-            value = np.where(has, s[rows, j], 0.0)
+            value = np.where(has, s[at, j], 0.0)
             out[:, col] = value
             out[:, col + 1] = value * np.where(has, z[j], 0.0)
-            out[:, col + 2] = value * z
+            out[:, col + 2] = value * zi
             col += 3
-        out[:, col] = np.where(has, z - z[j], 0.0)
-        out[:, col + 1] = z - best_in_frame[:, c]
+        out[:, col] = np.where(has, zi - z[j], 0.0)
+        out[:, col + 1] = zi - best_in_frame[:, c]
         col += 2
     centres = params.wall_centres_m()
     if room is None:
         out[:, -1] = 1.0
     else:
         distance, cosine = wall_distance_and_cosine(
-            np.array([b.center_m[:2] for b in boxes]), np.array([b.yaw_rad for b in boxes]), room
+            np.array([b.center_m[:2] for b in mine_boxes]),
+            np.array([b.yaw_rad for b in mine_boxes]),
+            room,
         )
         gap = distance[:, None] - centres[None, :]
         rbf = np.exp(-(gap**2) / (2 * params.wall_rbf_sigma_m**2))

@@ -234,10 +234,11 @@ def cascade_boxes(
     params: DetectionParams,
     *,
     confidence: bool,
+    context: Sequence[Cuboid] = (),
 ) -> list[Cuboid]:
-    """:func:`~cog_ros.core.cog.cascade.second_stage` of a frame's candidates (raw scores) with
-    the node's box count, threshold and ``keep_first_stage``; ``models`` supply the
-    first-stage confidences."""
+    """:func:`~cog_ros.core.cog.cascade.second_stage` of a frame's candidates (raw scores;
+    ``context``: more of the frame's boxes, context only) with the node's box count, threshold
+    and ``keep_first_stage``; ``models`` supply the first-stage confidences."""
     calibration = {m.category: m.calibration for m in models}
     first = np.array([calibration[b.category].confidence(b.score) for b in found.boxes])
     return second_stage(
@@ -249,6 +250,7 @@ def cascade_boxes(
         confidence=confidence,
         first_confidence=first,
         keep_first_stage=params.keep_first_stage,
+        context=context,
     )
 
 
@@ -388,9 +390,11 @@ def detect_rgbd(
             scenes, models, found, cascade, params=params, published=published, timings=timings,
             surfaces=surfaces,
         )  # fmt: skip
-        clock = StageClock(timings)
-        both = FrameCandidates(found.boxes + raw, found.room)
-        out = cascade_boxes(both, cascade, models, params, confidence=confidence)
+        clock = StageClock(timings)  # the large boxes' scores do not depend on the small ones
+        mine = FrameCandidates(raw, found.room)
+        out = out + cascade_boxes(
+            mine, cascade, small, params, confidence=confidence, context=found.boxes
+        )
         clock.stop('context')
         return out
     supports = support_boxes(found, cascade if full else None, large, params, published)
