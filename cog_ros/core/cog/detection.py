@@ -125,8 +125,14 @@ class BestWindows:
         self.centers = np.zeros((0, 3))
         self.sizes = np.zeros((0, 3))
         self.yaws = np.zeros(0)
+        # Once the pool has held ``limit`` windows, the worst of them: a later window scoring
+        # no higher can never be among the best (ties keep the earlier), so it is not stored.
+        self.floor = -np.inf
 
     def offer(self, scores: np.ndarray, centers: np.ndarray, size: np.ndarray, yaw: float) -> None:
+        if self.floor > -np.inf:
+            better = scores > self.floor
+            scores, centers = scores[better], centers[better]
         if len(scores) > self.limit:
             top = np.argpartition(-scores, self.limit - 1)[: self.limit]
             scores, centers = scores[top], centers[top]
@@ -141,6 +147,8 @@ class BestWindows:
         order = np.argsort(-self.scores, kind='stable')[: self.limit]
         self.scores, self.centers = self.scores[order], self.centers[order]
         self.sizes, self.yaws = self.sizes[order], self.yaws[order]
+        if len(self.scores) == self.limit:
+            self.floor = float(self.scores[-1])
 
     def kept(self, category: str, *, iou_threshold: float, limit: int) -> list[Cuboid]:
         """Greedy NMS (:func:`greedy_nms_arrays`); only the kept become boxes."""

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cog_ros.core.errors import InputError, ShapeError
-from cog_ros.core.geometry.polygon import convex_intersection_area
+from cog_ros.core.geometry.rectangle_overlap import greedy_nms_kernel, quad_pair_areas
 from cog_ros.core.scene3d import Cuboid
 
 # Pairs clipped per batch: bounds the temporary arrays to a few tens of MB.
@@ -85,12 +85,12 @@ def _pair_overlaps(
     else:
         z_overlap = np.minimum(a.z_max[ia], b.z_max[ib]) - np.maximum(a.z_min[ia], b.z_min[ib])
     gap = np.hypot(*(a.center_xy[ia] - b.center_xy[ib]).T)
-    candidate = np.flatnonzero((z_overlap > 0) & (gap < a.radius[ia] + b.radius[ib]))
+    sel = np.flatnonzero((z_overlap > 0) & (gap < a.radius[ia] + b.radius[ib]))
     out = np.zeros(ia.shape[0])
-    for lo in range(0, candidate.size, _PAIRS_PER_BATCH):
-        sel = candidate[lo : lo + _PAIRS_PER_BATCH]
-        area = convex_intersection_area(a.corners_xy[ia[sel]], b.corners_xy[ib[sel]])
-        out[sel] = area * z_overlap[sel]
+    area = quad_pair_areas(
+        a.corners_xy, ia[sel].astype(np.int64), b.corners_xy, ib[sel].astype(np.int64)
+    )
+    out[sel] = area * z_overlap[sel]
     return out
 
 
@@ -180,7 +180,7 @@ def greedy_nms_box_arrays(
 ) -> list[int]:
     """The first ``limit`` indices greedy NMS keeps of boxes given as arrays ((N, 3) centres,
     (N, 3) sizes, (N,) yaws), already sorted by descending score: only the IoUs of kept boxes
-    with the live rest are computed, from corners prepared once (cheap when ``limit`` is small)."""
+    with the later live boxes are computed (compiled; cheap when ``limit`` is small)."""
     n = len(centers_m)
     if n == 0 or limit <= 0:
         return []
@@ -189,22 +189,11 @@ def greedy_nms_box_arrays(
         np.broadcast_to(np.asarray(sizes_m, np.float64), (n, 3)),
         np.broadcast_to(np.asarray(yaws_rad, np.float64), (n,)),
     )
-    alive = np.ones(n, bool)
-    kept: list[int] = []
-    while len(kept) < limit:
-        rest = np.flatnonzero(alive)
-        if not len(rest):
-            break
-        best = int(rest[0])
-        kept.append(best)
-        alive[best] = False
-        others = rest[1:]
-        if len(others):
-            mine = np.full(len(others), best)
-            overlap = _pair_overlaps(boxes, mine, boxes, others)
-            iou = _iou_from_overlap(overlap, boxes.volume[best], boxes.volume[others])
-            alive[others[iou > iou_threshold]] = False
-    return kept
+    kept = greedy_nms_kernel(
+        boxes.corners_xy, boxes.z_min, boxes.z_max, boxes.volume, boxes.center_xy,
+        boxes.radius, float(iou_threshold), int(limit),
+    )  # fmt: skip
+    return [int(k) for k in kept]
 
 
 def cuboid_overlap_volume(a: Cuboid, b: Cuboid) -> float:
