@@ -38,7 +38,15 @@ def test_degenerate_pairs() -> None:
     square = _rectangle([0, 0], [0.5, 0.5], 0.0)
     assert quad_intersection_area(square, square) == pytest.approx(1.0, rel=1e-12)
     right = np.array([1.0, 0.0])
-    assert quad_intersection_area(square, square + right) == pytest.approx(0, abs=1e-12)
+    assert quad_intersection_area(square, square + right) == 0.0
+    # Adjacent windows of a rotated lattice touch along an edge: exactly no overlap (callers
+    # test overlap > 0), where plain clipping leaves a rounding sliver.
+    for yaw in np.linspace(0.1, 3.0, 30):
+        heading = np.array([math.cos(yaw), math.sin(yaw)])
+        a = _rectangle([0.3, -1.2], [0.35, 0.2], yaw)
+        for step in (0.7, 1.4):
+            assert quad_intersection_area(a, a + step * heading) == 0.0
+        assert quad_intersection_area(a, a + 0.35 * heading) == pytest.approx(0.5 * 0.7 * 0.4)
     assert quad_intersection_area(square, square + 3 * right) == 0.0
     turned = _rectangle([0, 0], [0.5, 0.5], math.pi / 2)  # same square, vertices shifted
     assert quad_intersection_area(square, turned) == pytest.approx(1.0, rel=1e-12)

@@ -14,6 +14,7 @@ import numba
 import numpy as np
 
 _MAX_VERTICES = 8  # a convex quadrilateral clipped by another has at most 8 vertices
+_SLIVER_REL = 1e-9  # intersections below this fraction of the smaller area are touching
 
 
 @numba.njit(cache=True, nogil=True)
@@ -54,7 +55,20 @@ def quad_intersection_area(p, q):  # pragma: no cover
     for v in range(n):
         w = (v + 1) % n
         doubled += xs[v] * ys[w] - xs[w] * ys[v]
-    return max(0.5 * doubled, 0.0)
+    # Boxes that only touch (adjacent windows on one lattice) leave a rounding sliver: no
+    # overlap, exactly, since callers test ``overlap > 0``.
+    if doubled <= _SLIVER_REL * min(_doubled_area(p), _doubled_area(q)):
+        return 0.0
+    return 0.5 * doubled
+
+
+@numba.njit(cache=True, nogil=True, inline='always')
+def _doubled_area(quad):  # pragma: no cover
+    total = 0.0
+    for v in range(4):
+        w = (v + 1) % 4
+        total += quad[v, 0] * quad[w, 1] - quad[w, 0] * quad[v, 1]
+    return abs(total)
 
 
 @numba.njit(cache=True, nogil=True)
