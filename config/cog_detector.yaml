@@ -16,10 +16,10 @@
       camera_roll_deg: 0.0
       max_imu_age_s: 1.0
     model_dir: ''             # '' = the packaged models/ (trained on synthetic scenes only)
-    # the 10 large categories, four more floor-standing ones (no cascade context), then the
-    # small objects searched on the large ones' support surfaces
+    # the 10 large categories, five more floor-standing ones (door: not in the cascade), then
+    # the small objects searched on the large ones' support surfaces
     categories: [bathtub, bed, bookshelf, chair, desk, dresser, night_stand, sofa, table, toilet,
-                 box, counter, garbage_bin, sink, lamp, monitor, pillow, tv]
+                 box, counter, door, garbage_bin, sink, lamp, monitor, pillow, tv]
     detection:
       max_detections: 5       # per category and frame
       nms_iou: 0.25

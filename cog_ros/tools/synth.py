@@ -19,9 +19,9 @@ DEMO_FRAMES = 3
 INDOOR_DEMO_SEED = 20181207
 INDOOR_DEMO_FRAMES = 6
 INDOOR_DEMO_IMAGE_SCALE = 0.5
-# Cycled; chosen (2026-12-18, for the 18 packaged categories) so that every category of the
+# Cycled; chosen (2026-12-18, for the 19 packaged categories) so that every category of the
 # packaged models is in the bag.
-INDOOR_DEMO_ROOMS = ('bedroom', 'bathroom', 'living_room', 'classroom', 'office', 'bedroom')
+INDOOR_DEMO_ROOMS = ('dining_room', 'bathroom', 'living_room', 'classroom', 'office', 'bedroom')
 
 
 def write_stereo_demo_bag(

@@ -22,9 +22,9 @@ TEN_CATEGORIES = (
     'table',
     'toilet',
 )  # the SUN RGB-D 10-category (mAP(10)) benchmark set; one packaged model each
-# More floor-standing ones of the 19 with a packaged model (door: none yet), then the small
+# The other floor-standing ones of the 19 (each with a packaged model), then the small
 # objects, searched on the support surfaces of the large ones.
-MORE_FLOOR_CATEGORIES = ('box', 'counter', 'garbage_bin', 'sink')
+MORE_FLOOR_CATEGORIES = ('box', 'counter', 'door', 'garbage_bin', 'sink')
 DEFAULT_CATEGORIES = TEN_CATEGORIES + MORE_FLOOR_CATEGORIES + SMALL_OBJECT_CATEGORIES
 
 

@@ -1,5 +1,8 @@
 """Convex polygon areas and intersections (Sutherland–Hodgman), batched over polygon pairs.
 
+General convex polygons of any vertex count; the boxes' floor rectangles go through the
+compiled :mod:`cog_ros.core.geometry.rectangle_overlap` (tested against this module).
+
 Polygons are (K, 2) vertex arrays in order (either orientation); batches are (N, K, 2).
 Batched results pad each polygon to a common vertex count by repeating its last vertex:
 repeated vertices add zero-length edges, so areas and further clipping are unaffected.

@@ -3,7 +3,8 @@
 The batched numpy clipping of :mod:`cog_ros.core.geometry.polygon` spends most of its time in
 per-call array overhead when the batches are small (greedy NMS clips one kept box against a
 few hundred others, a few hundred times per frame). These kernels clip one pair at a time
-(Sutherland–Hodgman, at most 8 vertices) with the same result up to rounding. Quadrilaterals
+(Sutherland–Hodgman, at most 8 vertices) with the same result up to rounding, except that
+pairs which only touch give exactly 0 (rounding leaves no sliver behind). Quadrilaterals
 are (4, 2) vertex arrays, counter-clockwise (as ``_BoxArrays.corners_xy``: floor rectangles of
 boxes with positive sizes). Compiled once per machine and cached on disk (``cache=True``).
 """
