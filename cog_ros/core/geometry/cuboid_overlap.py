@@ -17,7 +17,7 @@ from cog_ros.core.errors import InputError, ShapeError
 from cog_ros.core.geometry.rectangle_overlap import greedy_nms_kernel, quad_pair_areas
 from cog_ros.core.scene3d import Cuboid
 
-# Pairs clipped per batch: bounds the temporary arrays to a few tens of MB.
+# Pairs per block of nms_3d's all-pairs IoUs: bounds the temporary arrays to a few tens of MB.
 _PAIRS_PER_BATCH = 1 << 16
 _CORNER_SIGNS = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]], dtype=np.float64)
 
