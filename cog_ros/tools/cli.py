@@ -84,6 +84,7 @@ def _eval_detection(args: argparse.Namespace) -> None:
         'max_detections': args.max_detections,
         'refine_iterations': args.refine_iterations,
         'support_min_confidence': args.support_min_confidence,
+        'small_object_search': args.small_object_search,
         'stage': args.stage,
         'time_budget_s': args.time_budget_s,
     }

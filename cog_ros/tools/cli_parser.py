@@ -66,6 +66,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="override the node's detection.support_min_confidence (small objects)",
     )
     detection.add_argument(
+        '--small-object-search',
+        choices=['supports', 'room'],
+        help="override the node's detection.small_object_search (room: every horizontal "
+        'surface, without support reasoning; the Table 3.3 ablation)',
+    )
+    detection.add_argument(
         '--stage',
         choices=['full', 'first'],
         help="override the node's detection.stage (first: without the context cascade)",
@@ -298,10 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     train.add_argument(
         '--features',
-        choices=['geom+cog', 'geom', 'geom+hog'],
+        choices=['geom+cog', 'geom', 'geom+hog', 'cog'],
         default='geom+cog',
         help='cog: the features learned from (geom: without COG; geom+hog: COG channels in '
-        'fixed 2D image-angle bins; the Table 3.1 ablation)',
+        'fixed 2D image-angle bins; the Table 3.1 ablation; cog: without the view-to-camera '
+        'RBFs, the Table 3.3 ablation)',
     )
     train.add_argument('--seed', type=int, default=0)
     train.add_argument('--frames', help='sceneflow: comma-separated frame ids (default: all)')

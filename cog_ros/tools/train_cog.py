@@ -210,7 +210,7 @@ def train_cog_command(
             'solver: the binary baseline mines floor-standing windows only; small-object '
             "models (placement 'support') train with the S-SVM"
         )
-    if solver == 'binary' and training.feature_set == 'geom':
+    if solver == 'binary' and training.feature_set in ('geom', 'cog'):
         raise InputError(
             f'feature_set: the binary solver learns from every descriptor entry, '
             f'got {training.feature_set!r}'

@@ -28,6 +28,7 @@ from cog_ros.core.cog.small_objects import detect_on_supports
 from cog_ros.core.cog.support import (
     SMALL_OBJECT_CATEGORIES,
     SUPPORT_CATEGORIES,
+    room_surfaces,
     small_object_params,
     support_surfaces,
 )
@@ -190,6 +191,46 @@ def test_pipeline_searches_supports_of_published_boxes_only() -> None:
     assert [
         b.category for b in detect_sunrgbd_frame(frame, [pillow, bed_model], params=strict)
     ] == ['bed']
+
+
+def test_room_surfaces_include_the_supports_heights_without_knowing_the_boxes(bedrooms) -> None:
+    """The room-wide search (no support reasoning) finds, among its surfaces, the height most
+    pillows rest on (not those of frames whose floor is out of view: the floor estimate is then
+    the bed), and nothing below its minimum height or above the points."""
+    hits, total = 0, 0
+    for scene, _, objects in bedrooms:
+        floor = float(np.quantile(scene.points_m[:, 2], HYP.floor_quantile))
+        surfaces = room_surfaces(scene, floor, hypothesis_params=HYP)
+        assert len(surfaces) <= 8
+        assert all(s.z_m >= floor + 0.1 and s.box.category == 'room' for s in surfaces)
+        assert all(np.all(inside_footprint(s.box, scene.points_m[:, :2])) for s in surfaces)
+        for obj in objects:
+            if obj['category'] == 'pillow' and obj.get('supporter_box'):
+                total += 1
+                gaps = np.abs(np.subtract([s.z_m for s in surfaces], obj['rests_on_z_m']))
+                hits += bool(len(gaps)) and float(gaps.min()) < 0.06
+    assert total >= 8 and hits >= 0.6 * total
+    scene = bedrooms[0][0]
+    floor = float(np.quantile(scene.points_m[:, 2], HYP.floor_quantile))
+    assert room_surfaces(scene, floor + 40.0, hypothesis_params=HYP) == []
+    assert len(room_surfaces(scene, floor, hypothesis_params=HYP, max_surfaces=2)) <= 2
+
+
+def test_room_search_finds_small_objects_without_any_large_box() -> None:
+    """``small_object_search`` 'room': the small-object model searches the frame's surfaces
+    even when no large box is published; 'supports' then searches nothing."""
+    frame = synthesize_indoor_frame(SEED, 1, room_type='bedroom', image_scale=0.35).frame
+    w_small = np.zeros(PARAMS.descriptor_dim)
+    w_small[-1] = 1.0
+    pillow = CogModel('pillow', w_small, SizeTemplates('pillow', np.array([[0.4, 0.6, 0.2]])),
+                      PARAMS, HYP)  # fmt: skip
+    supports = DetectionParams(stage='first', min_confidence=0.0, max_detections=3)
+    assert detect_sunrgbd_frame(frame, [pillow], params=supports) == []
+    room = replace(supports, small_object_search='room')
+    boxes = detect_sunrgbd_frame(frame, [pillow], params=room)
+    assert 1 <= len(boxes) <= 3 and {b.category for b in boxes} == {'pillow'}
+    with pytest.raises(InputError, match='small_object_search'):
+        DetectionParams(small_object_search='floor')
 
 
 def test_small_object_params_and_categories() -> None:

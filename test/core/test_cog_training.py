@@ -372,6 +372,28 @@ def test_geom_feature_set_learns_without_the_cog_channels(
         )
 
 
+def test_cog_feature_set_learns_without_the_view_to_camera_rbfs(
+    scenes: list[AnnotatedScene], tmp_path: Path
+) -> None:
+    """The Table 3.3 ablation's "COG" row: the view-to-camera weights stay exactly zero, every
+    cell channel (COG included) and the bias learn."""
+    frames = _frames(scenes[:3])
+    templates = SizeTemplates.from_boxes('bed', [b for f in frames for b in f.truths])
+    training = TrainingParams(rounds=2, epochs_per_round=2, feature_set='cog')
+    outcome = train_category(
+        frames, 'bed', templates, tmp_path / 'cog', training=training, params=PARAMS,
+        hypothesis_params=HYP,
+    )  # fmt: skip
+    split = PARAMS.cells * CELL_CHANNELS
+    assert np.all(outcome.w[split:-1] == 0.0) and outcome.w[-1] != 0.0
+    cells = outcome.w[:split].reshape(PARAMS.cells, CELL_CHANNELS)
+    assert np.count_nonzero(cells[:, COG_CHANNELS]) > 0
+    assert np.count_nonzero(cells[:, : COG_CHANNELS.start]) > 0
+    mask = descriptor_mask(PARAMS, 'cog')
+    assert mask is not None and mask[:split].all() and mask[-1] == 1.0
+    assert len(mask) - split - 1 == int((mask == 0).sum()) > 0
+
+
 def test_a_shared_scene_folder_is_not_rewritten_by_a_training_with_nothing_to_prepare(
     tmp_path: Path,
 ) -> None:

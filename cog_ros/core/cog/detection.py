@@ -32,6 +32,7 @@ from cog_ros.core.geometry.cuboid_overlap import greedy_nms_box_arrays as greedy
 from cog_ros.core.scene3d import Cuboid
 
 STAGES = ('full', 'first')
+SMALL_OBJECT_SEARCHES = ('supports', 'room')
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,10 +94,20 @@ class DetectionParams:
         'rescores to it without publishing them',
         (0, 1),
     )
+    small_object_search: str = param(
+        'supports',
+        "'supports': small objects on the surfaces of the large boxes (thesis §3.3.2); 'room': "
+        'on every horizontal surface of the frame, without support reasoning (an ablation)',
+    )
 
     def __post_init__(self) -> None:
         if self.stage not in STAGES:
             raise InputError(f'stage: expected one of {STAGES}, got {self.stage!r}')
+        if self.small_object_search not in SMALL_OBJECT_SEARCHES:
+            raise InputError(
+                f'small_object_search: expected one of {SMALL_OBJECT_SEARCHES}, '
+                f'got {self.small_object_search!r}'
+            )
 
 
 class StageClock:

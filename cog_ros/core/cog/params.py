@@ -41,7 +41,7 @@ NORMAL_CHANNELS = slice(1, 1 + NORMAL_BINS)
 COG_CHANNELS = slice(1 + NORMAL_BINS, CELL_CHANNELS)
 VIEW_RBF_CENTERS = np.round(np.linspace(-1.0, 1.0, 11), 10)
 NORMAL_METHODS = ('knn', 'organized')
-FEATURE_SETS = ('geom+cog', 'geom', 'geom+hog')
+FEATURE_SETS = ('geom+cog', 'geom', 'geom+hog', 'cog')
 ORIENTATION_BINS = ('cog', 'image')
 
 
@@ -171,8 +171,9 @@ def descriptor_mask(params: CogParams, feature_set: str) -> np.ndarray | None:
     ``'geom+cog'``: everything (the detector); ``'geom+hog'``: everything, with ``params``
     binning orientations in the image (:func:`feature_set_orientation_bins`); ``'geom'``: point
     density, normal bins, view-to-camera RBFs and bias, without the COG channels (the "Geom"
-    row of thesis Table 3.1). A model trained on masked descriptors has zero weights on the
-    masked entries, so detection needs no mask.
+    row of thesis Table 3.1); ``'cog'``: every cell channel and the bias, without the
+    view-to-camera RBFs (the "COG" row of thesis Table 3.3, before "+view"). A model trained
+    on masked descriptors has zero weights on the masked entries, so detection needs no mask.
 
     Raises:
         InputError: ``params.orientation_bins`` is not the one ``feature_set`` needs.
@@ -186,6 +187,9 @@ def descriptor_mask(params: CogParams, feature_set: str) -> np.ndarray | None:
     if feature_set in ('geom+cog', 'geom+hog'):
         return None
     mask = np.ones(params.descriptor_dim, np.float32)
-    cells = mask[: params.cells * CELL_CHANNELS].reshape(params.cells, CELL_CHANNELS)
-    cells[:, COG_CHANNELS] = 0.0
+    split = params.cells * CELL_CHANNELS
+    if feature_set == 'cog':
+        mask[split:-1] = 0.0
+        return mask
+    mask[:split].reshape(params.cells, CELL_CHANNELS)[:, COG_CHANNELS] = 0.0
     return mask

@@ -25,6 +25,7 @@ from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.cascade import CascadeModel, second_stage
 from cog_ros.core.cog.detection import DetectionParams, StageClock, detect_models
 from cog_ros.core.cog.detector import CogModel
+from cog_ros.core.cog.hypotheses import scene_floor_z
 from cog_ros.core.cog.latent_surface import surface_scores, surface_slices
 from cog_ros.core.cog.params import scene_key
 from cog_ros.core.cog.scene_features import (
@@ -34,7 +35,7 @@ from cog_ros.core.cog.scene_features import (
     toolbox_depth_m,
 )
 from cog_ros.core.cog.small_objects import detect_on_supports
-from cog_ros.core.cog.support import SupportSurface
+from cog_ros.core.cog.support import SupportSurface, room_surfaces
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.layout.room_box import estimate_room_box
 from cog_ros.core.scene3d import Cuboid, RoomLayout
@@ -194,10 +195,15 @@ def small_object_boxes(
     feature and window parameters; one group for the packaged models)."""
     groups = _model_groups(models)
     out: list[Cuboid] = []
-    for (feature_params, _), members in groups.items():
+    room = params.small_object_search == 'room'
+    for (feature_params, hyp), members in groups.items():
         scene = scenes[scene_key(feature_params)]
-        if scene.num_points == 0 or not supports:
+        if scene.num_points == 0 or not (supports or room):
             continue
+        searched = None
+        if room:
+            floor_z = scene_floor_z(scene, quantile=hyp.floor_quantile)
+            searched = room_surfaces(scene, floor_z, hypothesis_params=hyp)
         boxes = detect_on_supports(
             scene,
             members,
@@ -209,6 +215,7 @@ def small_object_boxes(
             threads=params.threads,
             timings=timings,
             surfaces_found=surfaces,
+            surfaces=searched,
         )
         calibration = {m.category: m.calibration for m in members}
         if confidence:

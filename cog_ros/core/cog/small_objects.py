@@ -34,12 +34,15 @@ def detect_on_supports(
     threads: int = 1,
     timings: dict[str, float] | None = None,
     surfaces_found: list[SupportSurface] | None = None,
+    surfaces: Sequence[SupportSurface] | None = None,
 ) -> list[Cuboid]:
     """Detections of small-object models (``placement`` 'support') on the support surfaces of
     the boxes ``supports`` (:mod:`cog_ros.core.cog.support`), as :func:`detect_models` returns
     them. The models must share ``params`` and ``hypothesis_params``; the surfaces and the
     per-yaw point work are shared by all of them; ``threads`` yaws are scored in parallel (the
-    boxes do not depend on it). The surfaces searched are appended to ``surfaces_found``."""
+    boxes do not depend on it). ``surfaces``: search these instead of ``supports``' surfaces
+    (:func:`~cog_ros.core.cog.support.room_surfaces`). The surfaces searched are appended to
+    ``surfaces_found``."""
     if max_detections < 0 or pre_nms < 1:
         raise InputError(
             f'expected max_detections >= 0, pre_nms >= 1, got {max_detections}, {pre_nms}'
@@ -52,7 +55,8 @@ def detect_on_supports(
     shared_parameters(models)
     clock = StageClock(timings)
     params, hyp = models[0].params, models[0].hypothesis_params
-    surfaces = support_surfaces(scene, supports, hypothesis_params=hyp)
+    if surfaces is None:
+        surfaces = support_surfaces(scene, supports, hypothesis_params=hyp)
     if surfaces_found is not None:
         surfaces_found += surfaces
     clock.stop('supports')

@@ -50,6 +50,9 @@ SUPPORT_BIN_M = 0.03
 SUPPORT_LOW_FRACTION = 0.15
 SUPPORT_ABOVE_M = 0.05
 SUPPORT_MIN_GAP_M = 0.1
+# The room-wide search (no support reasoning): surfaces from 0.1 m above the floor, at most 8.
+ROOM_MIN_SURFACE_HEIGHT_M = 0.1
+ROOM_MAX_SURFACES = 8
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -94,37 +97,87 @@ def support_surfaces(
     hypothesis_params: HypothesisParams = HypothesisParams(),
 ) -> list[SupportSurface]:
     """The support surfaces of ``boxes`` found in ``scene``'s points (module docstring), box by
-    box, highest first within a box."""
-    up = scene.normal_band == 0
-    points = scene.points_m[up]
+    box, the most populated first within a box."""
+    points = scene.points_m[scene.normal_band == 0]
     out: list[SupportSurface] = []
     for box in boxes:
         bottom = float(box.center_m[2] - box.size_m[2] / 2)
         low = bottom + SUPPORT_LOW_FRACTION * float(box.size_m[2])
         high = bottom + float(box.size_m[2]) + SUPPORT_ABOVE_M
-        near = points[(points[:, 2] >= low) & (points[:, 2] < high)]
-        heights = near[inside_footprint(box, near[:, :2]), 2]
-        if not len(heights):
-            continue
-        bins = max(int(np.ceil((high - low) / SUPPORT_BIN_M)), 1)
-        which = np.minimum(((heights - low) / SUPPORT_BIN_M).astype(np.int64), bins - 1)
-        counts = np.bincount(which, minlength=bins) * scene.point_weight
-        padded = np.concatenate([[-1.0], counts, [-1.0]])
-        peaks = [
-            b
-            for b in np.argsort(-counts, kind='stable')
-            if counts[b] >= max(hypothesis_params.support_min_points, 1e-9)
-            and counts[b] >= padded[b]
-            and counts[b] >= padded[b + 2]
-        ]
-        chosen: list[float] = []
-        for b in peaks:
-            z = float(heights[which == b].mean())
-            if all(abs(z - other) >= SUPPORT_MIN_GAP_M for other in chosen):
-                chosen.append(z)
-                out.append(SupportSurface(z, box, float(counts[b])))
-            if len(chosen) == hypothesis_params.max_supports_per_box:
-                break
+        out += _surfaces_over(
+            scene, points, box, low, high, hypothesis_params.max_supports_per_box,
+            hypothesis_params=hypothesis_params,
+        )  # fmt: skip
+    return out
+
+
+def room_surfaces(
+    scene: SceneFeatures,
+    floor_z_m: float,
+    *,
+    hypothesis_params: HypothesisParams = HypothesisParams(),
+    min_height_m: float = ROOM_MIN_SURFACE_HEIGHT_M,
+    max_surfaces: int = ROOM_MAX_SURFACES,
+) -> list[SupportSurface]:
+    """The horizontal surfaces of the whole frame, without support reasoning (the baseline of
+    thesis Table 3.3's first rows, ``DetectionParams.small_object_search`` 'room'): the same
+    peaks of up-facing point heights as :func:`support_surfaces`, from ``min_height_m`` above
+    ``floor_z_m`` to the highest point, over the axis-aligned floor rectangle of all points
+    (a box of category 'room'), the ``max_surfaces`` most populated."""
+    if scene.num_points == 0:
+        return []
+    margin = 0.01  # every point over the rectangle, despite rounding at its edges
+    lo_xy = scene.points_m[:, :2].min(0) - margin
+    hi_xy = scene.points_m[:, :2].max(0) + margin
+    top = float(scene.points_m[:, 2].max())
+    low = floor_z_m + min_height_m
+    if top + SUPPORT_ABOVE_M <= low:
+        return []
+    center = [*((lo_xy + hi_xy) / 2), (floor_z_m + top) / 2]
+    room = Cuboid('room', center, [*(hi_xy - lo_xy), max(top - floor_z_m, 1e-3)], 0.0)
+    points = scene.points_m[scene.normal_band == 0]
+    return _surfaces_over(
+        scene, points, room, low, top + SUPPORT_ABOVE_M, max_surfaces,
+        hypothesis_params=hypothesis_params,
+    )  # fmt: skip
+
+
+def _surfaces_over(
+    scene: SceneFeatures,
+    up_points_m: np.ndarray,
+    box: Cuboid,
+    low: float,
+    high: float,
+    limit: int,
+    *,
+    hypothesis_params: HypothesisParams,
+) -> list[SupportSurface]:
+    """The at most ``limit`` most populated local maxima of the heights in [low, high) of the
+    up-facing points over ``box``'s floor rectangle (module docstring), most populated first."""
+    near = up_points_m[(up_points_m[:, 2] >= low) & (up_points_m[:, 2] < high)]
+    heights = near[inside_footprint(box, near[:, :2]), 2]
+    if not len(heights):
+        return []
+    bins = max(int(np.ceil((high - low) / SUPPORT_BIN_M)), 1)
+    which = np.minimum(((heights - low) / SUPPORT_BIN_M).astype(np.int64), bins - 1)
+    counts = np.bincount(which, minlength=bins) * scene.point_weight
+    padded = np.concatenate([[-1.0], counts, [-1.0]])
+    peaks = [
+        b
+        for b in np.argsort(-counts, kind='stable')
+        if counts[b] >= max(hypothesis_params.support_min_points, 1e-9)
+        and counts[b] >= padded[b]
+        and counts[b] >= padded[b + 2]
+    ]
+    chosen: list[float] = []
+    out: list[SupportSurface] = []
+    for b in peaks:
+        z = float(heights[which == b].mean())
+        if all(abs(z - other) >= SUPPORT_MIN_GAP_M for other in chosen):
+            chosen.append(z)
+            out.append(SupportSurface(z, box, float(counts[b])))
+        if len(chosen) == limit:
+            break
     return out
 
 
