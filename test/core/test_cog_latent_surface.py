@@ -258,9 +258,8 @@ def test_train_support_then_evaluate_the_first_stage_with_surfaces(tmp_path: Pat
 
 
 def test_the_packaged_latent_surface_folder_runs_the_node_pipeline() -> None:
-    from cog_ros.tools.eval_detection import load_models, load_stage_cascade
-
     from cog_ros.core.cog.node_params import CogDetectorNodeParams
+    from cog_ros.tools.eval_detection import load_models, load_stage_cascade
 
     folder = REPO / 'models' / 'latent_surfaces'
     # The documented opt-in is `-p model_dir:=.../latent_surfaces` alone: every default category.
