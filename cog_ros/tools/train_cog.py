@@ -204,13 +204,14 @@ def train_cog_command(
     unreadable frame instead of leaving it out (named in the log's ``frames_unreadable``)."""
     if solver not in ('ssvm', 'binary'):
         raise InputError(f"solver: expected 'ssvm' or 'binary', got {solver!r}")
-    descriptor_mask(params, training.feature_set)  # raises unless params suit the feature set
+    # Raises unless params suit the feature set; None: every descriptor entry is learned.
+    masked = descriptor_mask(params, training.feature_set) is not None
     if solver == 'binary' and hypothesis_params.placement != 'floor':
         raise InputError(
             'solver: the binary baseline mines floor-standing windows only; small-object '
             "models (placement 'support') train with the S-SVM"
         )
-    if solver == 'binary' and training.feature_set in ('geom', 'cog'):
+    if solver == 'binary' and masked:
         raise InputError(
             f'feature_set: the binary solver learns from every descriptor entry, '
             f'got {training.feature_set!r}'

@@ -191,6 +191,8 @@ def small_object_boxes(
 ) -> list[Cuboid]:
     """The small-object models' boxes on the support surfaces of ``supports`` (at most
     ``max_detections`` per category at ``min_confidence``), scores as :func:`detect_rgbd`;
+    with ``params.small_object_search`` 'room' on every horizontal surface of the frame
+    instead (:func:`~cog_ros.core.cog.support.room_surfaces`, ``supports`` unused);
     the surfaces searched are appended to ``surfaces`` (per group of models that share
     feature and window parameters; one group for the packaged models)."""
     groups = _model_groups(models)
