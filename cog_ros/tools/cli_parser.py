@@ -67,9 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     detection.add_argument(
         '--small-object-search',
-        choices=['supports', 'room'],
-        help="override the node's detection.small_object_search (room: every horizontal "
-        'surface, without support reasoning; the Table 3.3 ablation)',
+        help="override the node's detection.small_object_search: supports, room (every "
+        'horizontal surface, without support reasoning; the Table 3.3 ablation) or per '
+        "category, e.g. 'lamp:room,monitor:room'",
     )
     detection.add_argument(
         '--stage',

@@ -177,7 +177,8 @@ def first_stage_fingerprint(models: list[CogModel], detection: DetectionParams) 
         digest.update(np.ascontiguousarray(m.templates.sizes_m, np.float64).tobytes())
         digest.update(json.dumps([m.calibration.slope, m.calibration.offset]).encode())
     flat = to_flat(replace(detection, threads=1))
-    del flat['support_min_confidence']  # the first stage's boxes do not depend on it
+    for name in ('support_min_confidence', 'small_object_search'):
+        del flat[name]  # the first stage's boxes do not depend on them
     return {
         'models': digest.hexdigest(),
         'categories': [m.category for m in models],
@@ -326,6 +327,7 @@ def train_context_command(
                 extra_fingerprint={
                     'supports_cascade': supports,
                     'support_min_confidence': detection.support_min_confidence,
+                    'small_object_search': detection.small_object_search,
                 },
             )  # fmt: skip
             small_log[name] = {'failed_frames': step.failed, 'seconds': round(step.seconds, 1)}

@@ -218,7 +218,8 @@ def test_room_surfaces_include_the_supports_heights_without_knowing_the_boxes(be
 
 def test_room_search_finds_small_objects_without_any_large_box() -> None:
     """``small_object_search`` 'room': the small-object model searches the frame's surfaces
-    even when no large box is published; 'supports' then searches nothing."""
+    even when no large box is published; 'supports' then searches nothing; per category, each
+    model searches where its category is sent."""
     frame = synthesize_indoor_frame(SEED, 1, room_type='bedroom', image_scale=0.35).frame
     w_small = np.zeros(PARAMS.descriptor_dim)
     w_small[-1] = 1.0
@@ -229,8 +230,18 @@ def test_room_search_finds_small_objects_without_any_large_box() -> None:
     room = replace(supports, small_object_search='room')
     boxes = detect_sunrgbd_frame(frame, [pillow], params=room)
     assert 1 <= len(boxes) <= 3 and {b.category for b in boxes} == {'pillow'}
-    with pytest.raises(InputError, match='small_object_search'):
-        DetectionParams(small_object_search='floor')
+    lamp = replace(pillow, category='lamp')
+    per_category = replace(supports, small_object_search='lamp:supports, pillow:room')
+    found = detect_sunrgbd_frame(frame, [pillow, lamp], params=per_category)
+    assert [(b.category, *b.center_m, b.score) for b in found] == [
+        (b.category, *b.center_m, b.score) for b in boxes
+    ]
+    assert per_category.search_of('lamp') == 'supports' == per_category.search_of('tv')
+    both = detect_sunrgbd_frame(frame, [pillow, lamp], params=room)
+    assert {b.category for b in both} == {'pillow', 'lamp'}
+    for bad in ('floor', 'lamp:floor', 'lamp', 'lamp:room,lamp:supports', ':room'):
+        with pytest.raises(InputError, match='small_object_search'):
+            DetectionParams(small_object_search=bad)
 
 
 def test_small_object_params_and_categories() -> None:

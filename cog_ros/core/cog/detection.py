@@ -97,17 +97,37 @@ class DetectionParams:
     small_object_search: str = param(
         'supports',
         "'supports': small objects on the surfaces of the large boxes (thesis §3.3.2); 'room': "
-        'on every horizontal surface of the frame, without support reasoning (an ablation)',
+        'on every horizontal surface of the frame, without support reasoning; or per category, '
+        "e.g. 'lamp:room,monitor:room' (the categories not named: supports)",
     )
 
     def __post_init__(self) -> None:
         if self.stage not in STAGES:
             raise InputError(f'stage: expected one of {STAGES}, got {self.stage!r}')
-        if self.small_object_search not in SMALL_OBJECT_SEARCHES:
+        parse_small_object_search(self.small_object_search)
+
+    def search_of(self, category: str) -> str:
+        """Where the small-object model of ``category`` searches: 'supports' or 'room'."""
+        default, named = parse_small_object_search(self.small_object_search)
+        return named.get(category, default)
+
+
+def parse_small_object_search(spec: str) -> tuple[str, dict[str, str]]:
+    """``small_object_search`` as (the search of the categories not named, {category: search}):
+    'room' -> ('room', {}); 'lamp:room,monitor:room' -> ('supports', {'lamp': 'room', ...})."""
+    text = spec.strip()
+    if text in SMALL_OBJECT_SEARCHES:
+        return text, {}
+    named: dict[str, str] = {}
+    for item in text.split(','):
+        category, _, search = (part.strip() for part in item.partition(':'))
+        if not category or search not in SMALL_OBJECT_SEARCHES or category in named:
             raise InputError(
-                f'small_object_search: expected one of {SMALL_OBJECT_SEARCHES}, '
-                f'got {self.small_object_search!r}'
+                f'small_object_search: expected one of {SMALL_OBJECT_SEARCHES} or '
+                f"'category:search' pairs separated by commas (each category once), got {spec!r}"
             )
+        named[category] = search
+    return 'supports', named
 
 
 class StageClock:

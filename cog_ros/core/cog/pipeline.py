@@ -23,7 +23,12 @@ import numpy as np
 
 from cog_ros.core.camera import PinholeCamera
 from cog_ros.core.cog.cascade import CascadeModel, second_stage
-from cog_ros.core.cog.detection import DetectionParams, StageClock, detect_models
+from cog_ros.core.cog.detection import (
+    SMALL_OBJECT_SEARCHES,
+    DetectionParams,
+    StageClock,
+    detect_models,
+)
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import scene_floor_z
 from cog_ros.core.cog.latent_surface import surface_scores, surface_slices
@@ -191,40 +196,42 @@ def small_object_boxes(
 ) -> list[Cuboid]:
     """The small-object models' boxes on the support surfaces of ``supports`` (at most
     ``max_detections`` per category at ``min_confidence``), scores as :func:`detect_rgbd`;
-    with ``params.small_object_search`` 'room' on every horizontal surface of the frame
-    instead (:func:`~cog_ros.core.cog.support.room_surfaces`, ``supports`` unused);
+    the categories ``params.small_object_search`` sends to 'room' on every horizontal surface
+    of the frame instead (:func:`~cog_ros.core.cog.support.room_surfaces`, ``supports`` unused);
     the surfaces searched are appended to ``surfaces`` (per group of models that share
     feature and window parameters; one group for the packaged models)."""
-    groups = _model_groups(models)
     out: list[Cuboid] = []
-    room = params.small_object_search == 'room'
-    for (feature_params, hyp), members in groups.items():
+    for (feature_params, hyp), members in _model_groups(models).items():
         scene = scenes[scene_key(feature_params)]
-        if scene.num_points == 0 or not (supports or room):
-            continue
-        searched = None
-        if room:
-            floor_z = scene_floor_z(scene, quantile=hyp.floor_quantile)
-            searched = room_surfaces(scene, floor_z, hypothesis_params=hyp)
-        boxes = detect_on_supports(
-            scene,
-            members,
-            supports,
-            max_detections=params.max_detections,
-            nms_iou=params.nms_iou,
-            score_threshold=[m.calibration.score_at(params.min_confidence) for m in members],
-            pre_nms=params.pre_nms,
-            threads=params.threads,
-            timings=timings,
-            surfaces_found=surfaces,
-            surfaces=searched,
-        )
-        calibration = {m.category: m.calibration for m in members}
-        if confidence:
-            boxes = [
-                replace(b, score=float(calibration[b.category].confidence(b.score))) for b in boxes
-            ]
-        out += boxes
+        for search in SMALL_OBJECT_SEARCHES:
+            searching = [m for m in members if params.search_of(m.category) == search]
+            room = search == 'room'
+            if not searching or scene.num_points == 0 or not (supports or room):
+                continue
+            searched = None
+            if room:
+                floor_z = scene_floor_z(scene, quantile=hyp.floor_quantile)
+                searched = room_surfaces(scene, floor_z, hypothesis_params=hyp)
+            boxes = detect_on_supports(
+                scene,
+                searching,
+                supports,
+                max_detections=params.max_detections,
+                nms_iou=params.nms_iou,
+                score_threshold=[m.calibration.score_at(params.min_confidence) for m in searching],
+                pre_nms=params.pre_nms,
+                threads=params.threads,
+                timings=timings,
+                surfaces_found=surfaces,
+                surfaces=searched,
+            )
+            if confidence:
+                calibration = {m.category: m.calibration for m in searching}
+                boxes = [
+                    replace(b, score=float(calibration[b.category].confidence(b.score)))
+                    for b in boxes
+                ]
+            out += boxes
     return out
 
 
