@@ -12,7 +12,7 @@ opposite, :func:`cog_ros.core.cog.window_grid.mirrored_grid`; first stage).
 
     .venv/bin/python benchmarks/bench_detection.py [--repeats 5] [--models models/]
         [--min-confidence 0.2] [--refine-iterations 0] [--room-type bedroom]
-        [--support-min-confidence 0.1]
+        [--support-min-confidence 0.1] [--small-object-search room]
 """
 
 from __future__ import annotations
@@ -90,6 +90,9 @@ def main() -> int:
         '--support-min-confidence', type=float, default=None, help="default: the node's"
     )
     parser.add_argument(
+        '--small-object-search', default=None, help="default: the node's (e.g. room)"
+    )
+    parser.add_argument(
         '--room-type', default=None, help='e.g. bedroom: a frame whose beds hold small objects'
     )
     args = parser.parse_args()
@@ -103,6 +106,7 @@ def main() -> int:
             if args.support_min_confidence is None
             else args.support_min_confidence
         ),
+        small_object_search=args.small_object_search or node.small_object_search,
     )
     folder = args.models or packaged_model_dir()
     models = load_models(folder)

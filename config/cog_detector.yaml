@@ -34,4 +34,5 @@
       candidate_min_confidence: 0.0  # full: first-stage confidence a candidate needs
       keep_first_stage: true  # full: never below the first-stage confidence (no box the first stage publishes is lost)
       support_min_confidence: 0.2  # small-object models (pillow, lamp, ...) search the surfaces of large boxes this confident (below min_confidence: unpublished ones too)
-      small_object_search: supports  # supports: small objects on the large boxes' surfaces | room: every horizontal surface (ablation)
+      # supports: on the large boxes' surfaces | room: on every horizontal surface | per category
+      small_object_search: 'lamp:room,monitor:room'  # (chosen on val200; models/README.md)

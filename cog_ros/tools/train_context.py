@@ -354,7 +354,12 @@ def train_context_command(
         'examples': cascade.metadata['examples'],
         'training': to_flat(training),
         'collect_seconds': round(collected.seconds, 1),
-        'small_objects': {'categories': small, **small_log},
+        'small_objects': {
+            'categories': small,
+            'small_object_search': detection.small_object_search,
+            'support_min_confidence': detection.support_min_confidence,
+            **small_log,
+        },
         **(
             {
                 'validation': [str(Path(d).resolve()) for d in validation],

@@ -95,10 +95,11 @@ class DetectionParams:
         (0, 1),
     )
     small_object_search: str = param(
-        'supports',
+        'lamp:room,monitor:room',
         "'supports': small objects on the surfaces of the large boxes (thesis §3.3.2); 'room': "
-        'on every horizontal surface of the frame, without support reasoning; or per category, '
-        "e.g. 'lamp:room,monitor:room' (the categories not named: supports)",
+        'on every horizontal surface of the frame, without support reasoning; or per category '
+        "as 'category:search' pairs (the categories not named: supports; the default was "
+        'chosen on validation frames)',
     )
 
     def __post_init__(self) -> None:
