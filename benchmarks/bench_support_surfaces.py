@@ -10,7 +10,8 @@ which box every small object rests on and at what height), prints per small-obje
   small-object models, the node's defaults: the published large boxes at least
   ``detection.support_min_confidence`` confident), in the box that overlaps the supporting box
   most (IoU >= 0.25), and how often no searched surface lies in such a box (then the object
-  cannot be found at inference);
+  cannot be found at inference); for the categories ``detection.small_object_search`` sends
+  room-wide, the nearest of the frame's surfaces searched (no box needed; none: no surface);
 * ``latent``: where the large models carry a latent support surface
   (:mod:`cog_ros.core.cog.latent_surface`), the error of the annotated supporting box's
   inferred surface (the middle of its best slice of 7).
@@ -108,7 +109,8 @@ def main() -> int:
         detect_rgbd(
             *sunrgbd_rgbd(frame), models, params=detection, cascade=cascade, surfaces=searched
         )
-        boxes = list({id(s.box): s.box for s in searched}.values())
+        room = [s.z_m for s in searched if s.box.category == 'room']
+        boxes = list({id(s.box): s.box for s in searched if s.box.category != 'room'}.values())
         scenes = prepare_scenes(*sunrgbd_rgbd(frame), models, max_depth_m=detection.max_depth_m)
         for obj in small:
             category, height = obj['category'], float(obj['rests_on_z_m'])
@@ -128,6 +130,12 @@ def main() -> int:
                 truth_err[category].append(min(abs(s.z_m - height) for s in surfaces))
             else:
                 no_surface[category] += 1
+            if detection.search_of(category) == 'room':
+                if room:
+                    found_err[category].append(min(abs(z - height) for z in room))
+                else:
+                    not_published[category] += 1
+                continue
             overlap = cuboid_iou_matrix([supporter], boxes)[0] if boxes else np.zeros(0)
             if not len(overlap) or overlap.max() < 0.25:
                 not_published[category] += 1
@@ -137,7 +145,7 @@ def main() -> int:
             found_err[category].append(min(abs(z - height) for z in found))
     print(f'{len(files)} frames of {args.data}; heights in cm\n')
     head = f'{"median":>6s} {"p90":>6s} {"<5cm":>6s}'
-    print(f'{"":15s} {"GT box":^30s}   {"published box":^30s}')
+    print(f'{"":15s} {"GT box":^30s}   {"published box (or room-wide)":^30s}')
     print(f'{"category":10s} {"n":>4s} {head} {"none":>8s}   {head} {"not found":>8s}')
     for c in SMALL_OBJECT_CATEGORIES:
         truth, found = (
@@ -145,7 +153,8 @@ def main() -> int:
             _summary(found_err[c], not_published[c]),
         )
         count = len(truth_err[c]) + no_surface[c]
-        print(f'{c:10s} {count:4d} {truth}   {found}')
+        where = ' (room-wide)' if detection.search_of(c) == 'room' else ''
+        print(f'{c:10s} {count:4d} {truth}   {found}{where}')
     if latent:
         print(f'\nlatent surface of the annotated supporting box:\n{"category":10s} {head}')
         for c in SMALL_OBJECT_CATEGORIES:
