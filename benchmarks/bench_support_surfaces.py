@@ -41,6 +41,7 @@ from cog_ros.core.cog.params import scene_key
 from cog_ros.core.cog.pipeline import detect_rgbd, prepare_scenes
 from cog_ros.core.cog.scene_features import prepare_sunrgbd_scene, sunrgbd_rgbd
 from cog_ros.core.cog.support import (
+    ROOM_SURFACE_CATEGORY,
     SMALL_OBJECT_CATEGORIES,
     support_surfaces,
 )
@@ -109,8 +110,9 @@ def main() -> int:
         detect_rgbd(
             *sunrgbd_rgbd(frame), models, params=detection, cascade=cascade, surfaces=searched
         )
-        room = [s.z_m for s in searched if s.box.category == 'room']
-        boxes = list({id(s.box): s.box for s in searched if s.box.category != 'room'}.values())
+        room = [s.z_m for s in searched if s.box.category == ROOM_SURFACE_CATEGORY]
+        boxes = [s.box for s in searched if s.box.category != ROOM_SURFACE_CATEGORY]
+        boxes = list({id(b): b for b in boxes}.values())
         scenes = prepare_scenes(*sunrgbd_rgbd(frame), models, max_depth_m=detection.max_depth_m)
         for obj in small:
             category, height = obj['category'], float(obj['rests_on_z_m'])

@@ -53,6 +53,7 @@ SUPPORT_MIN_GAP_M = 0.1
 # The room-wide search (no support reasoning): surfaces from 0.1 m above the floor, at most 8.
 ROOM_MIN_SURFACE_HEIGHT_M = 0.1
 ROOM_MAX_SURFACES = 8
+ROOM_SURFACE_CATEGORY = 'room'  # the box category of room_surfaces' surfaces
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -123,7 +124,7 @@ def room_surfaces(
     thesis Table 3.3's first rows, ``DetectionParams.small_object_search`` 'room'): the same
     peaks of up-facing point heights as :func:`support_surfaces`, from ``min_height_m`` above
     ``floor_z_m`` to the highest point, over the axis-aligned floor rectangle of all points
-    (a box of category 'room'), the ``max_surfaces`` most populated."""
+    (a box of category :data:`ROOM_SURFACE_CATEGORY`), the ``max_surfaces`` most populated."""
     if scene.num_points == 0:
         return []
     margin = 0.01  # every point over the rectangle, despite rounding at its edges
@@ -134,7 +135,8 @@ def room_surfaces(
     if top + SUPPORT_ABOVE_M <= low:
         return []
     center = [*((lo_xy + hi_xy) / 2), (floor_z_m + top) / 2]
-    room = Cuboid('room', center, [*(hi_xy - lo_xy), max(top - floor_z_m, 1e-3)], 0.0)
+    size = [*(hi_xy - lo_xy), max(top - floor_z_m, 1e-3)]
+    room = Cuboid(ROOM_SURFACE_CATEGORY, center, size, 0.0)
     points = scene.points_m[scene.normal_band == 0]
     return _surfaces_over(
         scene, points, room, low, top + SUPPORT_ABOVE_M, max_surfaces,
