@@ -131,7 +131,7 @@ def train_layout_command(
             'visibility': voxel_params.visibility,
             'visibility_voxel_m': VISIBILITY_SPACE.voxel_m,
         },
-        'example_version': 2,  # 2: with the room's reach behind the camera
+        'example_version': 3,  # 2: the room's reach behind the camera; 3: its height
         'context': None
         if spec is None
         else {
@@ -177,6 +177,7 @@ def train_layout_command(
     model = LayoutModel(
         w, hypothesis_params, voxel_params, log, log['behind_camera_m'],
         () if spec is None else spec.categories, None if spec is None else spec.first_w,
+        log['room_height_m'],
     )  # fmt: skip
     npz, _ = save_layout_model(out, model)
     tqdm.write(f'layout: gap {log["duality_gap"]:.5f}, {log["train_seconds"]:.0f} s -> {npz}')

@@ -23,6 +23,7 @@ from cog_ros.core.layout.learned import (
     mine_layout_example,
     predict_layout,
     room_behind_camera_m,
+    room_height_prior_m,
     train_layout,
 )
 from cog_ros.core.layout.manhattan_voxels import (
@@ -82,13 +83,25 @@ def test_training_reduces_the_gap_and_the_model_round_trips(frames, tmp_path: Pa
     assert all(p['primal'] >= p['dual'] - 1e-9 for p in log['passes'])
     assert gaps[-1] < gaps[0] and np.any(w != 0)
     model = LayoutModel(
-        w, voxel_params=VOXELS, metadata={'passes': len(gaps)}, behind_camera_m=0.75
-    )
+        w, voxel_params=VOXELS, metadata={'passes': len(gaps)}, behind_camera_m=0.75,
+        room_height_m=2.65,
+    )  # fmt: skip
     npz, meta = save_layout_model(tmp_path / 'layout', model)
     loaded = load_layout_model(npz)
     assert np.array_equal(loaded.w, w) and loaded.voxel_params == VOXELS
-    assert loaded.behind_camera_m == 0.75
+    assert loaded.behind_camera_m == 0.75 and loaded.room_height_m == 2.65
     assert log['behind_camera_m'] == behind_camera_prior_m(examples) >= 0
+    heights = sorted(e.room_height_m for e in examples)
+    assert heights[0] > 2.0  # the annotated rooms' floor-to-ceiling heights
+    assert log['room_height_m'] == room_height_prior_m(examples)
+    assert abs(log['room_height_m'] - float(np.median(heights))) <= 0.025 + 1e-9
+    older = {k: v for k, v in json.loads(meta.read_text()).items() if k != 'room_height_m'}
+    meta.write_text(json.dumps(older))
+    assert load_layout_model(npz).room_height_m == 0.0  # a model from before the prior
+    meta.write_text(json.dumps({**older, 'room_height_m': -1}))
+    with pytest.raises(DatasetError, match='room_height_m'):
+        load_layout_model(npz)
+    save_layout_model(tmp_path / 'layout', model)
     assert loaded.metadata == {'passes': 3}
     doc = json.loads(meta.read_text())
     meta.write_text(json.dumps({**doc, 'format_version': 7}))
@@ -123,6 +136,17 @@ def test_prediction_is_a_hypothesis_room(frames, tmp_path: Path) -> None:
     v0 = float(plain[0] @ forward)  # the back wall along the room's forward axis (<= 0)
     assert float(moved[0] @ forward) == pytest.approx(min(v0, -1.5), abs=1e-9)
     assert float(moved[1] @ forward) == pytest.approx(min(v0, -1.5), abs=1e-9)
+    # The height prior raises only a ceiling lower than that above the floor.
+    top = prediction.layout.ceiling_z_m - prediction.layout.floor_z_m
+    for height in (top + 1.0, top - 0.5):
+        raised = predict_layout(
+            depth, camera, rotation, LayoutModel(w, voxel_params=VOXELS, room_height_m=height)
+        ).layout
+        assert raised is not None and np.array_equal(raised.floor_polygon_xy_m, plain)
+        assert raised.floor_z_m == prediction.layout.floor_z_m
+        assert raised.ceiling_z_m == pytest.approx(
+            max(prediction.layout.ceiling_z_m, raised.floor_z_m + height)
+        )
 
 
 def test_reach_behind_the_camera_of_a_room() -> None:

@@ -38,6 +38,7 @@ def save_example(path: Path, example: LayoutExample) -> None:
         'target_iou': np.array(example.target_iou),
         'visibility': example.visibility,
         'behind_camera_m': np.array(example.behind_camera_m),
+        'room_height_m': np.array(example.room_height_m),
         **{f'hyp_{k}': getattr(hyps, k) for k in _HYPOTHESIS_ARRAYS},
         **{f'hyp_{k}': np.array(getattr(hyps, k)) for k in _HYPOTHESIS_SCALARS},
     }
@@ -73,6 +74,7 @@ def load_example(path: Path) -> LayoutExample:
                 float(z['behind_camera_m']),
                 objects,
                 first_scores,
+                float(z['room_height_m']),
             )
     except (OSError, ValueError, KeyError, EOFError) as exc:
         raise DatasetError(f'{path}: not a cached layout example ({exc})') from exc

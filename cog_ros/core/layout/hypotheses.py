@@ -62,10 +62,13 @@ class LayoutHypotheses:
     def __len__(self) -> int:
         return len(self.yaw_rad)
 
-    def layout(self, k: int, *, behind_camera_m: float = 0.0) -> RoomLayout:
+    def layout(
+        self, k: int, *, behind_camera_m: float = 0.0, min_height_m: float = 0.0
+    ) -> RoomLayout:
         """Hypothesis ``k`` as a :class:`RoomLayout` (upright frame); ``behind_camera_m`` > 0
         moves a back wall at the camera that far behind it (out of view, where the hypotheses
-        cannot tell)."""
+        cannot tell), ``min_height_m`` raises a ceiling lower than that above the floor (the
+        top of the points is seldom the ceiling)."""
         side, forward = orientation_axes(float(self.yaw_rad[k]))
         v0 = min(float(self.v0_m[k]), -float(behind_camera_m))
         corners = [
@@ -77,7 +80,8 @@ class LayoutHypotheses:
                 (self.u0_m[k], self.v1_m[k]),
             )
         ]
-        return RoomLayout(np.array(corners), self.floor_z_m, self.ceiling_z_m)
+        ceiling = max(self.ceiling_z_m, self.floor_z_m + float(min_height_m))
+        return RoomLayout(np.array(corners), self.floor_z_m, ceiling)
 
 
 def orientation_axes(yaw_rad: float) -> tuple[np.ndarray, np.ndarray]:

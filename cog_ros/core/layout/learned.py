@@ -84,6 +84,7 @@ class LayoutExample:
     # Second stage (thesis 3.5.2): the frame's best detected boxes and the first-stage scores.
     objects: ObjectContext | None = None
     first_scores: np.ndarray | None = None  # (K,)
+    room_height_m: float = 0.0  # the annotated room's floor-to-ceiling height
 
 
 def room_behind_camera_m(room: RoomLayout, yaw_rad: float) -> float:
@@ -174,8 +175,9 @@ def layout_example(
     visibility = _visibility(hyps, depth_m, camera, r_upright_optical, voxel_params)
     behind = room_behind_camera_m(room, float(hyps.yaw_rad[target]))
     return LayoutExample(
-        name, points, hyps, loss, target, float(to_room[target]), visibility, behind
-    )
+        name, points, hyps, loss, target, float(to_room[target]), visibility, behind,
+        room_height_m=room.ceiling_z_m - room.floor_z_m,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -219,6 +221,9 @@ class LayoutModel:
     behind_camera_m: float = 0.0
     context_categories: tuple[str, ...] = ()
     first_w: np.ndarray | None = None
+    # A prediction's ceiling is at least this far above its floor: the median of the training
+    # rooms (the hypotheses' ceiling is the top of the points, and cameras seldom see a ceiling).
+    room_height_m: float = 0.0
 
     def __post_init__(self) -> None:
         w = np.asarray(self.w, np.float64)
@@ -273,7 +278,9 @@ def predict_layout(
     else:
         scores = layout_scores_of(points, hyps, visibility, model.w, model.voxel_params)
     best = int(np.argmax(scores))
-    layout = hyps.layout(best, behind_camera_m=model.behind_camera_m)
+    layout = hyps.layout(
+        best, behind_camera_m=model.behind_camera_m, min_height_m=model.room_height_m
+    )
     return LayoutPrediction(layout, float(scores[best]), len(hyps))
 
 
@@ -379,6 +386,7 @@ def train_layout(
         'train_seconds': info['seconds'],
         'mean_target_iou': float(np.mean([e.target_iou for e in examples])),
         'behind_camera_m': behind_camera_prior_m(examples),
+        'room_height_m': room_height_prior_m(examples),
     }
     solver.close()
     return solver.w.copy(), log
@@ -386,4 +394,9 @@ def train_layout(
 
 def behind_camera_prior_m(examples: Sequence[LayoutExample]) -> float:
     """The median reach of the training rooms behind the camera (metres, 0.05 m steps)."""
-    return round(float(np.median([e.behind_camera_m for e in examples])) / 0.05) * 0.05
+    return round(round(float(np.median([e.behind_camera_m for e in examples])) / 0.05) * 0.05, 2)
+
+
+def room_height_prior_m(examples: Sequence[LayoutExample]) -> float:
+    """The median floor-to-ceiling height of the training rooms (metres, 0.05 m steps)."""
+    return round(round(float(np.median([e.room_height_m for e in examples])) / 0.05) * 0.05, 2)

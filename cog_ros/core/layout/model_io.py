@@ -35,6 +35,7 @@ def save_layout_model(path: Path, model: LayoutModel) -> tuple[Path, Path]:
         'hypothesis_params': to_flat(model.hypothesis_params),
         'voxel_params': to_flat(model.voxel_params),
         'behind_camera_m': model.behind_camera_m,
+        'room_height_m': model.room_height_m,
         'metadata': model.metadata or {},
     }
     try:
@@ -79,10 +80,13 @@ def load_layout_model(path: Path) -> LayoutModel:
     metadata = doc.get('metadata', {})
     if not isinstance(metadata, dict):
         raise DatasetError(f'{json_path}: expected an object "metadata", got {metadata!r}')
-    behind = doc.get('behind_camera_m', 0.0)
-    if not isinstance(behind, int | float) or not 0 <= behind <= 20:
-        raise DatasetError(f'{json_path}: expected "behind_camera_m" in [0, 20] m, got {behind!r}')
+    prior = {}
+    for key in ('behind_camera_m', 'room_height_m'):  # 0: absent in older models
+        value = doc.get(key, 0.0)
+        if isinstance(value, bool) or not isinstance(value, int | float) or not 0 <= value <= 20:
+            raise DatasetError(f'{json_path}: expected "{key}" in [0, 20] m, got {value!r}')
+        prior[key] = float(value)
     return LayoutModel(
-        w, hyp, voxels, metadata, float(behind), tuple(categories),
-        None if first_w is None else np.asarray(first_w, np.float64),
+        w, hyp, voxels, metadata, prior['behind_camera_m'], tuple(categories),
+        None if first_w is None else np.asarray(first_w, np.float64), prior['room_height_m'],
     )  # fmt: skip
