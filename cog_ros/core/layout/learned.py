@@ -394,9 +394,13 @@ def train_layout(
 
 def behind_camera_prior_m(examples: Sequence[LayoutExample]) -> float:
     """The median reach of the training rooms behind the camera (metres, 0.05 m steps)."""
-    return round(round(float(np.median([e.behind_camera_m for e in examples])) / 0.05) * 0.05, 2)
+    return _median_on_grid_m([e.behind_camera_m for e in examples])
 
 
 def room_height_prior_m(examples: Sequence[LayoutExample]) -> float:
     """The median floor-to-ceiling height of the training rooms (metres, 0.05 m steps)."""
-    return round(round(float(np.median([e.room_height_m for e in examples])) / 0.05) * 0.05, 2)
+    return _median_on_grid_m([e.room_height_m for e in examples])
+
+
+def _median_on_grid_m(values: Sequence[float], step_m: float = 0.05) -> float:
+    return round(round(float(np.median(values)) / step_m) * step_m, 2)
