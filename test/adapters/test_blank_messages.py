@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from geometry_msgs.msg import PolygonStamped
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -22,7 +22,11 @@ def test_blank_equals_constructor_and_serializes_identically(message_type: type)
     constructed = message_type()
     assert type(blank) is message_type
     assert blank == constructed
-    assert serialize_message(blank) == serialize_message(constructed)
+    # Same wire content; not the raw bytes: CDR alignment padding (e.g. after a string's
+    # terminator) is not zeroed by the serializer, so it differs from run to run.
+    wire, reference = serialize_message(blank), serialize_message(constructed)
+    assert len(wire) == len(reference)
+    assert deserialize_message(wire, message_type) == constructed
 
 
 def test_blanks_share_nothing_mutable() -> None:
