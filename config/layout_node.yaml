@@ -10,7 +10,7 @@
       process_every_set: false  # true: every set, in order (replay); false: newest only, worker thread
     diagnostics:
       period_s: 1.0           # counters on /diagnostics (handled, published, dropped by reason)
-    method: heuristic         # heuristic (room.*) | planefit (planefit.*) | manhattan (learned model)
+    method: manhattan         # manhattan (learned model) | heuristic (room.*) | planefit (planefit.*)
     model_file: ''            # manhattan: model .npz (+ .json); '' = packaged models/layout_manhattan
     room:                     # heuristic Manhattan room box (cog_ros/core/layout/room_box.py)
       floor_quantile: 0.001

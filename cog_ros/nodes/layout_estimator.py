@@ -23,9 +23,14 @@ def layout_estimator(params: LayoutNodeParams) -> LayoutEstimator:
         return params.room
     if params.method == 'planefit':
         return params.planefit
+    return load_layout_model(layout_model_path(params))
+
+
+def layout_model_path(params: LayoutNodeParams) -> Path:
+    """The learned model ``params`` name: ``model_file``, or '' = the packaged one."""
     if params.model_file:
-        return load_layout_model(Path(params.model_file))
-    return load_layout_model(packaged_layout_model(context=params.detections.use))
+        return Path(params.model_file)
+    return packaged_layout_model(context=params.detections.use)
 
 
 def packaged_layout_model(*, context: bool = False) -> Path:

@@ -10,10 +10,10 @@ Publishes ``room`` (visualization_msgs/MarkerArray, ns ``room``: DELETEALL, LINE
 translucent floor) and ``room_floor`` (geometry_msgs/PolygonStamped: the floor corners at floor
 height), both in the depth image's frame, so RViz needs no extra transform.
 
-``method`` picks the estimator (:mod:`cog_ros.core.layout.estimate`): ``heuristic`` (floor /
-ceiling quantiles, best-supported Manhattan orientation; ``room.*``), ``planefit`` (floor,
-ceiling and wall planes; ``planefit.*``) or ``manhattan`` (the learned Manhattan-voxel S-SVM,
-``model_file``, by default the packaged ``models/layout_manhattan``). With
+``method`` picks the estimator (:mod:`cog_ros.core.layout.estimate`): ``manhattan`` (default;
+the learned Manhattan-voxel S-SVM, ``model_file``, by default the packaged
+``models/layout_manhattan``), ``heuristic`` (floor / ceiling quantiles, best-supported Manhattan
+orientation; ``room.*``) or ``planefit`` (floor, ceiling and wall planes; ``planefit.*``). With
 ``detections.use`` it also subscribes ``cuboids`` (visualization_msgs/MarkerArray, what
 ``cog_detector`` publishes): a second-stage model (``cog-ros train layout --context``, e.g.
 ``models/layout_context``) then takes the latest boxes stamped within ``detections.max_age_s``

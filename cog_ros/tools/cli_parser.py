@@ -89,10 +89,7 @@ def build_parser() -> argparse.ArgumentParser:
     layout_source.add_argument(
         '--results', type=Path, help='a replay results bag: score the rooms layout_node published'
     )
-    layout.add_argument(
-        '--method', choices=['heuristic', 'planefit', 'manhattan'], default='heuristic'
-    )
-    layout.add_argument('--model', type=Path, help='--method manhattan: the model (.npz)')
+    _add_layout_method(layout, '--method', '--model')
     layout.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
     layout.add_argument('--json', type=Path, help='write the report here')
     _add_executor(layout, workers_default=1, strict=True)
@@ -103,10 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     scene.add_argument('--data', type=Path, required=True, help='SUN RGB-D frames (any form)')
     scene.add_argument('--model', type=Path, help='detector models (default: the packaged ones)')
-    scene.add_argument(
-        '--layout-method', choices=['heuristic', 'planefit', 'manhattan'], default='heuristic'
-    )
-    scene.add_argument('--layout-model', type=Path, help='--layout-method manhattan: the model')
+    _add_layout_method(scene, '--layout-method', '--layout-model')
     scene.add_argument(
         '--threshold',
         type=float,
@@ -128,10 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
         'layout', help='rooms: estimate vs annotation, in the image and from above'
     )
     render_room.add_argument('--data', type=Path, required=True, help='SUN RGB-D frames')
-    render_room.add_argument(
-        '--method', choices=['heuristic', 'planefit', 'manhattan'], default='heuristic'
-    )
-    render_room.add_argument('--model', type=Path, help='--method manhattan: the model (.npz)')
+    _add_layout_method(render_room, '--method', '--model')
     render_room.add_argument('--max-frames', type=int, help='only the first N frames (by name)')
     render_room.add_argument('-o', '--out', type=Path, required=True, help='output folder')
     render_boxes = pictures.add_parser(
@@ -341,6 +332,17 @@ def build_parser() -> argparse.ArgumentParser:
         help='folder with kitti_scene_flow_2015/ and sunrgbd/ (each used when present)',
     )
     return parser
+
+
+def _add_layout_method(parser: argparse.ArgumentParser, method: str, model: str) -> None:
+    parser.add_argument(
+        method,
+        choices=['heuristic', 'planefit', 'manhattan'],
+        help="the room estimator (default: layout_node's, config/layout_node.yaml: manhattan)",
+    )
+    parser.add_argument(
+        model, type=Path, help=f'{method} manhattan: the model (.npz; default: the packaged one)'
+    )
 
 
 def _add_executor(parser: argparse.ArgumentParser, *, workers_default: int, strict: bool) -> None:

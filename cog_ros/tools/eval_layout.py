@@ -3,9 +3,10 @@
 Every frame with a room annotation (``annotation3Dlayout``: the real raw frames and the synthetic
 ones) goes through exactly what ``layout_node`` computes from the converted bag: depth in metres
 (0 = no depth), the 0-based camera, the upright rotation the converter writes as the Imu
-orientation, the ``--method`` estimator (``heuristic``, ``planefit``: with the node's packaged
-``room.*`` / ``planefit.*`` parameters from ``config/layout_node.yaml``; ``manhattan``: the model
-``--model``; a second-stage model, ``train layout --context``, also gets the boxes the packaged
+orientation, the ``--method`` estimator (default: the node's, ``manhattan``; ``heuristic``,
+``planefit``: with the node's packaged ``room.*`` / ``planefit.*`` parameters from
+``config/layout_node.yaml``; ``manhattan``: the model ``--model``, by default the packaged one;
+a second-stage model, ``train layout --context``, also gets the boxes the packaged
 detector publishes for the frame as its context, as ``layout_node`` gets ``cog_detector``'s),
 through :func:`cog_ros.core.layout.estimate.estimate_layout` as the node does. Each
 frame gets the free-space IoU, the 3D room IoU and the 2D floor-plan IoU
@@ -37,7 +38,7 @@ from cog_ros.core.layout.estimate import LAYOUT_METHODS, LayoutEstimator, estima
 from cog_ros.core.layout.learned import LayoutModel
 from cog_ros.core.layout.node_params import LayoutNodeParams
 from cog_ros.core.metrics.layout import FreeSpaceParams, LayoutScores, layout_scores
-from cog_ros.nodes.layout_estimator import layout_estimator
+from cog_ros.nodes.layout_estimator import layout_estimator, layout_model_path
 from cog_ros.nodes.package_files import find_config_file
 from cog_ros.tools.eval_detection import NodeDetector, frame_loaders, node_detector
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
@@ -46,21 +47,22 @@ from cog_ros.tools.reports import write_json_report
 METRICS = ('free_space_iou', 'room_iou_3d', 'floor_iou_2d')
 
 
-def method_estimator(method: str, model: Path | None) -> LayoutEstimator:
-    """What ``layout_node`` runs with its packaged parameters and ``method`` (and ``model_file``
-    ``--model`` for ``manhattan``)."""
-    if method not in LAYOUT_METHODS:
-        raise InputError(f'--method: expected one of {", ".join(LAYOUT_METHODS)}, got {method!r}')
-    if method == 'manhattan' and model is None:
-        raise InputError('--method manhattan needs --model (made by `cog-ros train layout`)')
+def node_layout_params(method: str | None = None, model: Path | None = None) -> LayoutNodeParams:
+    """``layout_node``'s packaged parameters (config/layout_node.yaml) with ``method`` (None:
+    the node's own) and ``model`` as its ``model_file`` (None: the packaged model)."""
     path = find_config_file('layout_node.yaml')
     params = (
         LayoutNodeParams()
         if path is None
         else load_ros_yaml(path, 'layout_node', LayoutNodeParams)
     )
-    model_file = '' if model is None else str(model)
-    return layout_estimator(replace(params, method=method, model_file=model_file))
+    if method is not None and method not in LAYOUT_METHODS:
+        raise InputError(f'--method: expected one of {", ".join(LAYOUT_METHODS)}, got {method!r}')
+    return replace(
+        params,
+        method=params.method if method is None else method,
+        model_file=params.model_file if model is None else str(model),
+    )
 
 
 def layout_frame_scores(
@@ -93,7 +95,7 @@ def layout_frame_scores(
 def eval_layout_command(
     data: Path,
     *,
-    method: str = 'heuristic',
+    method: str | None = None,
     model: Path | None = None,
     max_frames: int | None = None,
     json_out: Path | None = None,
@@ -104,7 +106,9 @@ def eval_layout_command(
 ) -> dict[str, Any]:
     """The report of the module docstring for the frames under ``data`` (sorted by name, the
     first ``max_frames``), computed on ``executor`` (default: this process)."""
-    estimator = method_estimator(method, model)
+    params = node_layout_params(method, model)
+    method = params.method
+    estimator = layout_estimator(params)
     detector = None
     if isinstance(estimator, LayoutModel) and estimator.context_categories:
         workers = (executor or ExecutorSpec(workers=1)).workers
@@ -135,7 +139,7 @@ def eval_layout_command(
         'failed_frames': failures.failed,
         'data': str(Path(data).resolve()),
         'method_params': None if method == 'manhattan' else to_flat(estimator),
-        'model': str(Path(model).resolve()) if model is not None else None,
+        'model': str(layout_model_path(params).resolve()) if method == 'manhattan' else None,
         'context': detector is not None,
         'free_space_params': to_flat(free_space),
     }

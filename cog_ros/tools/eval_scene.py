@@ -33,6 +33,7 @@ from cog_ros.core.layout.learned import LayoutModel
 from cog_ros.core.metrics.layout import FreeSpaceParams
 from cog_ros.core.metrics.sunrgbd import SUNRGBD_19_CLASSES, scene_understanding_metrics
 from cog_ros.core.scene3d import Cuboid
+from cog_ros.nodes.layout_estimator import layout_estimator
 from cog_ros.tools.eval_detection import (
     frame_loaders,
     node_detection_params,
@@ -40,7 +41,7 @@ from cog_ros.tools.eval_detection import (
     packaged_model_dir,
     run_detection,
 )
-from cog_ros.tools.eval_layout import layout_frame_scores, method_estimator
+from cog_ros.tools.eval_layout import layout_frame_scores, node_layout_params
 from cog_ros.tools.executor import ExecutorSpec, Failures, open_executor
 from cog_ros.tools.reports import write_json_report
 
@@ -68,7 +69,7 @@ def eval_scene_command(
     data: Path,
     *,
     model: Path | None = None,
-    layout_method: str = 'heuristic',
+    layout_method: str | None = None,
     layout_model: Path | None = None,
     threshold: float | None = None,
     thresholds: tuple[float, ...] = (),
@@ -90,7 +91,9 @@ def eval_scene_command(
             raise InputError(f'threshold: expected a confidence in [0, 1], got {t}')
     model = packaged_model_dir() if model is None else Path(model)
     node = node_detector(model)
-    estimator = method_estimator(layout_method, layout_model)
+    layout_params = node_layout_params(layout_method, layout_model)
+    layout_method = layout_params.method
+    estimator = layout_estimator(layout_params)
     loaders = frame_loaders(data, max_frames)
     failures = Failures(strict, tqdm.write)
     layouts: dict[str, dict[str, Any]] = {}

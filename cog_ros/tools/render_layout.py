@@ -23,8 +23,9 @@ from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams, layout_po
 from cog_ros.core.metrics.layout import layout_scores
 from cog_ros.core.render import save_png
 from cog_ros.core.render_layout import layout_panel
+from cog_ros.nodes.layout_estimator import layout_estimator
 from cog_ros.tools.eval_detection import frame_loaders
-from cog_ros.tools.eval_layout import METRICS, method_estimator
+from cog_ros.tools.eval_layout import METRICS, node_layout_params
 
 _DRAWN_POINTS = 20_000
 
@@ -33,13 +34,15 @@ def render_layout_command(
     out: Path,
     *,
     data: Path,
-    method: str = 'heuristic',
+    method: str | None = None,
     model: Path | None = None,
     max_frames: int | None = None,
     progress: bool = False,
 ) -> dict[str, Any]:
     """Write one picture per annotated frame into ``out``; returns the metrics report."""
-    estimator = method_estimator(method, model)
+    params = node_layout_params(method, model)
+    method = params.method
+    estimator = layout_estimator(params)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     frames: list[dict[str, Any]] = []

@@ -38,6 +38,8 @@ from cog_ros.core.synthetic.indoor.generate import (
 )
 from cog_ros.tools.cli import main
 
+REPO = Path(__file__).resolve().parents[2]
+
 VOXELS = ManhattanVoxelParams(max_points=2000)
 
 
@@ -184,8 +186,10 @@ def test_train_and_eval_layout_commands(frames, tmp_path: Path, capsys) -> None:
     planefit = json.loads(report.read_text())
     assert planefit['method'] == 'planefit' and len(planefit['frames']) == 3
     assert planefit['method_params']['min_plane_share'] == 0.03  # the node's config
-    assert main([*common, '--method', 'manhattan']) == 2
-    assert 'needs --model' in capsys.readouterr().err
+    assert main(common) == 0  # layout_node's default: manhattan with the packaged model
+    default = json.loads(report.read_text())
+    assert default['method'] == 'manhattan'
+    assert default['model'] == str(REPO / 'models' / 'layout_manhattan')
     assert main(['train', 'cog', '--data', str(root), '-o', str(tmp_path / 'm')]) == 2
     assert '--categories is required' in capsys.readouterr().err
 

@@ -28,13 +28,12 @@ from cog_ros.core.layout.learned import LayoutModel, layout_feature_dim
 from cog_ros.core.layout.manhattan_voxels import ManhattanVoxelParams
 from cog_ros.core.layout.model_io import load_layout_model, save_layout_model
 from cog_ros.core.layout.object_layout import object_feature_dim
-from cog_ros.core.layout.room_box import estimate_room_box_from_depth
 from cog_ros.core.metrics.sunrgbd import SUNRGBD_10_CLASSES
 from cog_ros.nodes.bagio import read_raw_messages
 from cog_ros.nodes.layout_node import LayoutNode, layout_estimator
 from cog_ros.nodes.replay import replay_bag
 from cog_ros.tools.convert import convert_sunrgbd
-from cog_ros.tools.eval_layout import eval_layout_command
+from cog_ros.tools.eval_layout import eval_layout_command, node_layout_params
 from cog_ros.tools.eval_layout_results import eval_layout_results
 from msg_adapters.camera_info import pinhole_to_camera_info
 from msg_adapters.header import make_header
@@ -61,7 +60,9 @@ def test_replayed_room_equals_core(tmp_path: Path) -> None:
     frame = read_sunrgbd_frame(FRAME)
     r_world_camera = r_world_camera_from_r_tilt(frame.r_tilt)
     depth_m = np.where(frame.depth_mm > 0, frame.depth_mm / 1000.0, np.nan)
-    core = estimate_room_box_from_depth(depth_m, zero_based_camera(frame.camera), r_world_camera)
+    default = layout_estimator(node_layout_params())  # the packaged config's method: manhattan
+    assert isinstance(default, LayoutModel)
+    core = estimate_layout(depth_m, zero_based_camera(frame.camera), r_world_camera, default)
     names = [m.decode().data for m in read_raw_messages(results, ['/dataset/frame'])]
     room = marker_array_to_room(
         rooms[names.index('kv1/b3dodata/img_0063')], r_frame_room=r_world_camera.T
@@ -76,7 +77,7 @@ def test_replayed_room_equals_core(tmp_path: Path) -> None:
     corners, floor_z = polygon_stamped_to_floor(floor, r_frame_room=r_world_camera.T)
     np.testing.assert_allclose(corners, core.layout.floor_polygon_xy_m, atol=1e-4)
     assert floor_z == pytest.approx(core.layout.floor_z_m, abs=1e-4)
-    # The real floor of this frame is annotated at -1.20 m: the baseline finds it.
+    # The real floor of this frame is annotated at -1.20 m: the default method finds it.
     assert room.floor_z_m == pytest.approx(frame.layout.floor_z_m, abs=0.1)
     # Scoring what the node published gives the in-process evaluation's numbers.
     published = eval_layout_results(results)
@@ -135,8 +136,8 @@ def test_missing_gravity_is_logged_counted_and_parameters_work() -> None:
         r_world_camera = r_world_camera_from_angles(11.5, 0.0)
         room = marker_array_to_room(out.messages['/fixed/room'][0], r_frame_room=r_world_camera.T)
         depth_m = np.where(frame.depth_mm > 0, frame.depth_mm / 1000.0, np.nan)
-        core = estimate_room_box_from_depth(
-            depth_m, zero_based_camera(frame.camera), r_world_camera
+        core = estimate_layout(
+            depth_m, zero_based_camera(frame.camera), r_world_camera, layout_estimator(node.params)
         )
         assert room.floor_z_m == pytest.approx(core.layout.floor_z_m, abs=1e-4)
 
@@ -187,7 +188,7 @@ def test_diagnostics_report_dropped_inputs() -> None:
         assert out.messages['/diagnostics'][-1].status[0].level == DiagnosticStatus.OK
 
 
-@pytest.mark.parametrize('method', ['planefit', 'manhattan', 'packaged manhattan'])
+@pytest.mark.parametrize('method', ['heuristic', 'planefit', 'manhattan', 'packaged manhattan'])
 def test_each_method_publishes_what_its_core_computes(method: str, tmp_path: Path) -> None:
     frame = read_sunrgbd_frame(FRAME)
     header = make_header(1_000_000_000, 'camera_color_optical_frame')

@@ -34,8 +34,8 @@ class LayoutNodeParams:
     sync: SyncParams = SyncParams()
     diagnostics: DiagnosticsParams = DiagnosticsParams()
     method: str = param(
-        'heuristic',
-        "'heuristic' (room.*), 'planefit' (planefit.*) or 'manhattan' (the learned model)",
+        'manhattan',
+        "'manhattan' (the learned model), 'heuristic' (room.*) or 'planefit' (planefit.*)",
     )
     model_file: str = param(
         '', "method manhattan: the model (.npz + .json); '' = the packaged models/layout_manhattan"
