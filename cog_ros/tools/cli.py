@@ -50,8 +50,9 @@ def _synth(args: argparse.Namespace) -> None:
         from cog_ros.tools.synth_indoor import synth_indoor_command
 
         synth_indoor_command(
-            args.out, args.scenes, args.seed, args.split, True, executor=_executor(args)
-        )
+            args.out, args.scenes, args.seed, args.split, True, executor=_executor(args),
+            room_type=args.room_type,
+        )  # fmt: skip
     elif args.kind == 'road':
         from cog_ros.tools.synth_road import KITTI_ROAD, write_road_dataset
 

@@ -157,6 +157,11 @@ def build_parser() -> argparse.ArgumentParser:
     indoor.add_argument('--scenes', type=int, required=True)
     indoor.add_argument('--seed', type=int, default=0)
     indoor.add_argument('--split', help='sub-folder name, e.g. train or val')
+    indoor.add_argument(
+        '--room-type',
+        help='only rooms of this type, e.g. bedroom or bathroom (frames named '
+        'synth_<seed>_<type>_<index>; default: types drawn by their SUN RGB-D-like frequency)',
+    )
     _add_executor(indoor, workers_default=2, strict=False)
     road = kinds.add_parser('road', help='road scenes in the KITTI 2015 scene-flow layout')
     road.add_argument('-o', '--out', type=Path, required=True, help='new output folder')

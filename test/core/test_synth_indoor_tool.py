@@ -41,8 +41,25 @@ def test_command_resumes_an_interrupted_run(tmp_path):
     assert _files(tmp_path) == before
 
 
+def test_one_room_type_names_its_frames_apart_from_the_mixed_dataset(tmp_path):
+    synth_indoor_command(tmp_path, 2, SEED, None, False, workers=1)
+    mixed = _files(tmp_path)
+    synth_indoor_command(tmp_path, 3, SEED, None, False, workers=1, room_type='bathroom')
+    frames = find_sunrgbd_frames(tmp_path)
+    names = sorted(f.name for f in frames)
+    assert names == sorted(
+        [f'synth_{SEED}_{i:06d}' for i in range(2)]
+        + [f'synth_{SEED}_bathroom_{i:06d}' for i in range(3)]
+    )
+    assert {k: v for k, v in _files(tmp_path).items() if 'bathroom' not in k} == mixed
+    scenes = [read_sunrgbd_frame(f).scene for f in frames if 'bathroom' in f.name]
+    assert scenes == ['bathroom'] * 3
+
+
 def test_command_rejects_bad_arguments(tmp_path):
     with pytest.raises(InputError, match='--scenes: expected >= 1'):
         synth_indoor_command(tmp_path, 0, SEED, None, False)
     with pytest.raises(InputError, match='--split: expected a plain folder name'):
         synth_indoor_command(tmp_path, 1, SEED, 'kv1', False)
+    with pytest.raises(InputError, match="--room-type: expected one of bedroom, .*got 'attic'"):
+        synth_indoor_command(tmp_path, 1, SEED, None, False, room_type='attic')

@@ -82,9 +82,14 @@ def frame_rngs(seed: int, index: int) -> tuple[np.random.Generator, ...]:
     return tuple(np.random.default_rng(c) for c in children)
 
 
-def frame_name(seed: int, index: int) -> str:
-    """File stem of frame ``index``, e.g. ``synth_7_000042``."""
-    return f'synth_{seed}_{index:06d}'
+def frame_name(seed: int, index: int, room_type: str | None = None) -> str:
+    """File stem of frame ``index``, e.g. ``synth_7_000042``, or ``synth_7_bedroom_000042``
+    for a dataset of one room type (another frame than the mixed dataset's frame 42)."""
+    return (
+        f'synth_{seed}_{index:06d}'
+        if room_type is None
+        else f'synth_{seed}_{room_type}_{index:06d}'
+    )
 
 
 def plan_frame(
@@ -134,7 +139,7 @@ def synthesize_indoor_frame(
         lookup[plan_index + 1] = k + 1
     instance = lookup[view.object_index + 1]
 
-    name = frame_name(seed, index)
+    name = frame_name(seed, index, room_type)
     cuboids = tuple(upright_cuboid(plan, plan.objects[i]) for i in keep)
     frame = SunRgbdFrame(
         name=f'{plan.sensor.name}/{SUBSET}/{name}',
