@@ -61,5 +61,5 @@ def test_command_rejects_bad_arguments(tmp_path):
         synth_indoor_command(tmp_path, 0, SEED, None, False)
     with pytest.raises(InputError, match='--split: expected a plain folder name'):
         synth_indoor_command(tmp_path, 1, SEED, 'kv1', False)
-    with pytest.raises(InputError, match="--room-type: expected one of bedroom, .*got 'attic'"):
+    with pytest.raises(InputError, match=r"--room-type: expected one of bedroom, .*got 'attic'"):
         synth_indoor_command(tmp_path, 1, SEED, None, False, room_type='attic')
