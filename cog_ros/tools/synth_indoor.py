@@ -43,7 +43,7 @@ def make_indoor_frame(
         if (folder / 'support.json').is_file():
             return None
         shutil.rmtree(folder)  # an interrupted write: start the frame again
-    frame = synthesize_indoor_frame(seed, index, threads=threads, room_type=room_type)
+    frame = synthesize_indoor_frame(seed, index, threads=threads, room_type=room_type, stem=name)
     return write_synthetic_indoor_frame(out, frame, split=split)
 
 

@@ -87,3 +87,16 @@ def test_enumeration_rejects_degenerate_clouds() -> None:
         enumerate_layouts(np.full((5, 3), np.nan))
     with pytest.raises(InputError, match='no height'):
         enumerate_layouts(np.column_stack([np.arange(10.0), np.ones(10), np.zeros(10)]))
+
+
+def test_points_that_reach_too_far_give_no_hypotheses_instead_of_unbounded_work() -> None:
+    rng = np.random.default_rng(3)
+    room = _room_points(rng)
+    assert len(enumerate_layouts(room)) > 0
+    # A corrupted depth image: points up to 65 m away would mean ~67 million candidate rooms.
+    far = room * np.array([25.0, 25.0, 1.0])
+    with pytest.raises(InputError, match=r'points reach \d+\.\d m .* more than max_boxes'):
+        enumerate_layouts(far)
+    # The bound is a parameter: a small one rejects the ordinary room too.
+    with pytest.raises(InputError, match='max_boxes 1,000'):
+        enumerate_layouts(room, params=LayoutHypothesisParams(max_boxes=1000))

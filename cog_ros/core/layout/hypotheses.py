@@ -41,6 +41,12 @@ class LayoutHypothesisParams:
     ceiling_quantile: float = param(0.999, 'ceiling height = this quantile', (0.5, 1.0))
     wall_quantile: float = param(0.99, 'walls reach one step beyond this quantile', (0.5, 1.0))
     max_points: int = param(20_000, 'points are subsampled to at most this many', (100, 10**7))
+    max_boxes: int = param(
+        3_000_000,
+        'more candidate rooms than this (the points reach too far) give no hypotheses: '
+        'bounds the work per frame (real frames: at most 0.3 million)',
+        (1000, 10**9),
+    )
 
 
 @dataclass(frozen=True, slots=True, eq=False)
@@ -158,12 +164,21 @@ def enumerate_layouts(
             f'points span no height: floor {floor_z:.3f} m, ceiling {ceiling_z:.3f} m'
         )
     need = params.min_point_fraction * len(points)
-    parts: list[tuple[np.ndarray, ...]] = []
+    grids = []
     for k in range(params.orientations):
         yaw = k * math.pi / params.orientations
         side, forward = orientation_axes(yaw)
         u, v = points[:, :2] @ side, points[:, :2] @ forward
-        grid = _grid_for(u, v, params)
+        grids.append((k, yaw, u, v, _grid_for(u, v, params)))
+    boxes = sum((1 - g.u_lo) * g.u_hi * g.v_hi for *_, g in grids)
+    if boxes > params.max_boxes:
+        reach = float(np.max(np.abs(points[:, :2])))
+        raise InputError(
+            f'points reach {reach:.1f} m from the camera: {boxes:,} candidate rooms, more than '
+            f'max_boxes {params.max_boxes:,}'
+        )
+    parts: list[tuple[np.ndarray, ...]] = []
+    for k, yaw, u, v, grid in grids:
         cum = grid.counts(u, v, params.step_m)
         a, b, c = _boxes(grid)
         inside = cum[b, c] - cum[a, c] - cum[b, 0] + cum[a, 0]

@@ -108,13 +108,15 @@ def synthesize_indoor_frame(
     image_scale: float = 1.0,
     min_valid_px: int | None = None,
     threads: int = 0,
+    stem: str | None = None,
 ) -> SyntheticIndoorFrame:
     """Plan, render and sense frame ``index`` of dataset ``seed``.
 
     ``image_scale`` < 1 renders a smaller image (K scaled accordingly; for tests).
     ``min_valid_px`` = pixels with valid sensor depth an object needs to be annotated
     (default: 4e-4 of the image, at least 12). ``threads``: ray-casting threads (0 = all);
-    the result does not depend on it.
+    the result does not depend on it. ``stem``: the frame's name (default
+    ``synth_<seed>_<index>``).
     """
     if not 0.05 <= image_scale <= 1.0:
         raise InputError(f'image_scale: expected a value in [0.05, 1], got {image_scale}')
@@ -139,7 +141,7 @@ def synthesize_indoor_frame(
         lookup[plan_index + 1] = k + 1
     instance = lookup[view.object_index + 1]
 
-    name = frame_name(seed, index, room_type)
+    name = frame_name(seed, index) if stem is None else stem
     cuboids = tuple(upright_cuboid(plan, plan.objects[i]) for i in keep)
     frame = SunRgbdFrame(
         name=f'{plan.sensor.name}/{SUBSET}/{name}',
