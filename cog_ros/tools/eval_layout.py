@@ -34,7 +34,7 @@ from cog_ros.core.cog.scene_features import sunrgbd_rgbd
 from cog_ros.core.config import load_ros_yaml, to_flat
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
 from cog_ros.core.errors import InputError
-from cog_ros.core.layout.estimate import LAYOUT_METHODS, LayoutEstimator, estimate_layout
+from cog_ros.core.layout.estimate import LayoutEstimator, estimate_layout
 from cog_ros.core.layout.learned import LayoutModel
 from cog_ros.core.layout.node_params import LayoutNodeParams
 from cog_ros.core.metrics.layout import FreeSpaceParams, LayoutScores, layout_scores
@@ -56,9 +56,7 @@ def node_layout_params(method: str | None = None, model: Path | None = None) -> 
         if path is None
         else load_ros_yaml(path, 'layout_node', LayoutNodeParams)
     )
-    if method is not None and method not in LAYOUT_METHODS:
-        raise InputError(f'--method: expected one of {", ".join(LAYOUT_METHODS)}, got {method!r}')
-    return replace(
+    return replace(  # LayoutNodeParams names a method it does not know
         params,
         method=params.method if method is None else method,
         model_file=params.model_file if model is None else str(model),
