@@ -23,6 +23,7 @@
     detection:
       max_detections: 5       # per category and frame
       nms_iou: 0.25
+      published_nms_iou: 0.15  # full: after the cascade re-ranks, one category's boxes overlap at most this (chosen on val200)
       min_confidence: 0.2     # calibrated per category (model JSON 'calibration'); 0 keeps all
       pre_nms: 500            # best windows per category entering the NMS
       threads: 2              # yaws scored in parallel (the boxes do not depend on it)

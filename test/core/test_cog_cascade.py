@@ -249,6 +249,30 @@ def test_second_stage_keeps_the_best_confident_boxes_per_category() -> None:
         second_stage(boxes + sofas, model, ROOM, max_detections=6, min_confidence=0.0)
 
 
+def test_second_stage_drops_a_lifted_box_beside_a_more_confident_one() -> None:
+    """The first stage's NMS (IoU 0.25) keeps a box overlapping its best one by 0.2; when the
+    cascade lifts both, ``nms_iou`` drops the less confident — of its own category only."""
+    model = _model(('bed', 'chair'), np.random.default_rng(2))
+    best = Cuboid('bed', [0.0, 2.0, 0.5], [2.0, 1.0, 1.0], 0.0, 3.0)
+    beside = replace(best, center_m=[4.0 / 3.0, 2.0, 0.5], score=2.0)  # IoU (2/3) / (10/3)
+    apart = replace(best, center_m=[0.0, 3.5, 0.5], score=1.0)
+    chair = Cuboid('chair', [0.5, 2.0, 0.5], [1.0, 1.0, 1.0], 0.0, 1.5)  # inside the bed
+    boxes = [best, beside, apart, chair]
+    everything = second_stage(boxes, model, ROOM, max_detections=5, min_confidence=0.0)
+    assert len(everything) == 4
+    by_centre = {tuple(b.center_m): b.score for b in everything}
+    pair = sorted((best, beside), key=lambda b: -by_centre[tuple(b.center_m)])
+    for threshold, expected in ((1.0, 4), (0.25, 4), (0.21, 4), (0.15, 3), (0.0, 3)):
+        kept = second_stage(
+            boxes, model, ROOM, max_detections=5, min_confidence=0.0, nms_iou=threshold
+        )
+        centres = [tuple(b.center_m) for b in kept]
+        assert len(kept) == expected, threshold
+        assert tuple(pair[0].center_m) in centres and tuple(apart.center_m) in centres
+        assert (tuple(pair[1].center_m) in centres) == (expected == 4)
+        assert [b.category for b in kept].count('chair') == 1
+
+
 def test_pipeline_with_a_neutral_cascade_equals_the_first_stage() -> None:
     """Zero weights and identity maps: z + z' = z, so 'full' must keep exactly what 'first'
     keeps when the first stage hands over as many candidates as it would keep itself."""
@@ -266,7 +290,10 @@ def test_pipeline_with_a_neutral_cascade_equals_the_first_stage() -> None:
     categories = ('bed', 'night_stand')
     dim = context_feature_dim(2, ContextFeatureParams())
     neutral = CascadeModel(categories, np.zeros((2, dim)), np.zeros(dim), np.ones(dim))
-    params = DetectionParams(max_detections=3, candidates=3, min_confidence=0.3, threads=1)
+    # the same candidates in the same order; the re-ranked boxes' extra NMS is tested apart
+    params = DetectionParams(
+        max_detections=3, candidates=3, min_confidence=0.3, threads=1, published_nms_iou=1.0
+    )
     inputs = sunrgbd_rgbd(frame)
     first = detect_rgbd(*inputs, models, params=replace(params, stage='first'))
     timings: dict[str, float] = {}

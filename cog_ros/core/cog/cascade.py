@@ -41,6 +41,7 @@ from cog_ros.core.cog.cascade_kernel import (
 from cog_ros.core.cog.context import ContextFeatureParams, context_feature_dim, context_features
 from cog_ros.core.config import param, to_flat
 from cog_ros.core.errors import InputError
+from cog_ros.core.geometry.cuboid_overlap import nms_3d
 from cog_ros.core.metrics.sunrgbd import cuboid_iou_matrix, normalize_category
 from cog_ros.core.scene3d import Cuboid, RoomLayout
 
@@ -394,11 +395,14 @@ def second_stage(
     first_confidence: np.ndarray | None = None,
     keep_first_stage: bool = False,
     context: Sequence[Cuboid] = (),
+    nms_iou: float = 1.0,
 ) -> list[Cuboid]:
     """The cascade's output for one frame's first-stage boxes (raw scores; ``context``: more of
     the frame's boxes, context only): rescored (:func:`cascade_scores`) and mapped to
     confidences by the cascade's calibration, per category (in first-appearance order) most
-    confident first, at most ``max_detections``, those below ``min_confidence`` dropped;
+    confident first, a box overlapping a more confident one of its category by a 3D IoU above
+    ``nms_iou`` dropped (the re-ranking can lift a box the first stage's NMS kept beside its
+    best one), at most ``max_detections``, those below ``min_confidence`` dropped;
     ``score`` = that confidence (``confidence`` False: ``z + z'``). ``first_confidence`` (N,):
     the boxes' first-stage confidences — what a box of a category the cascade does not know
     keeps, and with ``keep_first_stage`` what every box keeps at least (so that the second
@@ -427,6 +431,11 @@ def second_stage(
     for category in dict.fromkeys(b.category for b in boxes):
         rows = [i for i, b in enumerate(boxes) if b.category == category]
         rows.sort(key=lambda i: (-conf[i], -scores[i]))
-        kept = [i for i in rows if conf[i] >= min_confidence][:max_detections]
+        rows = [i for i in rows if conf[i] >= min_confidence]
+        if nms_iou < 1.0 and len(rows) > 1:
+            order = -np.arange(len(rows), dtype=np.float64)  # keep the ranking above
+            kept_rows = nms_3d([boxes[i] for i in rows], order, iou_threshold=nms_iou)
+            rows = [rows[k] for k in kept_rows]
+        kept = rows[:max_detections]
         out += [replace(boxes[i], score=float(conf[i] if confidence else scores[i])) for i in kept]
     return out

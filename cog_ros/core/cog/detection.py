@@ -43,6 +43,12 @@ class DetectionParams:
     nms_iou: float = param(
         0.25, 'boxes of one category overlapping more than this are merged', (0, 1)
     )
+    published_nms_iou: float = param(
+        0.15,
+        'full: after the cascade re-ranks, a box of one category overlapping a more confident '
+        'published one by more than this 3D IoU is dropped (the candidates: nms_iou); 1 = off',
+        (0, 1),
+    )
     min_confidence: float = param(
         0.2,
         "drop boxes less confident than this (each model's calibrated score -> confidence map)",

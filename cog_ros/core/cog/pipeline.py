@@ -267,6 +267,7 @@ def cascade_boxes(
         first_confidence=first,
         keep_first_stage=params.keep_first_stage,
         context=context,
+        nms_iou=params.published_nms_iou,
     )
 
 
