@@ -34,6 +34,7 @@
       candidates: 10          # first-stage boxes per category the cascade (full) and latent surfaces rescore
       candidate_min_confidence: 0.0  # full: first-stage confidence a candidate needs
       keep_first_stage: true  # full: never below the first-stage confidence (no box the first stage publishes is lost)
+      first_stage_floor_inside: 0.5  # full: ... unless half its volume lies inside a surer box of another category (a desk in a bed)
       support_min_confidence: 0.2  # small-object models (pillow, lamp, ...) search the surfaces of large boxes this confident (below min_confidence: unpublished ones too)
       # supports: on the large boxes' surfaces | room: on every horizontal surface | per category
       small_object_search: 'lamp:room,monitor:room'  # (chosen on val200; models/README.md)

@@ -273,6 +273,35 @@ def test_second_stage_drops_a_lifted_box_beside_a_more_confident_one() -> None:
         assert [b.category for b in kept].count('chair') == 1
 
 
+def test_a_box_inside_a_surer_box_of_another_category_loses_its_first_stage_floor() -> None:
+    """keep_first_stage keeps a doubted chair at its first-stage confidence; with
+    ``floor_inside`` the cascade's doubt stands where the chair lies inside a more confident
+    bed, and nowhere else."""
+    dim = context_feature_dim(2, ContextFeatureParams())
+    weights = np.zeros((2, dim))
+    weights[1, 0] = -50.0  # ψ[0] = 1: the cascade doubts every chair
+    model = CascadeModel(('bed', 'chair'), weights, np.zeros(dim), np.ones(dim))
+    bed = Cuboid('bed', [0.0, 2.0, 0.5], [2.0, 1.6, 1.0], 0.0, 3.0)
+    weak_bed = Cuboid('bed', [0.0, 4.0, 0.5], [2.0, 1.6, 1.0], 0.0, -3.0)
+    in_bed = Cuboid('chair', [0.3, 2.0, 0.4], [0.5, 0.5, 0.8], 0.0, 0.0)
+    in_weak_bed = replace(in_bed, center_m=[0.3, 4.0, 0.4])
+    apart = replace(in_bed, center_m=[1.5, 0.8, 0.4])
+    boxes = [bed, weak_bed, in_bed, in_weak_bed, apart]
+    first = np.array([1 / (1 + np.exp(-3.0)), 1 / (1 + np.exp(3.0)), 0.6, 0.6, 0.6])
+
+    def chairs(**kwargs) -> list[tuple[float, ...]]:
+        kept = second_stage(
+            boxes, model, ROOM, max_detections=5, min_confidence=0.1, first_confidence=first,
+            keep_first_stage=True, **kwargs,
+        )  # fmt: skip
+        return [tuple(b.center_m) for b in kept if b.category == 'chair']
+
+    everyone = {tuple(b.center_m) for b in (in_bed, in_weak_bed, apart)}
+    assert set(chairs()) == everyone
+    assert set(chairs(floor_inside=0.5)) == everyone - {tuple(in_bed.center_m)}
+    assert set(chairs(floor_inside=1.0)) == everyone
+
+
 def test_pipeline_with_a_neutral_cascade_equals_the_first_stage() -> None:
     """Zero weights and identity maps: z + z' = z, so 'full' must keep exactly what 'first'
     keeps when the first stage hands over as many candidates as it would keep itself."""

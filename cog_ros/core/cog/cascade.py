@@ -41,7 +41,11 @@ from cog_ros.core.cog.cascade_kernel import (
 from cog_ros.core.cog.context import ContextFeatureParams, context_feature_dim, context_features
 from cog_ros.core.config import param, to_flat
 from cog_ros.core.errors import InputError
-from cog_ros.core.geometry.cuboid_overlap import nms_3d
+from cog_ros.core.geometry.cuboid_overlap import (
+    cuboid_overlap_volume_matrix,
+    cuboid_volumes,
+    nms_3d,
+)
 from cog_ros.core.metrics.sunrgbd import cuboid_iou_matrix, normalize_category
 from cog_ros.core.scene3d import Cuboid, RoomLayout
 
@@ -396,6 +400,7 @@ def second_stage(
     keep_first_stage: bool = False,
     context: Sequence[Cuboid] = (),
     nms_iou: float = 1.0,
+    floor_inside: float = 1.0,
 ) -> list[Cuboid]:
     """The cascade's output for one frame's first-stage boxes (raw scores; ``context``: more of
     the frame's boxes, context only): rescored (:func:`cascade_scores`) and mapped to
@@ -406,7 +411,10 @@ def second_stage(
     ``score`` = that confidence (``confidence`` False: ``z + z'``). ``first_confidence`` (N,):
     the boxes' first-stage confidences — what a box of a category the cascade does not know
     keeps, and with ``keep_first_stage`` what every box keeps at least (so that the second
-    stage re-ranks and adds but never drops a box the first stage alone would publish).
+    stage re-ranks and adds but never drops a box the first stage alone would publish) —
+    except a box lying with at least ``floor_inside`` of its volume inside a box of another
+    category more confident than its first-stage confidence: there the cascade's doubt
+    stands (a desk inside a confident bed).
 
     Raises:
         InputError: ``first_confidence`` missing while needed.
@@ -426,7 +434,12 @@ def second_stage(
         first = np.asarray(first_confidence, np.float64)
         conf = np.where(known, conf, first)
         if keep_first_stage:
-            conf = np.maximum(conf, first)
+            floored = np.maximum(conf, first)
+            if floor_inside < 1.0:
+                floored = np.where(
+                    _inside_a_surer_box(boxes, floored, first, floor_inside), conf, floored
+                )
+            conf = floored
     out: list[Cuboid] = []
     for category in dict.fromkeys(b.category for b in boxes):
         rows = [i for i, b in enumerate(boxes) if b.category == category]
@@ -439,3 +452,18 @@ def second_stage(
         kept = rows[:max_detections]
         out += [replace(boxes[i], score=float(conf[i] if confidence else scores[i])) for i in kept]
     return out
+
+
+def _inside_a_surer_box(
+    boxes: Sequence[Cuboid], confidence: np.ndarray, first: np.ndarray, share: float
+) -> np.ndarray:
+    """(N,) whether each box lies with at least ``share`` of its volume inside a box of another
+    category whose ``confidence`` exceeds the box's first-stage confidence ``first``."""
+    n = len(boxes)
+    if n < 2:
+        return np.zeros(n, bool)
+    inside = cuboid_overlap_volume_matrix(boxes, boxes) / cuboid_volumes(boxes)[:, None]
+    cats = np.array([b.category for b in boxes])
+    other = cats[:, None] != cats[None, :]
+    surer = confidence[None, :] > first[:, None]
+    return np.any((inside >= share) & other & surer, axis=1)

@@ -93,6 +93,13 @@ class DetectionParams:
         "full: a box's confidence is at least its first-stage one, so the cascade re-ranks and "
         'adds but never drops a box the first stage alone would publish',
     )
+    first_stage_floor_inside: float = param(
+        0.5,
+        'full, keep_first_stage: a box lying at least this share of its volume inside a box of '
+        'another category more confident than it loses its first-stage floor (the cascade '
+        'decides); 1 = every box keeps the floor',
+        (0, 1),
+    )
     support_min_confidence: float = param(
         0.2,
         'small-object models (pillow, lamp, ...) search the support surfaces of the large boxes '

@@ -268,6 +268,7 @@ def cascade_boxes(
         keep_first_stage=params.keep_first_stage,
         context=context,
         nms_iou=params.published_nms_iou,
+        floor_inside=params.first_stage_floor_inside,
     )
 
 
