@@ -435,10 +435,10 @@ def second_stage(
         conf = np.where(known, conf, first)
         if keep_first_stage:
             floored = np.maximum(conf, first)
-            if floor_inside < 1.0:
-                floored = np.where(
-                    _inside_a_surer_box(boxes, floored, first, floor_inside), conf, floored
-                )
+            lifted = np.flatnonzero(first > conf)  # only there can the floor be withheld
+            if floor_inside < 1.0 and len(lifted):
+                inside = _inside_a_surer_box(boxes, lifted, floored, first, floor_inside)
+                floored[lifted[inside]] = conf[lifted[inside]]
             conf = floored
     out: list[Cuboid] = []
     for category in dict.fromkeys(b.category for b in boxes):
@@ -455,15 +455,18 @@ def second_stage(
 
 
 def _inside_a_surer_box(
-    boxes: Sequence[Cuboid], confidence: np.ndarray, first: np.ndarray, share: float
+    boxes: Sequence[Cuboid],
+    rows: np.ndarray,
+    confidence: np.ndarray,
+    first: np.ndarray,
+    share: float,
 ) -> np.ndarray:
-    """(N,) whether each box lies with at least ``share`` of its volume inside a box of another
-    category whose ``confidence`` exceeds the box's first-stage confidence ``first``."""
-    n = len(boxes)
-    if n < 2:
-        return np.zeros(n, bool)
-    inside = cuboid_overlap_volume_matrix(boxes, boxes) / cuboid_volumes(boxes)[:, None]
+    """(len(rows),) whether each box ``boxes[rows]`` lies with at least ``share`` of its volume
+    inside a box of another category whose ``confidence`` exceeds the box's first-stage
+    confidence ``first``."""
+    mine = [boxes[i] for i in rows]
+    inside = cuboid_overlap_volume_matrix(mine, boxes) / cuboid_volumes(mine)[:, None]
     cats = np.array([b.category for b in boxes])
-    other = cats[:, None] != cats[None, :]
-    surer = confidence[None, :] > first[:, None]
+    other = cats[rows][:, None] != cats[None, :]
+    surer = confidence[None, :] > first[rows][:, None]
     return np.any((inside >= share) & other & surer, axis=1)

@@ -106,6 +106,11 @@ class _Grid:
     v_lo: int  # the back wall's index
     v_hi: int
 
+    @property
+    def box_count(self) -> int:
+        """How many (u0, u1, v1) triples :func:`_boxes` enumerates."""
+        return (1 - self.u_lo) * self.u_hi * self.v_hi
+
     def counts(self, u: np.ndarray, v: np.ndarray, step: float) -> np.ndarray:
         """Cumulative 2D histogram C with C[i, j] = points with u < (u_lo + i)·step and
         v < (v_lo + j)·step (and >= the lower grid ends)."""
@@ -170,7 +175,7 @@ def enumerate_layouts(
         side, forward = orientation_axes(yaw)
         u, v = points[:, :2] @ side, points[:, :2] @ forward
         grids.append((k, yaw, u, v, _grid_for(u, v, params)))
-    boxes = sum((1 - g.u_lo) * g.u_hi * g.v_hi for *_, g in grids)
+    boxes = sum(g.box_count for *_, g in grids)
     if boxes > params.max_boxes:
         reach = float(np.max(np.abs(points[:, :2])))
         raise InputError(
