@@ -395,7 +395,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             from cog_ros.tools.train_cog import train_cog_command
 
             training = _training_params(TrainingParams(feature_set=args.features), args)
-            params = CogParams(orientation_bins=feature_set_orientation_bins(args.features))
+            params = CogParams(
+                orientation_bins=feature_set_orientation_bins(args.features),
+                layout_rbf=args.layout_features,
+            )
             hypothesis_params = HypothesisParams()
             wanted = [normalize_category(c) for c in _frames(args.categories) or []]
             small = [c for c in wanted if c in SMALL_OBJECT_CATEGORIES]

@@ -306,6 +306,12 @@ def build_parser() -> argparse.ArgumentParser:
         'fixed 2D image-angle bins; the Table 3.1 ablation; cog: without the view-to-camera '
         'RBFs, the Table 3.3 ablation)',
     )
+    train.add_argument(
+        '--layout-features',
+        action='store_true',
+        help='cog: add the scene-layout RBFs (distance and angle to the nearest wall of the '
+        'room box estimated from the points; thesis 3.3.1, the "+view" row of Table 3.3)',
+    )
     train.add_argument('--seed', type=int, default=0)
     train.add_argument('--frames', help='sceneflow: comma-separated frame ids (default: all)')
     train.add_argument(

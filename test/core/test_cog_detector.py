@@ -28,7 +28,7 @@ from cog_ros.core.cog.hypotheses import (
     yaw_points,
 )
 from cog_ros.core.cog.model_io import load_cog_model, model_paths, save_cog_model
-from cog_ros.core.cog.params import CogParams
+from cog_ros.core.cog.params import LAYOUT_RBF_DIM, CogParams
 from cog_ros.core.cog.pipeline import detect_sunrgbd_frame
 from cog_ros.core.cog.training import TrainingParams
 from cog_ros.core.cog.window_grid import mirrored_grid
@@ -186,7 +186,9 @@ def test_grid_scores_equal_descriptor_dot_products(scenes: list[AnnotatedScene])
 
 
 @pytest.mark.parametrize(
-    'params', [PARAMS, CogParams(cells_per_axis=3, heading_cells=1)], ids=['6x6x6', '1x3x3']
+    'params',
+    [PARAMS, CogParams(cells_per_axis=3, heading_cells=1), CogParams(layout_rbf=True)],
+    ids=['6x6x6', '1x3x3', 'layout'],
 )
 def test_shared_yaw_points_give_the_per_size_results(
     scenes: list[AnnotatedScene], params: CogParams
@@ -229,6 +231,8 @@ def test_shared_yaw_points_give_the_per_size_results(
         )
         if len(grid):
             direct = window_features(grid.volume, grid.starts, params=params).astype(np.float64)
+            if params.layout_rbf:  # the grid fills in the layout RBFs of its windows
+                direct[:, -1 - LAYOUT_RBF_DIM : -1] = grid.view[:, -LAYOUT_RBF_DIM:]
             np.testing.assert_allclose(
                 grid.scores(w, params=params), direct @ w, rtol=1e-5, atol=1e-4
             )

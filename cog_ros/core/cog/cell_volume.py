@@ -156,7 +156,8 @@ def window_features(
     volume: CellVolume, starts: np.ndarray, *, params: CogParams = CogParams()
 ) -> np.ndarray:
     """(M, D) float32 descriptors of the windows of ``params.cell_shape`` cells starting at the
-    (M, 3) integer cells ``starts`` (same layout as ``cuboid_features``)."""
+    (M, 3) integer cells ``starts`` (same layout as ``cuboid_features``; the scene-layout RBFs
+    of ``params.layout_rbf`` are 0 here: :meth:`WindowGrid.features` fills them)."""
     shape = params.cell_shape
     starts = np.asarray(starts)
     check_shape('starts', starts, (None, 3))

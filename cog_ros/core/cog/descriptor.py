@@ -14,12 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cog_ros.core.cog.binning import YawBins, grid_cell_areas, view_to_camera, yaw_axes, yaw_bins
+from cog_ros.core.cog.binning import YawBins, grid_cell_areas, yaw_axes, yaw_bins
+from cog_ros.core.cog.layout_features import scene_room, window_extras
 from cog_ros.core.cog.params import CELL_CHANNELS, COG_BINS, NORMAL_BINS, CogParams
 from cog_ros.core.cog.point_index import BucketGridIndex, build_bucket_grid_index
 from cog_ros.core.cog.scene_features import SceneFeatures, check_scene_params
 from cog_ros.core.errors import InputError
-from cog_ros.core.scene3d import Cuboid
+from cog_ros.core.scene3d import Cuboid, RoomLayout
 
 _CHUNK = 64
 _SHARED_BINS_MIN = 16
@@ -46,14 +47,20 @@ def assemble_cell_features(
 
 
 def finish_descriptors(
-    cells: np.ndarray, centers_m: np.ndarray, yaw_rad: np.ndarray, *, params: CogParams
+    cells: np.ndarray,
+    centers_m: np.ndarray,
+    yaw_rad: np.ndarray,
+    *,
+    params: CogParams,
+    room: RoomLayout | None = None,
 ) -> np.ndarray:
-    """(M, D) float32: flattened (M, n³, 35) cell blocks, view-to-camera RBFs, bias 1."""
+    """(M, D) float32: flattened (M, n³, 35) cell blocks, view-to-camera RBFs, the scene-layout
+    RBFs of ``room`` (``params.layout_rbf``; zeros without a room), bias 1."""
     m = len(cells)
     out = np.empty((m, params.descriptor_dim), np.float32)
     split = params.cells * CELL_CHANNELS
     out[:, :split] = cells.reshape(m, split)
-    out[:, split:-1] = view_to_camera(centers_m, yaw_rad, sigma=params.view_rbf_sigma)
+    out[:, split:-1] = window_extras(centers_m, yaw_rad, room, params=params)
     out[:, -1] = 1.0
     return out
 
@@ -239,6 +246,7 @@ def cuboid_features(
 
     A hypothesis with no points gets zero cell features (its view-to-camera RBFs and bias stay).
     Points are assigned to cells with half-open intervals, so neighbouring cells never share one.
+    With ``params.layout_rbf`` the room box is estimated from the scene's points here.
     """
     items = _as_cuboids(cuboids)
     cells = cuboid_cells(scene, items, params.cell_shape, params=params)
@@ -246,4 +254,5 @@ def cuboid_features(
         return np.zeros((0, params.descriptor_dim), np.float32)
     centers = np.array([c.center_m for c in items])
     yaws = np.array([c.yaw_rad for c in items], dtype=np.float64)
-    return finish_descriptors(cells, centers, yaws, params=params)
+    room = scene_room(scene) if params.layout_rbf else None
+    return finish_descriptors(cells, centers, yaws, params=params, room=room)

@@ -20,6 +20,11 @@ Descriptor layout for the ``cell_shape`` ``(h, n, n)`` (``n = cells_per_axis``, 
 * next 11: view-to-camera RBFs ``exp(-(x - mu)² / (2 sigma²))``, mu = -1, -0.8, ..., 1, where
   ``x = heading · (camera -> cuboid centre ray)`` in the floor plane (x = -1 when the cuboid's
   heading points at the camera).
+* with ``layout_rbf`` only, next 17: the scene-layout feature of thesis §3.3.1
+  (:mod:`cog_ros.core.cog.layout_features`): 11 RBFs of the distance from the cuboid centre to
+  the nearest wall of the room box estimated from the frame's points (centres 0, 0.5, ..., 5
+  m, σ 0.5 m), then 6 RBFs of ``|cos|`` of the angle between the cuboid heading and that wall
+  (centres 0, 0.2, ..., 1, σ 0.5); all 0 when the frame has no room estimate.
 * last: bias 1.
 """
 
@@ -40,6 +45,9 @@ DENSITY_CHANNEL = 0
 NORMAL_CHANNELS = slice(1, 1 + NORMAL_BINS)
 COG_CHANNELS = slice(1 + NORMAL_BINS, CELL_CHANNELS)
 VIEW_RBF_CENTERS = np.round(np.linspace(-1.0, 1.0, 11), 10)
+LAYOUT_DISTANCE_CENTERS_M = np.round(np.arange(11) * 0.5, 10)
+LAYOUT_COSINE_CENTERS = np.round(np.linspace(0.0, 1.0, 6), 10)
+LAYOUT_RBF_DIM = len(LAYOUT_DISTANCE_CENTERS_M) + len(LAYOUT_COSINE_CENTERS)
 NORMAL_METHODS = ('knn', 'organized')
 FEATURE_SETS = ('geom+cog', 'geom', 'geom+hog', 'cog')
 ORIENTATION_BINS = ('cog', 'image')
@@ -99,6 +107,11 @@ class CogParams:
         "'cog': 3D orientation bins corrected for perspective (the detector); 'image': fixed "
         '2D image-angle bins, HOG-style (the Geom+HOG ablation of thesis Table 3.1)',
     )
+    layout_rbf: bool = param(
+        False,
+        'add the scene-layout RBFs (distance and angle to the nearest wall of the room box '
+        'estimated from the points, thesis 3.3.1) to the descriptor',
+    )
 
     def __post_init__(self) -> None:
         if self.orientation_bins not in ORIENTATION_BINS:
@@ -131,8 +144,13 @@ class CogParams:
         return h * n * n
 
     @property
+    def extras_dim(self) -> int:
+        """Per-window entries between the cells and the bias: view (and layout) RBFs."""
+        return len(VIEW_RBF_CENTERS) + (LAYOUT_RBF_DIM if self.layout_rbf else 0)
+
+    @property
     def descriptor_dim(self) -> int:
-        return self.cells * CELL_CHANNELS + len(VIEW_RBF_CENTERS) + 1
+        return self.cells * CELL_CHANNELS + self.extras_dim + 1
 
 
 # The CogParams that change a prepared scene (``prepare_scene``); the rest only change how
@@ -172,8 +190,9 @@ def descriptor_mask(params: CogParams, feature_set: str) -> np.ndarray | None:
     binning orientations in the image (:func:`feature_set_orientation_bins`); ``'geom'``: point
     density, normal bins, view-to-camera RBFs and bias, without the COG channels (the "Geom"
     row of thesis Table 3.1); ``'cog'``: every cell channel and the bias, without the
-    view-to-camera RBFs (the "COG" row of thesis Table 3.3, before "+view"). A model trained
-    on masked descriptors has zero weights on the masked entries, so detection needs no mask.
+    view-to-camera (and scene-layout) RBFs (the "COG" row of thesis Table 3.3, before
+    "+view"). A model trained on masked descriptors has zero weights on the masked entries, so
+    detection needs no mask.
 
     Raises:
         InputError: ``params.orientation_bins`` is not the one ``feature_set`` needs.

@@ -18,6 +18,7 @@ import numpy as np
 
 from cog_ros.core.cog.cell_volume import CellVolume, window_features
 from cog_ros.core.cog.fused import window_sums
+from cog_ros.core.cog.layout_features import mirrored_extras
 from cog_ros.core.cog.params import CELL_CHANNELS, OPPOSITE_YAW_CHANNELS, CogParams
 from cog_ros.core.errors import InputError
 from cog_ros.core.scene3d import Cuboid
@@ -35,7 +36,8 @@ class WindowGrid:
         starts: (M, 3) int64 first cells of the kept windows (z = 0), in this grid's own yaw
             frame (for a mirrored grid: of ``volume`` turned by π, see :func:`mirrored_grid`).
         centers_m: (M, 3) upright-frame window centres.
-        view: (M, 11) float32 view-to-camera RBFs of the windows.
+        view: (M, ``params.extras_dim``) float32 view-to-camera RBFs of the windows, then
+            their scene-layout RBFs (``CogParams.layout_rbf``).
         points: (M,) weighted point counts of the windows.
         yaw_rad: the windows' yaw.
         mirrored: the windows are those of ``volume`` seen from the opposite heading.
@@ -88,14 +90,15 @@ class WindowGrid:
     def features(self, index: np.ndarray, *, params: CogParams) -> np.ndarray:
         """(m, D) float32 descriptors of the kept windows ``index``."""
         index = np.asarray(index)
-        if not self.mirrored:
-            return window_features(self.volume, self.starts[index], params=params)
-        at = np.column_stack([self._volume_starts()[index], self.starts[index, 2]])
-        out = window_features(self.volume, at, params=params)
         split = params.cells * CELL_CHANNELS
-        cells = out[:, :split].reshape(len(at), *params.cell_shape, CELL_CHANNELS)
-        opposite = OPPOSITE_YAW_CHANNELS[params.orientation_bins]
-        out[:, :split] = cells[:, ::-1, ::-1][..., opposite].reshape(len(at), split)
+        if not self.mirrored:
+            out = window_features(self.volume, self.starts[index], params=params)
+        else:
+            at = np.column_stack([self._volume_starts()[index], self.starts[index, 2]])
+            out = window_features(self.volume, at, params=params)
+            cells = out[:, :split].reshape(len(at), *params.cell_shape, CELL_CHANNELS)
+            opposite = OPPOSITE_YAW_CHANNELS[params.orientation_bins]
+            out[:, :split] = cells[:, ::-1, ::-1][..., opposite].reshape(len(at), split)
         out[:, split:-1] = self.view[index]
         return out
 
@@ -115,8 +118,9 @@ def mirrored_grid(grid: WindowGrid, yaw_rad: float) -> WindowGrid:
     indexed from the other end, with each cell's channels permuted
     (:data:`~cog_ros.core.cog.params.OPPOSITE_YAW_CHANNELS`), the same silhouette areas and
     counts, and the view-to-camera input negated (the RBF centres are symmetric, so the RBF
-    vector reverses). So this equals :func:`~cog_ros.core.cog.hypotheses.window_grid` at
-    ``yaw_rad`` up to float rounding at cell and bin boundaries, in the same window order.
+    vector reverses; the scene-layout RBFs stay). So this equals
+    :func:`~cog_ros.core.cog.hypotheses.window_grid` at ``yaw_rad`` up to float rounding at
+    cell and bin boundaries, in the same window order.
     """
     if grid.mirrored:
         raise InputError('grid: expected a grid binned at its own yaw, got a mirrored one')
@@ -126,7 +130,7 @@ def mirrored_grid(grid: WindowGrid, yaw_rad: float) -> WindowGrid:
     h, n, _ = grid.window_cells
     back = grid.starts[::-1]
     starts = np.column_stack([nx - h - back[:, 0], ny - n - back[:, 1], back[:, 2]])
-    view = np.ascontiguousarray(grid.view[::-1, ::-1])
+    view = np.ascontiguousarray(mirrored_extras(grid.view))
     centers = np.ascontiguousarray(grid.centers_m[::-1])
     points = np.ascontiguousarray(grid.points[::-1])
     for array in (starts, view, centers, points):
