@@ -22,7 +22,6 @@ import numpy as np
 
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import scene_floor_z, window_grid, yaw_points
-from cog_ros.core.cog.layout_features import scene_room
 from cog_ros.core.cog.refinement import RefinementParams, refine_cuboids
 from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.cog.window_grid import mirrored_grid, opposite_yaws
@@ -269,7 +268,6 @@ def detect_models(
     best = [BestWindows(pre_nms) for _ in models]
 
     yaws = [float(y) for y in hyp.yaws_rad()]
-    room = scene_room(scene) if params.layout_rbf else None
 
     def one_yaw(i: int, first: bool) -> dict[int, tuple[list[list[tuple]], dict[str, float]]]:
         """The windows above threshold of yaw ``i`` and of its opposite (mirrored)."""
@@ -296,7 +294,6 @@ def detect_models(
                     params=params,
                     hypothesis_params=hyp,
                     points=points,
-                    room=room,
                 )
                 yaw_clock.stop('grids')
                 if not len(grid):

@@ -32,7 +32,7 @@ from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.cog.window_grid import WindowGrid, mirrored_grid, opposite_yaws
 from cog_ros.core.config import param
 from cog_ros.core.errors import InputError, check_shape
-from cog_ros.core.scene3d import Cuboid, RoomLayout
+from cog_ros.core.scene3d import Cuboid
 
 PLACEMENTS = ('floor', 'support')
 
@@ -214,13 +214,12 @@ def window_grid(
     hypothesis_params: HypothesisParams = HypothesisParams(),
     points: YawPoints | None = None,
     footprint: Cuboid | None = None,
-    room: RoomLayout | None = None,
 ) -> WindowGrid:
     """The floor-standing windows of one yaw and size (module docstring).
 
     ``points``: ``yaw_points(scene, yaw_rad)``, shared by the sizes of one yaw; None: computed.
-    ``room``: the room of the scene-layout RBFs (``params.layout_rbf`` only; None: estimated
-    from the scene's points, :func:`~cog_ros.core.cog.layout_features.scene_room`).
+    With ``params.layout_rbf`` the windows' scene-layout RBFs use the room of the scene's
+    points (:func:`~cog_ros.core.cog.layout_features.scene_room`, estimated once per scene).
     ``footprint``: only windows whose centre lies over this box's floor rectangle are kept
     and the cells cover only that rectangle (windows standing on a support surface at
     ``floor_z_m``, :mod:`cog_ros.core.cog.support`).
@@ -266,8 +265,7 @@ def window_grid(
     if footprint is not None:
         over = inside_footprint(footprint, centers[:, :2])
         keep, starts, centers = keep[over], starts[over], centers[over]
-    if params.layout_rbf and room is None:
-        room = scene_room(scene)
+    room = scene_room(scene) if params.layout_rbf else None
     view = window_extras(centers, np.full(len(starts), float(yaw_rad)), room, params=params)
     for array in (size, starts, centers, view):
         array.setflags(write=False)
@@ -306,10 +304,8 @@ def window_grids(
     """One :class:`WindowGrid` per (yaw, size template). Order: for each yaw of the first
     half turn, its grids (one per size) and then those of the opposite yaw, mirrored from them
     (:func:`mirrored_grid`; odd ``num_yaws``: every yaw binned, in yaw order). The per-point
-    work of a binned yaw (:func:`yaw_points`) is done once and shared by its sizes, and so is
-    the room of the scene-layout RBFs (``params.layout_rbf``)."""
+    work of a binned yaw (:func:`yaw_points`) is done once and shared by its sizes."""
     yaws = hypothesis_params.yaws_rad()
-    room = scene_room(scene) if params.layout_rbf else None
     for i, opposite in opposite_yaws(len(yaws)):
         points = yaw_points(scene, float(yaws[i]))
         grids = [
@@ -322,7 +318,6 @@ def window_grids(
                 params=params,
                 hypothesis_params=hypothesis_params,
                 points=points,
-                room=room,
             )
             for k, size in enumerate(templates.sizes_m)
         ]

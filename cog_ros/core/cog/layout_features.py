@@ -11,6 +11,8 @@ the first stage needs no layout model. Layout in :mod:`cog_ros.core.cog.params`.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from cog_ros.core.cog.binning import view_to_camera
@@ -30,8 +32,13 @@ LAYOUT_RBF_SIGMA_M = 0.5
 LAYOUT_COSINE_SIGMA = 0.5
 
 
+@lru_cache(maxsize=2)
 def scene_room(scene: SceneFeatures) -> RoomLayout | None:
-    """The room box of the scene's points (None: too few points or too flat a cloud)."""
+    """The room box of the scene's points (None: too few points or too flat a cloud).
+
+    Estimated once per scene (scenes are immutable and hash by identity; the last two are
+    remembered), so the grids, the exact descriptors, refinement and the cascade of one frame
+    share one estimate."""
     return estimate_room_box(scene.points_m).layout
 
 

@@ -32,6 +32,7 @@ from cog_ros.core.cog.detection import (
 from cog_ros.core.cog.detector import CogModel
 from cog_ros.core.cog.hypotheses import scene_floor_z
 from cog_ros.core.cog.latent_surface import surface_scores, surface_slices
+from cog_ros.core.cog.layout_features import scene_room
 from cog_ros.core.cog.params import scene_key
 from cog_ros.core.cog.scene_features import (
     SceneFeatures,
@@ -42,7 +43,6 @@ from cog_ros.core.cog.scene_features import (
 from cog_ros.core.cog.small_objects import detect_on_supports
 from cog_ros.core.cog.support import SupportSurface, room_surfaces
 from cog_ros.core.datasets.sunrgbd import SunRgbdFrame
-from cog_ros.core.layout.room_box import estimate_room_box
 from cog_ros.core.scene3d import Cuboid, RoomLayout
 
 
@@ -118,12 +118,12 @@ def first_stage_candidates(
         )  # fmt: skip
     groups = _model_groups(models)
     found: dict[str, list[Cuboid]] = {}
-    points: np.ndarray | None = None
+    room_scene: SceneFeatures | None = None
     for (feature_params, _), members in groups.items():
         scene = scenes[scene_key(feature_params)]
         if scene.num_points == 0:
             continue
-        points = scene.points_m if points is None else points
+        room_scene = scene if room_scene is None else room_scene
         latent = any(m.surface is not None for m in members)
         boxes = detect_models(
             scene,
@@ -151,9 +151,9 @@ def first_stage_candidates(
         for b in boxes:
             found.setdefault(b.category, []).append(b)
     room = None
-    if with_room and points is not None:
+    if with_room and room_scene is not None:
         clock = StageClock(timings)
-        room = estimate_room_box(points).layout
+        room = scene_room(room_scene)  # shared with layout-feature models of this scene
         clock.stop('room')
     return FrameCandidates([b for m in models for b in found.pop(m.category, [])], room)
 

@@ -36,7 +36,6 @@ from cog_ros.core.cog.hypotheses import (
     window_grids,
     yaw_points,
 )
-from cog_ros.core.cog.layout_features import scene_room
 from cog_ros.core.cog.params import CogParams
 from cog_ros.core.cog.scene_features import SceneFeatures
 from cog_ros.core.cog.window_grid import WindowGrid, mirrored_grid, opposite_yaws
@@ -219,7 +218,6 @@ def yaw_support_grids(
     so that yaws can be scored in parallel."""
     yaws = hypothesis_params.yaws_rad()
     points = yaw_points(scene, float(yaws[yaw_index]))
-    room = scene_room(scene) if params.layout_rbf else None
     for surface in surfaces:
         for t, sizes in enumerate(templates):
             for k, size in enumerate(sizes.sizes_m):
@@ -233,7 +231,6 @@ def yaw_support_grids(
                     hypothesis_params=hypothesis_params,
                     points=points,
                     footprint=surface.box,
-                    room=room,
                 )
                 yield t, surface.z_m, grid
                 if opposite is not None:
